@@ -1,0 +1,352 @@
+"""Compiled per-step kernels: plant (eq. 4.6-4.7, RK4 at 200 Hz), camera, metrics, reward.
+
+One pure function, :func:`step_worlds_impl`, advances a batch of worlds by one control
+period; it is compiled twice with numba, serially (one world, no thread start-up) and with
+``prange`` over worlds. The single env and the vector env both call it, so they are equal
+step for step by construction (and by test).
+
+Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
+
+- ``state`` (B, n_x), see :mod:`uav_perception_env.state`.
+- ``plant`` (B, PLANT_SIZE): mass, gravity; ``inertia``/``inertia_inv`` (B, 3, 3);
+  ``force_matrix``/``torque_matrix`` (B, 3, K); ``wind`` (B, 10, 3).
+- ``world`` (B, WORLD_SIZE): d_min, d_target, collision distance, arena box, has_reference.
+- paths: ``path_t`` (B, NB, M), ``path_p``/``path_v`` (B, NB, M, 3), ``path_n`` (B, NB)
+  knot counts, 0 for an absent body.
+- ``config`` (CONFIG_SIZE,): rotor bounds, periods, FoV, limits, action mode.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import prange
+from numba.extending import register_jitable
+
+from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
+from .dynamics import multirotor_rhs
+from .motion import path_state
+from .state import GAMMA_START
+
+# plant columns
+P_MASS, P_GRAVITY = 0, 1
+PLANT_SIZE = 2
+# world columns
+W_D_MIN, W_D_TARGET, W_COLLISION, W_ARENA_LO, W_ARENA_HI, W_HAS_REF = 0, 1, 2, 3, 6, 9
+WORLD_SIZE = 10
+# config entries
+(C_OMEGA_MIN, C_OMEGA_MAX, C_OMEGA_DOT_MIN, C_OMEGA_DOT_MAX, C_PERIOD, C_SUBSTEPS, C_TAN_H, C_TAN_V,
+ C_COS_MAX_TILT, C_MAX_SPEED, C_MAX_BODY_RATE, C_ACTION_MODE) = range(12)
+CONFIG_SIZE = 12
+ACTION_MODE_RATE, ACTION_MODE_ACCELERATION = 0, 1
+# metrics columns
+(M_IN_FOV, M_COS_BETA, M_TARGET_DIST, M_TRACK_ERR, M_MIN_OBS_DIST, M_FOV_H, M_FOV_V, M_SPEED, M_BODY_RATE,
+ M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_TILT) = range(14)
+METRICS_SIZE = 14
+METRIC_NAMES = ("target_in_fov", "cos_beta_tgt", "target_distance", "tracking_error", "min_obstacle_distance",
+                "fov_horizontal_residual", "fov_vertical_residual", "speed", "max_body_rate",
+                "rotor_rate_saturations", "rotor_acceleration_saturations", "action_clipped",
+                "control_effort", "tilt")
+# reward terms (order of RewardWeights)
+R_TRACK, R_TGT_DIST, R_IN_VIEW, R_CENTER, R_OBSTACLE, R_EFFORT, R_ALIVE, R_TERMINATION = range(8)
+REWARD_SIZE = 8
+# termination codes
+TERM_NONE, TERM_COLLISION, TERM_CRASH, TERM_ARENA, TERM_NONFINITE = range(5)
+TERMINATION_REASONS = ("", "collision", "crash", "out_of_arena", "non_finite_state")
+# wind rows
+NUM_GUSTS = 3
+# observation: fixed offsets of the own-state part (see observation.py)
+O_POS, O_QUAT, O_VEL, O_RATE, O_ROTOR = 0, 3, 7, 10, 13
+
+
+@register_jitable
+def _wind(wind, t, axis):
+    f = wind[0, axis]
+    for j in range(NUM_GUSTS):
+        f += wind[1 + j, axis] * math.sin(2.0 * math.pi * wind[1 + NUM_GUSTS + j, axis] * t
+                                          + wind[1 + 2 * NUM_GUSTS + j, axis])
+    return f
+
+
+@register_jitable
+def _rhs_at(out, x, u, b, t, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext):
+    f_ext[0] = _wind(wind[b], t, 0)
+    f_ext[1] = _wind(wind[b], t, 1)
+    f_ext[2] = _wind(wind[b], t, 2)
+    multirotor_rhs(out, x, u, plant[b, P_MASS], plant[b, P_GRAVITY], inertia[b], inertia_inv[b],
+                   force_matrix[b], torque_matrix[b], f_ext)
+
+
+@register_jitable
+def _integrate(b, state, u, t0, dt, substeps, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind,
+               scratch):
+    """RK4 substeps with u held (zero-order hold over the control period), q renormalised."""
+    x = state[b]
+    nx = x.shape[0]
+    k1 = scratch[b, 0]
+    k2 = scratch[b, 1]
+    k3 = scratch[b, 2]
+    k4 = scratch[b, 3]
+    tmp = scratch[b, 4]
+    f_ext = scratch[b, 5, 0:3]
+    for s in range(substeps):
+        t = t0 + s * dt
+        _rhs_at(k1, x, u, b, t, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        for i in range(nx):
+            tmp[i] = x[i] + 0.5 * dt * k1[i]
+        _rhs_at(k2, tmp, u, b, t + 0.5 * dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        for i in range(nx):
+            tmp[i] = x[i] + 0.5 * dt * k2[i]
+        _rhs_at(k3, tmp, u, b, t + 0.5 * dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        for i in range(nx):
+            tmp[i] = x[i] + dt * k3[i]
+        _rhs_at(k4, tmp, u, b, t + dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        for i in range(nx):
+            x[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+        for i in range(3, 7):
+            x[i] = x[i] / n
+
+
+@register_jitable
+def _rotor_input(b, state, action, config, u, metrics):
+    """gamma_dot u from the normalised action, with the motor's limits applied and counted.
+
+    Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period.
+    Acceleration mode: Omega_dot = a * Omega_dot_max (a = 0 holds the rates), u = 2 Omega Omega_dot.
+    Then |Omega_dot| = |u| / (2 Omega) is held in bounds and gamma kept in [Omega_min^2, Omega_max^2].
+    """
+    num_rotors = action.shape[1]
+    o_min = config[C_OMEGA_MIN]
+    o_max = config[C_OMEGA_MAX]
+    od_min = config[C_OMEGA_DOT_MIN]
+    od_max = config[C_OMEGA_DOT_MAX]
+    period = config[C_PERIOD]
+    clipped = 0.0
+    rate_sat = 0.0
+    accel_sat = 0.0
+    effort = 0.0
+    for k in range(num_rotors):
+        a = action[b, k]
+        if a > 1.0:
+            a = 1.0
+            clipped += 1.0
+        elif a < -1.0:
+            a = -1.0
+            clipped += 1.0
+        gamma = state[b, GAMMA_START + k]
+        omega = math.sqrt(gamma)
+        if config[C_ACTION_MODE] == ACTION_MODE_RATE:
+            cmd = o_min + 0.5 * (a + 1.0) * (o_max - o_min)
+            uk = (cmd * cmd - gamma) / period
+        else:
+            od = a * od_max if a >= 0.0 else -a * od_min
+            uk = 2.0 * omega * od
+        od = uk / (2.0 * omega)
+        if od > od_max:
+            uk = 2.0 * omega * od_max
+            accel_sat += 1.0
+        elif od < od_min:
+            uk = 2.0 * omega * od_min
+            accel_sat += 1.0
+        gamma_end = gamma + uk * period
+        if gamma_end > o_max * o_max + 1e-9:
+            uk = (o_max * o_max - gamma) / period
+            rate_sat += 1.0
+        elif gamma_end < o_min * o_min - 1e-9:
+            uk = (o_min * o_min - gamma) / period
+            rate_sat += 1.0
+        u[k] = uk
+        od = uk / (2.0 * omega) / od_max
+        effort += od * od
+    metrics[b, M_CLIPPED] = clipped
+    metrics[b, M_RATE_SAT] = rate_sat
+    metrics[b, M_ACCEL_SAT] = accel_sat
+    metrics[b, M_EFFORT] = effort / num_rotors
+
+
+@register_jitable
+def _body(b, j, t, path_t, path_p, path_v, path_n, out):
+    n = path_n[b, j]
+    path_state(path_t[b, j, 0:n], path_p[b, j, 0:n], path_v[b, j, 0:n], t, out)
+
+
+@register_jitable
+def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
+             obstacle_distances, body):
+    """Observation row and the geometric metrics of world b at time t."""
+    x = state[b]
+    num_rotors = x.shape[0] - GAMMA_START
+    max_obs = obstacle_distances.shape[1]
+    o = obs[b]
+    for i in range(13):
+        o[i] = x[i]
+    for k in range(num_rotors):
+        o[O_ROTOR + k] = math.sqrt(x[GAMMA_START + k])
+    i0 = O_ROTOR + num_rotors
+    # target
+    _body(b, 0, t, path_t, path_p, path_v, path_n, body)
+    for i in range(3):
+        o[i0 + i] = body[i] - x[i]
+        o[i0 + 3 + i] = body[3 + i]
+    cx, cy, cz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], body[0], body[1], body[2],
+                                 cam[0:4], cam[4:7])
+    o[i0 + 6] = cx
+    o[i0 + 7] = cy
+    o[i0 + 8] = cz
+    tan_h = config[C_TAN_H]
+    tan_v = config[C_TAN_V]
+    metrics[b, M_IN_FOV] = 1.0 if in_field_of_view(cx, cy, cz, tan_h, tan_v) else 0.0
+    metrics[b, M_COS_BETA] = cos_beta_numeric(cx, cy, cz)
+    r_hm, r_hp, r_vm, r_vp = fov_linear_residuals(cx, cy, cz, tan_h, tan_v)
+    metrics[b, M_FOV_H] = max(r_hm, r_hp)
+    metrics[b, M_FOV_V] = max(r_vm, r_vp)
+    dx = body[0] - x[0]
+    dy = body[1] - x[1]
+    dz = body[2] - x[2]
+    metrics[b, M_TARGET_DIST] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    # obstacles
+    i1 = i0 + 9
+    i_vel = i1 + 3 * max_obs
+    i_mask = i_vel + 3 * max_obs
+    d_min_obs = np.inf
+    for l in range(max_obs):
+        if path_n[b, 1 + l] > 0:
+            _body(b, 1 + l, t, path_t, path_p, path_v, path_n, body)
+            dx = body[0] - x[0]
+            dy = body[1] - x[1]
+            dz = body[2] - x[2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            obstacle_distances[b, l] = d
+            d_min_obs = min(d_min_obs, d)
+            o[i1 + 3 * l] = dx
+            o[i1 + 3 * l + 1] = dy
+            o[i1 + 3 * l + 2] = dz
+            for i in range(3):
+                o[i_vel + 3 * l + i] = body[3 + i]
+            o[i_mask + l] = 1.0
+        else:
+            obstacle_distances[b, l] = np.inf
+            for i in range(3):
+                o[i1 + 3 * l + i] = 0.0
+                o[i_vel + 3 * l + i] = 0.0
+            o[i_mask + l] = 0.0
+    metrics[b, M_MIN_OBS_DIST] = d_min_obs
+    # reference ahead
+    i_ref = i_mask + max_obs
+    j_ref = 1 + max_obs
+    has_ref = world[b, W_HAS_REF] > 0.5
+    n_prev = preview.shape[0]
+    for j in range(n_prev):
+        if has_ref:
+            _body(b, j_ref, t + preview[j], path_t, path_p, path_v, path_n, body)
+            for i in range(3):
+                o[i_ref + 3 * j + i] = body[i] - x[i]
+        else:
+            for i in range(3):
+                o[i_ref + 3 * j + i] = 0.0
+    i_rv = i_ref + 3 * n_prev
+    if has_ref:
+        _body(b, j_ref, t, path_t, path_p, path_v, path_n, body)
+        dx = body[0] - x[0]
+        dy = body[1] - x[1]
+        dz = body[2] - x[2]
+        metrics[b, M_TRACK_ERR] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        for i in range(3):
+            o[i_rv + i] = body[3 + i]
+        o[i_rv + 3] = 1.0
+    else:
+        metrics[b, M_TRACK_ERR] = np.nan
+        for i in range(3):
+            o[i_rv + i] = 0.0
+        o[i_rv + 3] = 0.0
+    o[i_rv + 4] = t
+    # kinematic limits (state constraints of section 4.1.3)
+    metrics[b, M_SPEED] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    metrics[b, M_BODY_RATE] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
+    r22 = 1.0 - 2.0 * (x[4] * x[4] + x[5] * x[5])
+    metrics[b, M_TILT] = math.acos(max(-1.0, min(1.0, r22)))
+
+
+@register_jitable
+def _termination(b, state, metrics, world, config):
+    x = state[b]
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return TERM_NONFINITE
+    if metrics[b, M_TARGET_DIST] < world[b, W_COLLISION] or metrics[b, M_MIN_OBS_DIST] < world[b, W_COLLISION]:
+        return TERM_COLLISION
+    if math.cos(metrics[b, M_TILT]) < config[C_COS_MAX_TILT]:
+        return TERM_CRASH
+    for i in range(3):
+        if x[i] < world[b, W_ARENA_LO + i] or x[i] > world[b, W_ARENA_HI + i]:
+            return TERM_ARENA
+    return TERM_NONE
+
+
+@register_jitable
+def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
+    track = metrics[b, M_TRACK_ERR]
+    terms[b, R_TRACK] = -weights[R_TRACK] * track if world[b, W_HAS_REF] > 0.5 else 0.0
+    terms[b, R_TGT_DIST] = -weights[R_TGT_DIST] * abs(metrics[b, M_TARGET_DIST] - world[b, W_D_TARGET])
+    terms[b, R_IN_VIEW] = weights[R_IN_VIEW] * metrics[b, M_IN_FOV]
+    terms[b, R_CENTER] = -weights[R_CENTER] * (1.0 - metrics[b, M_COS_BETA])
+    d_min = world[b, W_D_MIN]
+    prox = max(0.0, d_min - metrics[b, M_TARGET_DIST]) / d_min
+    for l in range(obstacle_distances.shape[1]):
+        d = obstacle_distances[b, l]
+        if d < d_min:
+            prox += (d_min - d) / d_min
+    terms[b, R_OBSTACLE] = -weights[R_OBSTACLE] * prox
+    terms[b, R_EFFORT] = -weights[R_EFFORT] * metrics[b, M_EFFORT]
+    terms[b, R_ALIVE] = 0.0 if terminated else weights[R_ALIVE]
+    terms[b, R_TERMINATION] = -weights[R_TERMINATION] if terminated else 0.0
+    total = 0.0
+    for r in range(REWARD_SIZE):
+        if not math.isfinite(terms[b, r]):
+            terms[b, r] = 0.0
+        total += terms[b, r]
+    return total
+
+
+def step_worlds_impl(state, action, step_index, active, plant, inertia, inertia_inv, force_matrix, torque_matrix,
+                     wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs, metrics,
+                     obstacle_distances, terms, reward, termination, scratch):
+    """Advance every active world by one control period and fill the outputs in place."""
+    period = config[C_PERIOD]
+    substeps = int(config[C_SUBSTEPS])
+    dt = period / substeps
+    num_rotors = action.shape[1]
+    for b in prange(state.shape[0]):
+        if not active[b]:
+            continue
+        u = scratch[b, 5, 3:3 + num_rotors]
+        body = scratch[b, 6]
+        _rotor_input(b, state, action, config, u, metrics)
+        t0 = step_index[b] * period
+        _integrate(b, state, u, t0, dt, substeps, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind,
+                   scratch)
+        step_index[b] += 1
+        t1 = step_index[b] * period
+        _observe(b, t1, state, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
+                 obstacle_distances, body)
+        code = _termination(b, state, metrics, world, config)
+        termination[b] = code
+        reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
+
+
+def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
+                        obs, metrics, obstacle_distances, scratch):
+    """Fill observation and metrics of the active worlds without stepping (used at reset)."""
+    period = config[C_PERIOD]
+    for b in prange(state.shape[0]):
+        if active[b]:
+            _observe(b, step_index[b] * period, state, path_t, path_p, path_v, path_n, world, config, cam,
+                     preview, obs, metrics, obstacle_distances, scratch[b, 6])
+
+
+step_worlds_serial = numba.njit(step_worlds_impl, cache=True, nogil=True)
+step_worlds_parallel = numba.njit(step_worlds_impl, cache=True, nogil=True, parallel=True)
+observe_worlds = numba.njit(observe_worlds_impl, cache=True, nogil=True)

@@ -1,0 +1,184 @@
+"""The multirotor platform: one frozen dataclass and the allocation it implies.
+
+Conventions (DESIGN.md): rotor ``k`` spins at ``Omega_k >= 0`` Hz, produces thrust
+``f_k = c_f Omega_k^2 z_k`` along its unit axis ``z_k`` and drag torque
+``tau_k = -sigma_k c_tau Omega_k^2 z_k`` (``sigma_k = +1`` for CCW, ``-1`` for CW).
+With ``gamma_k = Omega_k^2`` the body force and torque are ``F_c gamma`` and ``M_c gamma``
+(eq. 4.4-4.5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .errors import ConfigError, require
+
+GRAVITY = 9.81  # m/s^2, table 5.1
+
+
+def _frozen_array(value: object, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name} must be a numeric array of shape {shape} (got {value!r})") from exc
+    ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape, strict=True))
+    if not ok:
+        raise ConfigError(f"{name} must have shape {shape} (got {arr.shape})")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} must be finite (got {arr.tolist()})")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Platform:
+    """A generic multirotor with ``K >= 4`` rotors of arbitrary position and axis.
+
+    Attributes:
+        name: Human-readable identifier.
+        mass: Total mass m [kg].
+        inertia: Inertia J about the CoM in the body frame [kg m^2], (3, 3), SPD.
+        rotor_positions: p_k^B, rotor hub positions in the body frame [m], (K, 3).
+        rotor_axes: z_k^B, unit thrust axes in the body frame, (K, 3).
+        spin_directions: sigma_k in {+1 (CCW), -1 (CW)}, (K,).
+        thrust_coefficient: c_f [N/Hz^2].
+        drag_coefficient: c_tau [N m/Hz^2].
+        omega_min, omega_max: rotor-rate bounds [Hz] (section 4.1.3, 16 and 110).
+        omega_dot_min, omega_dot_max: rotor-acceleration bounds [Hz/s] (-180, 180).
+        max_speed: bound on |v| [m/s] (10).
+        max_body_rate: bound on |omega| per axis [rad/s] (1).
+        gravity: g [m/s^2].
+    """
+
+    name: str
+    mass: float
+    inertia: np.ndarray
+    rotor_positions: np.ndarray
+    rotor_axes: np.ndarray
+    spin_directions: np.ndarray
+    thrust_coefficient: float
+    drag_coefficient: float
+    omega_min: float = 16.0
+    omega_max: float = 110.0
+    omega_dot_min: float = -180.0
+    omega_dot_max: float = 180.0
+    max_speed: float = 10.0
+    max_body_rate: float = 1.0
+    gravity: float = GRAVITY
+    axis_tolerance: float = field(default=1e-6, repr=False)
+
+    def __post_init__(self) -> None:
+        positions = _frozen_array(self.rotor_positions, "Platform.rotor_positions", (None, 3))
+        k = positions.shape[0]
+        require(k >= 4, "Platform.rotor_positions", "a (K, 3) array with K >= 4 rotors", k)
+        object.__setattr__(self, "rotor_positions", positions)
+        axes = _frozen_array(self.rotor_axes, "Platform.rotor_axes", (k, 3))
+        norms = np.linalg.norm(axes, axis=1)
+        require(
+            bool(np.all(np.abs(norms - 1.0) <= self.axis_tolerance)),
+            "Platform.rotor_axes", "unit vectors (norm 1 within 1e-6)", norms.round(6).tolist(),
+        )
+        object.__setattr__(self, "rotor_axes", axes)
+        sigma = _frozen_array(self.spin_directions, "Platform.spin_directions", (k,))
+        require(bool(np.all(np.isin(sigma, (-1.0, 1.0)))), "Platform.spin_directions",
+                "+1 (CCW) or -1 (CW) for every rotor", sigma.tolist())
+        object.__setattr__(self, "spin_directions", sigma)
+        inertia = _frozen_array(self.inertia, "Platform.inertia", (3, 3))
+        require(bool(np.allclose(inertia, inertia.T, atol=1e-12)), "Platform.inertia", "symmetric",
+                inertia.tolist())
+        require(bool(np.all(np.linalg.eigvalsh(inertia) > 0)), "Platform.inertia",
+                "positive definite", np.linalg.eigvalsh(inertia).tolist())
+        object.__setattr__(self, "inertia", inertia)
+        for name in ("mass", "thrust_coefficient", "gravity", "max_speed", "max_body_rate"):
+            value = getattr(self, name)
+            require(np.isfinite(value) and value > 0, f"Platform.{name}", "finite and > 0", value)
+        require(np.isfinite(self.drag_coefficient) and self.drag_coefficient >= 0,
+                "Platform.drag_coefficient", "finite and >= 0", self.drag_coefficient)
+        require(np.isfinite(self.omega_min) and self.omega_min > 0, "Platform.omega_min",
+                "finite and > 0 (rotors never stop or reverse, section 4.1.3)", self.omega_min)
+        require(np.isfinite(self.omega_max) and self.omega_max > self.omega_min, "Platform.omega_max",
+                f"finite and > omega_min = {self.omega_min}", self.omega_max)
+        require(self.omega_dot_min < 0, "Platform.omega_dot_min", "< 0", self.omega_dot_min)
+        require(self.omega_dot_max > 0, "Platform.omega_dot_max", "> 0", self.omega_dot_max)
+        gamma = self.hover_gamma  # raises if the platform cannot hover
+        assert gamma.shape == (k,)
+
+    @property
+    def num_rotors(self) -> int:
+        """K, the number of rotors."""
+        return int(self.rotor_positions.shape[0])
+
+    @cached_property
+    def force_matrix(self) -> np.ndarray:
+        """F_c in R^{3 x K}: body force per unit gamma (eq. 4.4, sigma folded into the drag)."""
+        out = (self.thrust_coefficient * self.rotor_axes).T.copy()
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def torque_matrix(self) -> np.ndarray:
+        """M_c in R^{3 x K}: body torque per unit gamma (eq. 4.5)."""
+        thrust_moment = self.thrust_coefficient * np.cross(self.rotor_positions, self.rotor_axes)
+        drag = -(self.spin_directions * self.drag_coefficient)[:, None] * self.rotor_axes
+        out = (thrust_moment + drag).T.copy()
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def allocation_matrix(self) -> np.ndarray:
+        """[F_c; M_c] in R^{6 x K}; rank 6 means fully actuated."""
+        out = np.vstack([self.force_matrix, self.torque_matrix])
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def inertia_inv(self) -> np.ndarray:
+        """J^{-1}."""
+        out = np.linalg.inv(self.inertia)
+        out.setflags(write=False)
+        return out
+
+    @property
+    def is_fully_actuated(self) -> bool:
+        """True when force and torque can be set independently (rank [F_c; M_c] = 6)."""
+        return int(np.linalg.matrix_rank(self.allocation_matrix)) == 6
+
+    @cached_property
+    def hover_gamma(self) -> np.ndarray:
+        """Minimum-norm gamma = Omega^2 that hovers level (F_c gamma = m g e3, M_c gamma = 0).
+
+        Raises:
+            ConfigError: if no such gamma exists within [omega_min^2, omega_max^2].
+        """
+        wrench = np.array([0.0, 0.0, self.mass * self.gravity, 0.0, 0.0, 0.0])
+        gamma, *_ = np.linalg.lstsq(self.allocation_matrix, wrench, rcond=None)
+        residual = float(np.linalg.norm(self.allocation_matrix @ gamma - wrench))
+        if residual > 1e-8 * self.mass * self.gravity:
+            raise ConfigError(
+                "Platform allocation must be able to hover level: [F_c; M_c] gamma = (0, 0, m g, 0, 0, 0) "
+                f"has no solution (residual {residual:.3g} N); check rotor_axes, spin_directions and "
+                "rotor_positions"
+            )
+        lo, hi = self.omega_min**2, self.omega_max**2
+        if np.any(gamma < lo - 1e-9) or np.any(gamma > hi + 1e-9):
+            raise ConfigError(
+                "Platform hover rotor rates must lie in [omega_min, omega_max] = "
+                f"[{self.omega_min}, {self.omega_max}] Hz (got {np.sqrt(np.maximum(gamma, 0)).round(2).tolist()}); "
+                "check mass and thrust_coefficient"
+            )
+        gamma.setflags(write=False)
+        return gamma
+
+    @property
+    def hover_omega(self) -> np.ndarray:
+        """Rotor rates [Hz] at level hover, sqrt(hover_gamma)."""
+        return np.sqrt(self.hover_gamma)
+
+    def with_changes(self, **changes: object) -> Platform:
+        """A copy with some fields replaced (validated again), e.g. a perturbed mass."""
+        values = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        values.update(changes)
+        return Platform(**values)

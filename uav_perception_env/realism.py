@@ -1,0 +1,101 @@
+"""Optional realism for robustness studies: model mismatch, wind, observation noise.
+
+Everything is off in the thesis ids. Each episode draws its perturbation from the env's
+``np_random``, so a seed fixes it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import require
+from .platform import Platform
+
+NUM_GUSTS = 3  # sinusoids per axis in the gust model
+
+
+def _check_range(name: str, value: tuple[float, float], lo_allowed: float) -> None:
+    require(len(value) == 2 and lo_allowed < value[0] <= value[1], f"Realism.{name}",
+            f"a (low, high) pair with {lo_allowed} < low <= high", value)
+
+
+@dataclass(frozen=True)
+class Realism:
+    """Perturbations of the plant relative to the nominal platform.
+
+    Attributes:
+        mass_scale: (low, high), uniform factor on the mass.
+        inertia_scale: (low, high), uniform factor on J.
+        thrust_scale: (low, high), uniform factor on c_f (and so on F_c, M_c's thrust part).
+        wind_force: maximum magnitude of a constant horizontal wind force [N].
+        gust_force: amplitude of gusts per axis [N]: a sum of sinusoids of random
+            frequency in ``gust_frequency`` [Hz] and random phase.
+        gust_frequency: (low, high) [Hz].
+        position_noise: std of Gaussian noise on observed positions [m].
+        velocity_noise: std of Gaussian noise on observed velocities [m/s].
+    """
+
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    inertia_scale: tuple[float, float] = (1.0, 1.0)
+    thrust_scale: tuple[float, float] = (1.0, 1.0)
+    wind_force: float = 0.0
+    gust_force: float = 0.0
+    gust_frequency: tuple[float, float] = (0.1, 1.0)
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale", "thrust_scale"):
+            _check_range(name, getattr(self, name), 0.0)
+        _check_range("gust_frequency", self.gust_frequency, 0.0)
+        for name in ("wind_force", "gust_force", "position_noise", "velocity_noise"):
+            value = getattr(self, name)
+            require(np.isfinite(value) and value >= 0, f"Realism.{name}", "finite and >= 0", value)
+
+    @property
+    def is_nominal(self) -> bool:
+        return self == Realism()
+
+    def sample_platform(self, platform: Platform, rng: np.random.Generator) -> Platform:
+        """The plant's platform for one episode (the nominal one when nothing is perturbed)."""
+        if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0):
+            return platform
+        return platform.with_changes(
+            mass=platform.mass * rng.uniform(*self.mass_scale),
+            inertia=platform.inertia * rng.uniform(*self.inertia_scale),
+            thrust_coefficient=platform.thrust_coefficient * rng.uniform(*self.thrust_scale),
+        )
+
+    def sample_wind(self, rng: np.random.Generator) -> np.ndarray:
+        """Wind parameters (1 + 3 * NUM_GUSTS, 3): mean force, then gust amplitude, frequency, phase."""
+        wind = np.zeros((1 + 3 * NUM_GUSTS, 3))
+        if self.wind_force > 0:
+            heading = rng.uniform(0, 2 * np.pi)
+            wind[0, :2] = rng.uniform(0, self.wind_force) * np.array([np.cos(heading), np.sin(heading)])
+        if self.gust_force > 0:
+            wind[1 : 1 + NUM_GUSTS] = self.gust_force / NUM_GUSTS * rng.uniform(0.5, 1.0, (NUM_GUSTS, 3))
+            wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS] = rng.uniform(*self.gust_frequency, (NUM_GUSTS, 3))
+            wind[1 + 2 * NUM_GUSTS :] = rng.uniform(0, 2 * np.pi, (NUM_GUSTS, 3))
+        return wind
+
+
+def wind_force_at(wind: np.ndarray, t: float) -> np.ndarray:
+    """World-frame wind force [N] at time t for parameters from :meth:`Realism.sample_wind`."""
+    amp = wind[1 : 1 + NUM_GUSTS]
+    freq = wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS]
+    phase = wind[1 + 2 * NUM_GUSTS :]
+    return wind[0] + np.sum(amp * np.sin(2 * np.pi * freq * t + phase), axis=0)
+
+
+ROBUSTNESS = Realism(
+    mass_scale=(0.85, 1.15),
+    inertia_scale=(0.8, 1.2),
+    thrust_scale=(0.9, 1.1),
+    wind_force=1.0,
+    gust_force=0.5,
+    position_noise=0.01,
+    velocity_noise=0.02,
+)
+"""The mismatch used by the randomized ids and the robustness benchmark."""

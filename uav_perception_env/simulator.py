@@ -1,0 +1,202 @@
+"""A batch of B independent worlds advanced by the compiled kernel.
+
+The single env is a batch of one; the vector env a batch of ``num_envs``. Each world has
+its own scenario draw, plant perturbation and wind, all sampled from the generator the
+caller passes (the env's ``np_random``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import kernels as K
+from .camera import Camera
+from .errors import ConfigError, require
+from .observation import ObservationLayout
+from .platform import Platform
+from .realism import NUM_GUSTS, Realism
+from .rewards import RewardWeights
+from .scenarios import Scenario
+from .state import hover_state, state_size
+
+ACTION_MODES = ("rate", "acceleration")
+SIMULATION_RATE = 200.0  # Hz, section 5.1
+CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
+PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Options of the simulation shared by all worlds.
+
+    Attributes:
+        action_mode: ``"rate"`` (normalised rotor-rate command) or ``"acceleration"``
+            (normalised rotor acceleration, the NMPC's native input; 0 holds the rates).
+        control_period: time between actions [s], a multiple of 1 / ``simulation_rate``.
+        simulation_rate: RK4 integration rate [Hz].
+        max_tilt: tilt from level beyond which the vehicle has crashed [rad].
+        preview_times: times ahead [s] at which the observation carries the reference.
+        max_obstacles: obstacle slots in the observation (``None``: the scenario's maximum).
+    """
+
+    action_mode: str = "rate"
+    control_period: float = CONTROL_PERIOD
+    simulation_rate: float = SIMULATION_RATE
+    max_tilt: float = np.pi / 2
+    preview_times: tuple[float, ...] = PREVIEW_TIMES
+    max_obstacles: int | None = None
+    reward_weights: RewardWeights = field(default_factory=RewardWeights)
+
+    def __post_init__(self) -> None:
+        require(self.action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}", self.action_mode)
+        require(np.isfinite(self.simulation_rate) and self.simulation_rate > 0, "simulation_rate", "> 0 Hz",
+                self.simulation_rate)
+        require(np.isfinite(self.control_period) and self.control_period > 0, "control_period", "> 0 s",
+                self.control_period)
+        substeps = self.control_period * self.simulation_rate
+        require(abs(substeps - round(substeps)) < 1e-9 and round(substeps) >= 1, "control_period",
+                f"a positive multiple of 1/simulation_rate = {1 / self.simulation_rate:g} s", self.control_period)
+        require(0 < self.max_tilt <= np.pi, "max_tilt", "in (0, pi] rad", self.max_tilt)
+        require(len(self.preview_times) >= 1 and all(t >= 0 for t in self.preview_times), "preview_times",
+                "a non-empty tuple of times >= 0 s", self.preview_times)
+        require(self.max_obstacles is None or self.max_obstacles >= 0, "max_obstacles", ">= 0 or None",
+                self.max_obstacles)
+        if not isinstance(self.reward_weights, RewardWeights):
+            raise ConfigError(f"reward_weights must be a RewardWeights (got {type(self.reward_weights).__name__})")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_period * self.simulation_rate))
+
+
+class WorldBatch:
+    """B worlds: state, per-world parameters and output buffers, stepped in place."""
+
+    def __init__(self, platform: Platform, camera: Camera, scenario: Scenario, realism: Realism,
+                 config: SimulationConfig, num_worlds: int) -> None:
+        require(num_worlds >= 1, "num_envs", ">= 1", num_worlds)
+        self.platform, self.camera, self.scenario, self.realism, self.config = (
+            platform, camera, scenario, realism, config)
+        self.num_worlds = num_worlds
+        max_obs = scenario.max_obstacles if config.max_obstacles is None else config.max_obstacles
+        require(max_obs >= scenario.max_obstacles, "max_obstacles",
+                f">= the scenario's maximum obstacle count {scenario.max_obstacles}", max_obs)
+        self.max_obstacles = max_obs
+        self.layout = ObservationLayout(platform.num_rotors, max_obs, tuple(config.preview_times))
+        k, b, nb = platform.num_rotors, num_worlds, max_obs + 2
+        knots = max(scenario.target.num_knots, 1 if scenario.reference is None else scenario.reference.num_knots,
+                    max((o.num_knots for o in scenario.obstacles), default=1))
+        nx = state_size(k)
+        self.state = np.zeros((b, nx))
+        self.step_index = np.zeros(b, dtype=np.int64)
+        self.plant = np.zeros((b, K.PLANT_SIZE))
+        self.inertia = np.zeros((b, 3, 3))
+        self.inertia_inv = np.zeros((b, 3, 3))
+        self.force_matrix = np.zeros((b, 3, k))
+        self.torque_matrix = np.zeros((b, 3, k))
+        self.wind = np.zeros((b, 1 + 3 * NUM_GUSTS, 3))
+        self.world = np.zeros((b, K.WORLD_SIZE))
+        self.path_t = np.zeros((b, nb, knots))
+        self.path_p = np.zeros((b, nb, knots, 3))
+        self.path_v = np.zeros((b, nb, knots, 3))
+        self.path_n = np.zeros((b, nb), dtype=np.int64)
+        tan_h, tan_v = camera.tan_half_fov
+        cfg = np.zeros(K.CONFIG_SIZE)
+        cfg[K.C_OMEGA_MIN], cfg[K.C_OMEGA_MAX] = platform.omega_min, platform.omega_max
+        cfg[K.C_OMEGA_DOT_MIN], cfg[K.C_OMEGA_DOT_MAX] = platform.omega_dot_min, platform.omega_dot_max
+        cfg[K.C_PERIOD], cfg[K.C_SUBSTEPS] = config.control_period, config.substeps
+        cfg[K.C_TAN_H], cfg[K.C_TAN_V] = tan_h, tan_v
+        cfg[K.C_COS_MAX_TILT] = np.cos(config.max_tilt)
+        cfg[K.C_MAX_SPEED], cfg[K.C_MAX_BODY_RATE] = platform.max_speed, platform.max_body_rate
+        cfg[K.C_ACTION_MODE] = ACTION_MODES.index(config.action_mode)
+        self.sim_config = cfg
+        self.cam = np.concatenate([camera.quaternion, camera.offset])
+        self.preview = np.asarray(config.preview_times, dtype=np.float64)
+        self.weights = config.reward_weights.as_array()
+        self.action = np.zeros((b, k))
+        self.active = np.ones(b, dtype=np.bool_)
+        self.obs = np.zeros((b, self.layout.size))
+        self.metrics = np.zeros((b, K.METRICS_SIZE))
+        self.obstacle_distances = np.full((b, max(max_obs, 1)), np.inf)[:, :max_obs]
+        self.terms = np.zeros((b, K.REWARD_SIZE))
+        self.reward = np.zeros(b)
+        self.termination = np.zeros(b, dtype=np.int64)
+        self.scratch = np.zeros((b, 7, max(nx, 9)))
+        self.episode_scenarios: list[Scenario] = [scenario] * b
+        self.episode_platforms: list[Platform] = [platform] * b
+        self.max_steps = np.zeros(b, dtype=np.int64)
+        self._noise_std = self._observation_noise_std()
+        self._kernel = K.step_worlds_serial if b < 16 else K.step_worlds_parallel
+
+    def _observation_noise_std(self) -> np.ndarray | None:
+        if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
+            return None
+        std = np.zeros(self.layout.size)
+        sl = self.layout.slices
+        for name in ("position", "target_rel_position", "obstacle_rel_positions", "reference_rel_positions"):
+            std[sl[name]] = self.realism.position_noise
+        for name in ("velocity", "target_velocity", "obstacle_velocities"):
+            std[sl[name]] = self.realism.velocity_noise
+        std[sl["obstacle_rel_positions"]] = self.realism.position_noise
+        return std
+
+    def _set_path(self, b: int, j: int, path) -> None:
+        if path is None:
+            self.path_n[b, j] = 0
+            return
+        n = path.num_knots
+        self.path_t[b, j, :n] = path.times
+        self.path_p[b, j, :n] = path.positions
+        self.path_v[b, j, :n] = path.velocities
+        self.path_n[b, j] = n
+
+    def reset_world(self, b: int, rng: np.random.Generator) -> None:
+        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start."""
+        scenario = self.scenario.sample(rng)
+        plant = self.realism.sample_platform(self.platform, rng)
+        self.episode_scenarios[b] = scenario
+        self.episode_platforms[b] = plant
+        self.wind[b] = self.realism.sample_wind(rng)
+        x = hover_state(self.platform, np.asarray(scenario.start_position), scenario.initial_yaw())
+        self.state[b] = x
+        self.step_index[b] = 0
+        self.max_steps[b] = int(round(scenario.duration / self.config.control_period))
+        self.plant[b, K.P_MASS], self.plant[b, K.P_GRAVITY] = plant.mass, plant.gravity
+        self.inertia[b], self.inertia_inv[b] = plant.inertia, plant.inertia_inv
+        self.force_matrix[b], self.torque_matrix[b] = plant.force_matrix, plant.torque_matrix
+        w = self.world[b]
+        w[K.W_D_MIN], w[K.W_D_TARGET], w[K.W_COLLISION] = scenario.d_min, scenario.d_target, scenario.collision_distance
+        w[K.W_ARENA_LO:K.W_ARENA_LO + 3] = scenario.arena_low
+        w[K.W_ARENA_HI:K.W_ARENA_HI + 3] = scenario.arena_high
+        w[K.W_HAS_REF] = 0.0 if scenario.reference is None else 1.0
+        self._set_path(b, 0, scenario.target)
+        for l in range(self.max_obstacles):
+            self._set_path(b, 1 + l, scenario.obstacles[l] if l < len(scenario.obstacles) else None)
+        self._set_path(b, 1 + self.max_obstacles, scenario.reference)
+        self.metrics[b] = 0.0
+        self.terms[b] = 0.0
+        self.termination[b] = K.TERM_NONE
+
+    def observe(self, mask: np.ndarray, rngs) -> None:
+        """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
+        K.observe_worlds(self.state, self.step_index, mask, self.world, self.path_t, self.path_p, self.path_v,
+                         self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
+                         self.obstacle_distances, self.scratch)
+        self._add_noise(mask, rngs)
+
+    def step(self, rngs) -> None:
+        """Advance the active worlds by one control period using ``self.action``."""
+        self._kernel(self.state, self.action, self.step_index, self.active, self.plant, self.inertia,
+                     self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world, self.path_t,
+                     self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.weights,
+                     self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward, self.termination,
+                     self.scratch)
+        self._add_noise(self.active, rngs)
+
+    def _add_noise(self, mask: np.ndarray, rngs) -> None:
+        if self._noise_std is None:
+            return
+        for b in np.flatnonzero(mask):
+            self.obs[b] += self._noise_std * rngs[b].standard_normal(self.layout.size)

@@ -1,0 +1,42 @@
+"""Gymnasium spaces of the envs, built from the observation layout and the platform."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from .observation import ObservationLayout
+from .platform import Platform
+from .scenarios import Scenario
+
+
+def action_space(platform: Platform) -> spaces.Box:
+    """Box(-1, 1, (K,), float32): one normalised command per rotor."""
+    k = platform.num_rotors
+    return spaces.Box(-np.ones(k, np.float32), np.ones(k, np.float32), dtype=np.float32)
+
+
+MAX_OBSERVED_SPEED = 100.0  # m/s, far beyond anything the plant reaches before it terminates
+MAX_OBSERVED_BODY_RATE = 100.0  # rad/s
+MAX_OBSERVED_TIME = 1e4  # s
+
+
+def observation_space(layout: ObservationLayout, platform: Platform, scenario: Scenario) -> spaces.Box:
+    """Box with physical bounds: positions within the arena (plus margin), quaternion, rotor rates, flags."""
+    lo, hi = np.asarray(scenario.arena_low, float), np.asarray(scenario.arena_high, float)
+    margin = 10.0
+    extent = float(np.max(np.abs(np.concatenate([lo, hi])))) + margin
+    span = 2.0 * extent * np.sqrt(3.0)
+    low = np.full(layout.size, -span, dtype=np.float32)
+    high = np.full(layout.size, span, dtype=np.float32)
+    sl = layout.slices
+    low[sl["position"]], high[sl["position"]] = -extent, extent
+    for name in ("velocity", "target_velocity", "obstacle_velocities", "reference_velocity"):
+        low[sl[name]], high[sl[name]] = -MAX_OBSERVED_SPEED, MAX_OBSERVED_SPEED
+    low[sl["body_rates"]], high[sl["body_rates"]] = -MAX_OBSERVED_BODY_RATE, MAX_OBSERVED_BODY_RATE
+    low[sl["quaternion"]], high[sl["quaternion"]] = -1.0, 1.0
+    low[sl["rotor_rates"]], high[sl["rotor_rates"]] = platform.omega_min, platform.omega_max
+    low[sl["obstacle_mask"]], high[sl["obstacle_mask"]] = 0.0, 1.0
+    low[sl["has_reference"]], high[sl["has_reference"]] = 0.0, 1.0
+    low[sl["time"]], high[sl["time"]] = 0.0, MAX_OBSERVED_TIME
+    return spaces.Box(low, high, dtype=np.float32)

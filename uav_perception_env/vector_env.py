@@ -1,0 +1,95 @@
+"""A numpy/numba-batched vector env: B worlds stepped by one compiled kernel call."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .camera import Camera
+from .config import resolve
+from .info import batch_info
+from .platform import Platform
+from .realism import Realism
+from .rewards import RewardWeights
+from .scenarios import Scenario
+from .simulator import WorldBatch
+from .spaces import action_space, observation_space
+
+
+class UAVPerceptionVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~uav_perception_env.env.UAVPerceptionEnv` in one batch.
+
+    World ``i`` reset with ``seed=s`` equals a single env reset with ``seed=s + i``, step for
+    step (like ``SyncVectorEnv``). Autoreset is Gymnasium's next-step mode: the step after an
+    episode ends returns that world's reset observation, reward 0 and no termination.
+    Built by ``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, scenario: str | Scenario = "follow", platform: str | Platform = "quad_x",
+                 camera: Camera | dict | None = None, realism: Realism | dict | str | None = None,
+                 reward_weights: RewardWeights | dict | None = None, render_mode: str | None = None,
+                 **sim_options: Any) -> None:
+        self.scenario, self.platform, self.camera, self.realism, self.sim_config = resolve(
+            scenario, platform, camera, realism, reward_weights, **sim_options)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self._world = WorldBatch(self.platform, self.camera, self.scenario, self.realism, self.sim_config, num_envs)
+        self.observation_layout = self._world.layout
+        self.single_action_space = action_space(self.platform)
+        self.single_observation_space = observation_space(self.observation_layout, self.platform, self.scenario)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
+        self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._all = np.ones(num_envs, dtype=np.bool_)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds (got {len(seed)})")
+            seeds = list(seed)
+        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        world = self._world
+        for b in range(self.num_envs):
+            world.reset_world(b, self._rngs[b])
+        world.observe(self._all, self._rngs)
+        self._autoreset[:] = False
+        return world.obs.astype(np.float32), batch_info(world)
+
+    def step(self, actions: np.ndarray):
+        world = self._world
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, self.platform.num_rotors):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.platform.num_rotors}) (got {a.shape})")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (got NaN or inf)")
+        world.action[:] = a
+        resetting = self._autoreset
+        np.logical_not(resetting, out=world.active)
+        world.step(self._rngs)
+        if resetting.any():
+            for b in np.flatnonzero(resetting):
+                world.reset_world(b, self._rngs[b])
+            world.observe(resetting, self._rngs)
+            world.reward[resetting] = 0.0
+            world.termination[resetting] = 0
+        terminated = world.termination != 0
+        truncated = (world.step_index >= world.max_steps) & ~terminated
+        self._autoreset = terminated | truncated
+        world.active[:] = True
+        return (world.obs.astype(np.float32), world.reward.copy(), terminated, truncated, batch_info(world))
+
+    @property
+    def states(self) -> np.ndarray:
+        """True plant states (B, n_x) (a copy; for analysis)."""
+        return self._world.state.copy()
