@@ -41,5 +41,10 @@ def resolve(scenario: str | Scenario, platform: str | Platform, camera: Camera |
     camera_obj = _from(camera, Camera, "camera")
     realism_obj = _from(realism, Realism, "realism", REALISM_PRESETS)
     weights = _from(reward_weights, RewardWeights, "reward_weights")
+    allowed = set(SimulationConfig.__dataclass_fields__) - {"reward_weights"}
+    unknown = sorted(set(sim_options) - allowed)
+    if unknown:
+        raise ConfigError(f"unknown env option(s) {unknown}; allowed: scenario, platform, camera, realism, "
+                          f"reward_weights, render_mode, {', '.join(sorted(allowed))}")
     config = SimulationConfig(reward_weights=weights, **sim_options)
     return scenario_obj, platform_obj, camera_obj, realism_obj, config

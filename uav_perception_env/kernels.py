@@ -31,8 +31,8 @@ from .motion import path_state
 from .state import GAMMA_START
 
 # plant columns
-P_MASS, P_GRAVITY = 0, 1
-PLANT_SIZE = 2
+P_MASS, P_GRAVITY, P_HAS_WIND = 0, 1, 2
+PLANT_SIZE = 3
 # world columns
 W_D_MIN, W_D_TARGET, W_COLLISION, W_ARENA_LO, W_ARENA_HI, W_HAS_REF = 0, 1, 2, 3, 6, 9
 WORLD_SIZE = 10
@@ -62,47 +62,41 @@ O_POS, O_QUAT, O_VEL, O_RATE, O_ROTOR = 0, 3, 7, 10, 13
 
 
 @register_jitable
-def _wind(wind, t, axis):
-    f = wind[0, axis]
+def _wind(wind, b, t, axis):
+    f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
-        f += wind[1 + j, axis] * math.sin(2.0 * math.pi * wind[1 + NUM_GUSTS + j, axis] * t
-                                          + wind[1 + 2 * NUM_GUSTS + j, axis])
+        f += wind[b, 1 + j, axis] * math.sin(2.0 * math.pi * wind[b, 1 + NUM_GUSTS + j, axis] * t
+                                             + wind[b, 1 + 2 * NUM_GUSTS + j, axis])
     return f
 
 
 @register_jitable
-def _rhs_at(out, x, u, b, t, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext):
-    f_ext[0] = _wind(wind[b], t, 0)
-    f_ext[1] = _wind(wind[b], t, 1)
-    f_ext[2] = _wind(wind[b], t, 2)
-    multirotor_rhs(out, x, u, plant[b, P_MASS], plant[b, P_GRAVITY], inertia[b], inertia_inv[b],
-                   force_matrix[b], torque_matrix[b], f_ext)
+def _integrate(x, u, t0, dt, substeps, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, wind, b,
+               windy, k1, k2, k3, k4, tmp, f_ext):
+    """RK4 substeps with u held (zero-order hold over the control period), q renormalised.
 
-
-@register_jitable
-def _integrate(b, state, u, t0, dt, substeps, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind,
-               scratch):
-    """RK4 substeps with u held (zero-order hold over the control period), q renormalised."""
-    x = state[b]
+    The wind force is sampled at the start of each 200 Hz substep and held over it.
+    """
     nx = x.shape[0]
-    k1 = scratch[b, 0]
-    k2 = scratch[b, 1]
-    k3 = scratch[b, 2]
-    k4 = scratch[b, 3]
-    tmp = scratch[b, 4]
-    f_ext = scratch[b, 5, 0:3]
+    f_ext[0] = 0.0
+    f_ext[1] = 0.0
+    f_ext[2] = 0.0
     for s in range(substeps):
-        t = t0 + s * dt
-        _rhs_at(k1, x, u, b, t, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        if windy:
+            t = t0 + s * dt
+            f_ext[0] = _wind(wind, b, t, 0)
+            f_ext[1] = _wind(wind, b, t, 1)
+            f_ext[2] = _wind(wind, b, t, 2)
+        multirotor_rhs(k1, x, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
         for i in range(nx):
             tmp[i] = x[i] + 0.5 * dt * k1[i]
-        _rhs_at(k2, tmp, u, b, t + 0.5 * dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        multirotor_rhs(k2, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
         for i in range(nx):
             tmp[i] = x[i] + 0.5 * dt * k2[i]
-        _rhs_at(k3, tmp, u, b, t + 0.5 * dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        multirotor_rhs(k3, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
         for i in range(nx):
             tmp[i] = x[i] + dt * k3[i]
-        _rhs_at(k4, tmp, u, b, t + dt, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind, f_ext)
+        multirotor_rhs(k4, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
         for i in range(nx):
             x[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
@@ -111,7 +105,7 @@ def _integrate(b, state, u, t0, dt, substeps, plant, inertia, inertia_inv, force
 
 
 @register_jitable
-def _rotor_input(b, state, action, config, u, metrics):
+def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
     Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period.
@@ -136,7 +130,7 @@ def _rotor_input(b, state, action, config, u, metrics):
         elif a < -1.0:
             a = -1.0
             clipped += 1.0
-        gamma = state[b, GAMMA_START + k]
+        gamma = x[GAMMA_START + k]
         omega = math.sqrt(gamma)
         if config[C_ACTION_MODE] == ACTION_MODE_RATE:
             cmd = o_min + 0.5 * (a + 1.0) * (o_max - o_min)
@@ -169,33 +163,31 @@ def _rotor_input(b, state, action, config, u, metrics):
 
 @register_jitable
 def _body(b, j, t, path_t, path_p, path_v, path_n, out):
-    n = path_n[b, j]
-    path_state(path_t[b, j, 0:n], path_p[b, j, 0:n], path_v[b, j, 0:n], t, out)
+    path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
 
 @register_jitable
-def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
+def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
              obstacle_distances, body):
-    """Observation row and the geometric metrics of world b at time t."""
-    x = state[b]
+    """Observation row and the geometric metrics of world b (own state ``x``) at time t."""
     num_rotors = x.shape[0] - GAMMA_START
     max_obs = obstacle_distances.shape[1]
-    o = obs[b]
+    o = obs
     for i in range(13):
-        o[i] = x[i]
+        o[b, i] = x[i]
     for k in range(num_rotors):
-        o[O_ROTOR + k] = math.sqrt(x[GAMMA_START + k])
+        o[b, O_ROTOR + k] = math.sqrt(x[GAMMA_START + k])
     i0 = O_ROTOR + num_rotors
     # target
     _body(b, 0, t, path_t, path_p, path_v, path_n, body)
     for i in range(3):
-        o[i0 + i] = body[i] - x[i]
-        o[i0 + 3 + i] = body[3 + i]
+        o[b, i0 + i] = body[i] - x[i]
+        o[b, i0 + 3 + i] = body[3 + i]
     cx, cy, cz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], body[0], body[1], body[2],
                                  cam[0:4], cam[4:7])
-    o[i0 + 6] = cx
-    o[i0 + 7] = cy
-    o[i0 + 8] = cz
+    o[b, i0 + 6] = cx
+    o[b, i0 + 7] = cy
+    o[b, i0 + 8] = cz
     tan_h = config[C_TAN_H]
     tan_v = config[C_TAN_V]
     metrics[b, M_IN_FOV] = 1.0 if in_field_of_view(cx, cy, cz, tan_h, tan_v) else 0.0
@@ -221,18 +213,18 @@ def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, pr
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             obstacle_distances[b, l] = d
             d_min_obs = min(d_min_obs, d)
-            o[i1 + 3 * l] = dx
-            o[i1 + 3 * l + 1] = dy
-            o[i1 + 3 * l + 2] = dz
+            o[b, i1 + 3 * l] = dx
+            o[b, i1 + 3 * l + 1] = dy
+            o[b, i1 + 3 * l + 2] = dz
             for i in range(3):
-                o[i_vel + 3 * l + i] = body[3 + i]
-            o[i_mask + l] = 1.0
+                o[b, i_vel + 3 * l + i] = body[3 + i]
+            o[b, i_mask + l] = 1.0
         else:
             obstacle_distances[b, l] = np.inf
             for i in range(3):
-                o[i1 + 3 * l + i] = 0.0
-                o[i_vel + 3 * l + i] = 0.0
-            o[i_mask + l] = 0.0
+                o[b, i1 + 3 * l + i] = 0.0
+                o[b, i_vel + 3 * l + i] = 0.0
+            o[b, i_mask + l] = 0.0
     metrics[b, M_MIN_OBS_DIST] = d_min_obs
     # reference ahead
     i_ref = i_mask + max_obs
@@ -243,10 +235,10 @@ def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, pr
         if has_ref:
             _body(b, j_ref, t + preview[j], path_t, path_p, path_v, path_n, body)
             for i in range(3):
-                o[i_ref + 3 * j + i] = body[i] - x[i]
+                o[b, i_ref + 3 * j + i] = body[i] - x[i]
         else:
             for i in range(3):
-                o[i_ref + 3 * j + i] = 0.0
+                o[b, i_ref + 3 * j + i] = 0.0
     i_rv = i_ref + 3 * n_prev
     if has_ref:
         _body(b, j_ref, t, path_t, path_p, path_v, path_n, body)
@@ -255,14 +247,14 @@ def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, pr
         dz = body[2] - x[2]
         metrics[b, M_TRACK_ERR] = math.sqrt(dx * dx + dy * dy + dz * dz)
         for i in range(3):
-            o[i_rv + i] = body[3 + i]
-        o[i_rv + 3] = 1.0
+            o[b, i_rv + i] = body[3 + i]
+        o[b, i_rv + 3] = 1.0
     else:
         metrics[b, M_TRACK_ERR] = np.nan
         for i in range(3):
-            o[i_rv + i] = 0.0
-        o[i_rv + 3] = 0.0
-    o[i_rv + 4] = t
+            o[b, i_rv + i] = 0.0
+        o[b, i_rv + 3] = 0.0
+    o[b, i_rv + 4] = t
     # kinematic limits (state constraints of section 4.1.3)
     metrics[b, M_SPEED] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     metrics[b, M_BODY_RATE] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
@@ -271,8 +263,7 @@ def _observe(b, t, state, path_t, path_p, path_v, path_n, world, config, cam, pr
 
 
 @register_jitable
-def _termination(b, state, metrics, world, config):
-    x = state[b]
+def _termination(b, x, metrics, world, config):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return TERM_NONFINITE
@@ -311,42 +302,77 @@ def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     return total
 
 
-def step_worlds_impl(state, action, step_index, active, plant, inertia, inertia_inv, force_matrix, torque_matrix,
-                     wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs, metrics,
-                     obstacle_distances, terms, reward, termination, scratch):
-    """Advance every active world by one control period and fill the outputs in place."""
+def step_worlds_impl(num_chunks, state, action, step_index, active, plant, inertia, inertia_inv, force_matrix,
+                     torque_matrix, wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs,
+                     metrics, obstacle_distances, terms, reward, termination):
+    """Advance every active world by one control period and fill the outputs in place.
+
+    Worlds are split into ``num_chunks`` contiguous chunks (one per thread); each chunk
+    works on its own small buffers, so the hot loop creates no views of shared arrays
+    (their reference counts would be contended between threads).
+    """
     period = config[C_PERIOD]
     substeps = int(config[C_SUBSTEPS])
     dt = period / substeps
+    num_worlds = state.shape[0]
+    nx = state.shape[1]
     num_rotors = action.shape[1]
-    for b in prange(state.shape[0]):
-        if not active[b]:
-            continue
-        u = scratch[b, 5, 3:3 + num_rotors]
-        body = scratch[b, 6]
-        _rotor_input(b, state, action, config, u, metrics)
-        t0 = step_index[b] * period
-        _integrate(b, state, u, t0, dt, substeps, plant, inertia, inertia_inv, force_matrix, torque_matrix, wind,
-                   scratch)
-        step_index[b] += 1
-        t1 = step_index[b] * period
-        _observe(b, t1, state, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
-                 obstacle_distances, body)
-        code = _termination(b, state, metrics, world, config)
-        termination[b] = code
-        reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
+    for c in prange(num_chunks):
+        x = np.empty(nx)
+        k1 = np.empty(nx)
+        k2 = np.empty(nx)
+        k3 = np.empty(nx)
+        k4 = np.empty(nx)
+        tmp = np.empty(nx)
+        f_ext = np.empty(3)
+        u = np.empty(num_rotors)
+        body = np.empty(9)
+        J = np.empty((3, 3))
+        J_inv = np.empty((3, 3))
+        F = np.empty((3, num_rotors))
+        M = np.empty((3, num_rotors))
+        for b in range(c * num_worlds // num_chunks, (c + 1) * num_worlds // num_chunks):
+            if not active[b]:
+                continue
+            for i in range(nx):
+                x[i] = state[b, i]
+            for i in range(3):
+                for j in range(3):
+                    J[i, j] = inertia[b, i, j]
+                    J_inv[i, j] = inertia_inv[b, i, j]
+                for k in range(num_rotors):
+                    F[i, k] = force_matrix[b, i, k]
+                    M[i, k] = torque_matrix[b, i, k]
+            _rotor_input(b, x, action, config, u, metrics)
+            t0 = step_index[b] * period
+            _integrate(x, u, t0, dt, substeps, plant[b, P_MASS], plant[b, P_GRAVITY], J, J_inv, F, M, wind, b,
+                       plant[b, P_HAS_WIND] > 0.5, k1, k2, k3, k4, tmp, f_ext)
+            for i in range(nx):
+                state[b, i] = x[i]
+            step_index[b] += 1
+            t1 = step_index[b] * period
+            _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
+                     obstacle_distances, body)
+            code = _termination(b, x, metrics, world, config)
+            termination[b] = code
+            reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
 
 
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                        obs, metrics, obstacle_distances, scratch):
+                        obs, metrics, obstacle_distances):
     """Fill observation and metrics of the active worlds without stepping (used at reset)."""
     period = config[C_PERIOD]
-    for b in prange(state.shape[0]):
+    x = np.empty(state.shape[1])
+    body = np.empty(9)
+    for b in range(state.shape[0]):
         if active[b]:
-            _observe(b, step_index[b] * period, state, path_t, path_p, path_v, path_n, world, config, cam,
-                     preview, obs, metrics, obstacle_distances, scratch[b, 6])
+            for i in range(state.shape[1]):
+                x[i] = state[b, i]
+            _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam, preview,
+                     obs, metrics, obstacle_distances, body)
 
 
-step_worlds_serial = numba.njit(step_worlds_impl, cache=True, nogil=True)
-step_worlds_parallel = numba.njit(step_worlds_impl, cache=True, nogil=True, parallel=True)
-observe_worlds = numba.njit(observe_worlds_impl, cache=True, nogil=True)
+_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+step_worlds_serial = numba.njit(step_worlds_impl, **_OPTIONS)
+step_worlds_parallel = numba.njit(step_worlds_impl, parallel=True, **_OPTIONS)
+observe_worlds = numba.njit(observe_worlds_impl, **_OPTIONS)

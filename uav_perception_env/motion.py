@@ -60,8 +60,9 @@ class BodyPath:
         out = np.empty(t.shape + (9,))
         flat_t = t.reshape(-1)
         flat_out = out.reshape(-1, 9)
+        times, pos, vel = self.times[None, None], self.positions[None, None], self.velocities[None, None]
         for i, ti in enumerate(flat_t):
-            path_state(self.times, self.positions, self.velocities, float(ti), flat_out[i])
+            path_state(times, pos, vel, 0, 0, self.num_knots, float(ti), flat_out[i])
         return out[..., 0:3], out[..., 3:6], out[..., 6:9]
 
     def shifted(self, offset: np.ndarray) -> BodyPath:
@@ -70,28 +71,31 @@ class BodyPath:
 
 
 @register_jitable
-def path_state(times, positions, velocities, t, out):
-    """Write (p, v, a) of a Hermite path at time t into out[0:9] (numba-compilable)."""
-    m = times.shape[0]
-    if t <= times[0] or m == 1:
-        dt = t - times[0]
+def path_state(times, positions, velocities, b, j, m, t, out):
+    """Write (p, v, a) at time t of path j of world b into out[0:9] (numba-compilable).
+
+    ``times`` (B, NB, M), ``positions``/``velocities`` (B, NB, M, 3) hold padded knots; the
+    path has ``m`` of them. Scalar indexing only, so no array views in compiled loops.
+    """
+    if t <= times[b, j, 0] or m == 1:
+        dt = t - times[b, j, 0]
         for i in range(3):
-            out[i] = positions[0, i] + velocities[0, i] * dt
-            out[3 + i] = velocities[0, i]
+            out[i] = positions[b, j, 0, i] + velocities[b, j, 0, i] * dt
+            out[3 + i] = velocities[b, j, 0, i]
             out[6 + i] = 0.0
         return
-    if t >= times[m - 1]:
-        dt = t - times[m - 1]
+    if t >= times[b, j, m - 1]:
+        dt = t - times[b, j, m - 1]
         for i in range(3):
-            out[i] = positions[m - 1, i] + velocities[m - 1, i] * dt
-            out[3 + i] = velocities[m - 1, i]
+            out[i] = positions[b, j, m - 1, i] + velocities[b, j, m - 1, i] * dt
+            out[3 + i] = velocities[b, j, m - 1, i]
             out[6 + i] = 0.0
         return
-    j = 0
-    while times[j + 1] < t:
-        j += 1
-    h = times[j + 1] - times[j]
-    s = (t - times[j]) / h
+    k = 0
+    while times[b, j, k + 1] < t:
+        k += 1
+    h = times[b, j, k + 1] - times[b, j, k]
+    s = (t - times[b, j, k]) / h
     s2 = s * s
     s3 = s2 * s
     h00 = 2.0 * s3 - 3.0 * s2 + 1.0
@@ -107,10 +111,10 @@ def path_state(times, positions, velocities, t, out):
     a01 = (-12.0 * s + 6.0) / (h * h)
     a11 = (6.0 * s - 2.0) / h
     for i in range(3):
-        p0 = positions[j, i]
-        p1 = positions[j + 1, i]
-        v0 = velocities[j, i]
-        v1 = velocities[j + 1, i]
+        p0 = positions[b, j, k, i]
+        p1 = positions[b, j, k + 1, i]
+        v0 = velocities[b, j, k, i]
+        v1 = velocities[b, j, k + 1, i]
         out[i] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
         out[3 + i] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
         out[6 + i] = a00 * p0 + a10 * v0 + a01 * p1 + a11 * v1

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from . import kernels as K
@@ -25,6 +26,7 @@ ACTION_MODES = ("rate", "acceleration")
 SIMULATION_RATE = 200.0  # Hz, section 5.1
 CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
 PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
+PARALLEL_MIN_WORLDS = 256
 
 
 @dataclass(frozen=True)
@@ -123,12 +125,14 @@ class WorldBatch:
         self.terms = np.zeros((b, K.REWARD_SIZE))
         self.reward = np.zeros(b)
         self.termination = np.zeros(b, dtype=np.int64)
-        self.scratch = np.zeros((b, 7, max(nx, 9)))
         self.episode_scenarios: list[Scenario] = [scenario] * b
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
         self._noise_std = self._observation_noise_std()
-        self._kernel = K.step_worlds_serial if b < 16 else K.step_worlds_parallel
+        # Below a few hundred worlds, starting threads costs more than it saves.
+        self._parallel = b >= PARALLEL_MIN_WORLDS
+        self._kernel = K.step_worlds_parallel if self._parallel else K.step_worlds_serial
+        self._num_chunks = numba.get_num_threads() if self._parallel else 1
 
     def _observation_noise_std(self) -> np.ndarray | None:
         if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
@@ -139,7 +143,6 @@ class WorldBatch:
             std[sl[name]] = self.realism.position_noise
         for name in ("velocity", "target_velocity", "obstacle_velocities"):
             std[sl[name]] = self.realism.velocity_noise
-        std[sl["obstacle_rel_positions"]] = self.realism.position_noise
         return std
 
     def _set_path(self, b: int, j: int, path) -> None:
@@ -164,6 +167,7 @@ class WorldBatch:
         self.step_index[b] = 0
         self.max_steps[b] = int(round(scenario.duration / self.config.control_period))
         self.plant[b, K.P_MASS], self.plant[b, K.P_GRAVITY] = plant.mass, plant.gravity
+        self.plant[b, K.P_HAS_WIND] = float(np.any(self.wind[b] != 0.0))
         self.inertia[b], self.inertia_inv[b] = plant.inertia, plant.inertia_inv
         self.force_matrix[b], self.torque_matrix[b] = plant.force_matrix, plant.torque_matrix
         w = self.world[b]
@@ -183,16 +187,15 @@ class WorldBatch:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
         K.observe_worlds(self.state, self.step_index, mask, self.world, self.path_t, self.path_p, self.path_v,
                          self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
-                         self.obstacle_distances, self.scratch)
+                         self.obstacle_distances)
         self._add_noise(mask, rngs)
 
     def step(self, rngs) -> None:
         """Advance the active worlds by one control period using ``self.action``."""
-        self._kernel(self.state, self.action, self.step_index, self.active, self.plant, self.inertia,
+        self._kernel(self._num_chunks, self.state, self.action, self.step_index, self.active, self.plant, self.inertia,
                      self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world, self.path_t,
                      self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.weights,
-                     self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward, self.termination,
-                     self.scratch)
+                     self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward, self.termination)
         self._add_noise(self.active, rngs)
 
     def _add_noise(self, mask: np.ndarray, rngs) -> None:

@@ -11,6 +11,7 @@ from gymnasium.vector.utils import batch_space
 
 from .camera import Camera
 from .config import resolve
+from .errors import ConfigError
 from .info import batch_info
 from .platform import Platform
 from .realism import Realism
@@ -34,7 +35,10 @@ class UAVPerceptionVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, scenario: str | Scenario = "follow", platform: str | Platform = "quad_x",
                  camera: Camera | dict | None = None, realism: Realism | dict | str | None = None,
                  reward_weights: RewardWeights | dict | None = None, render_mode: str | None = None,
-                 **sim_options: Any) -> None:
+                 max_episode_steps: int | None = None, **sim_options: Any) -> None:
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ConfigError(f"max_episode_steps must be >= 1 or None (got {max_episode_steps})")
+        self.max_episode_steps = max_episode_steps
         self.scenario, self.platform, self.camera, self.realism, self.sim_config = resolve(
             scenario, platform, camera, realism, reward_weights, **sim_options)
         self.num_envs = num_envs
@@ -84,7 +88,9 @@ class UAVPerceptionVectorEnv(VectorEnv):
             world.reward[resetting] = 0.0
             world.termination[resetting] = 0
         terminated = world.termination != 0
-        truncated = (world.step_index >= world.max_steps) & ~terminated
+        limit = world.max_steps if self.max_episode_steps is None else np.minimum(world.max_steps,
+                                                                                   self.max_episode_steps)
+        truncated = (world.step_index >= limit) & ~terminated
         self._autoreset = terminated | truncated
         world.active[:] = True
         return (world.obs.astype(np.float32), world.reward.copy(), terminated, truncated, batch_info(world))
