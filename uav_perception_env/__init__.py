@@ -3,6 +3,7 @@
 Importing the package registers the ids (``UAVPerception/Follow-v0`` and friends).
 """
 
+from .autopilot import AutopilotGains, multirotor_flight
 from .camera import Camera
 from .env import UAVPerceptionEnv
 from .errors import ConfigError
@@ -20,9 +21,29 @@ from .vector_env import UAVPerceptionVectorEnv
 register_envs()
 
 __all__ = [
-    "BodyPath", "Camera", "ConfigError", "ENV_IDS", "ObservationLayout", "PRESETS", "Platform", "ROBUSTNESS",
-    "Randomization", "Realism", "RewardWeights", "SCENARIOS", "Scenario", "SimulationConfig", "UAVPerceptionEnv",
-    "UAVPerceptionVectorEnv", "constant_velocity", "get_platform", "get_scenario", "register_envs", "static",
+    "AutopilotGains",
+    "BodyPath",
+    "Camera",
+    "ConfigError",
+    "ENV_IDS",
+    "ObservationLayout",
+    "PRESETS",
+    "Platform",
+    "ROBUSTNESS",
+    "Randomization",
+    "Realism",
+    "RewardWeights",
+    "SCENARIOS",
+    "Scenario",
+    "SimulationConfig",
+    "UAVPerceptionEnv",
+    "UAVPerceptionVectorEnv",
+    "constant_velocity",
+    "get_platform",
+    "get_scenario",
+    "multirotor_flight",
+    "register_envs",
+    "static",
     "waypoints",
 ]
 __version__ = "0.1.0"

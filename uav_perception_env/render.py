@@ -88,7 +88,25 @@ def draw_trajectories(ax, uav: np.ndarray, camera_axis: np.ndarray, target: np.n
             ax.plot(*obs[:, l].T, color="black", linestyle="--", label="obstacle" if l == 0 else None)
     if reference is not None and len(reference):
         ax.plot(*reference.T, color="tab:blue", linestyle=":", label="reference")
+    _equal_limits(ax, [uav, target, reference] + [np.asarray(o) for o in obstacles])
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(loc="upper left", fontsize=8)
+
+
+def _equal_limits(ax, arrays: list, min_half_span: float = 1.0) -> None:
+    """Equal scale on all axes, so turns and tilts look like they are."""
+    points = [np.asarray(a).reshape(-1, 3) for a in arrays if a is not None and np.size(a)]
+    if not points:
+        return
+    pts = np.concatenate(points)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not len(pts):
+        return
+    center = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    half = max(0.5 * float(np.max(pts.max(axis=0) - pts.min(axis=0))), min_half_span)
+    ax.set_xlim(center[0] - half, center[0] + half)
+    ax.set_ylim(center[1] - half, center[1] + half)
+    ax.set_zlim(center[2] - half, center[2] + half)
+    ax.set_box_aspect((1, 1, 1))

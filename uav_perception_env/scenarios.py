@@ -15,6 +15,7 @@ from .errors import ConfigError, require
 from .motion import BodyPath, constant_velocity, waypoints
 
 TASKS = ("follow", "track")
+MAX_OBSTACLE_DRAWS = 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,12 +151,17 @@ class Randomization:
         count = int(rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1))
         obstacles = []
         for _ in range(count):
-            t_cross = rng.uniform(*self.crossing_window) * base.duration
-            point = guide.state(max(t_cross - lag, 0.0))[0]
-            heading = rng.uniform(0, 2 * np.pi)
-            speed = rng.uniform(*self.obstacle_speed)
-            velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
-            obstacles.append(constant_velocity(point - velocity * t_cross, velocity))
+            # Redraw (a bounded number of times) obstacles that start on top of the UAV.
+            for _attempt in range(MAX_OBSTACLE_DRAWS):
+                t_cross = rng.uniform(*self.crossing_window) * base.duration
+                point = guide.state(max(t_cross - lag, 0.0))[0]
+                heading = rng.uniform(0, 2 * np.pi)
+                speed = rng.uniform(*self.obstacle_speed)
+                velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
+                obstacle = constant_velocity(point - velocity * t_cross, velocity)
+                if np.linalg.norm(obstacle.positions[0] - start) > 2.0 * base.d_min:
+                    break
+            obstacles.append(obstacle)
         # The drawn layout is concrete: it carries no randomization of its own.
         return replace(base, start_position=tuple(start), target=target, obstacles=tuple(obstacles),
                        randomization=None, name=base.name + "-sample")

@@ -62,7 +62,8 @@ class UAVPerceptionVectorEnv(VectorEnv):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds (got {len(seed)})")
             seeds = list(seed)
-        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        # Like Env.reset: a None seed continues that world's generator instead of drawing a fresh one.
+        self._rngs = [rng if s is None else seeding.np_random(s)[0] for rng, s in zip(self._rngs, seeds, strict=True)]
         world = self._world
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
