@@ -15,7 +15,7 @@ from .platform import Platform
 from .state import GAMMA_START, state_size
 
 
-@register_jitable
+@register_jitable(inline="always")
 def multirotor_rhs(out, x, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix,
                    external_force):
     """Write x_dot = F(x, u) into ``out`` (eq. 4.6 and gamma_dot = u, eq. 4.7).

@@ -18,7 +18,9 @@ Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -108,7 +110,8 @@ def _integrate(x, u, t0, dt, substeps, mass, gravity, inertia, inertia_inv, forc
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
-    Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period.
+    Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period, with
+    Omega_dot in bounds over the whole period (so Omega changes by at most 180 Hz/s * T per step).
     Acceleration mode: Omega_dot = a * Omega_dot_max (a = 0 holds the rates), u = 2 Omega Omega_dot.
     Then |Omega_dot| = |u| / (2 Omega) is held in bounds and gamma kept in [Omega_min^2, Omega_max^2].
     """
@@ -135,6 +138,13 @@ def _rotor_input(b, x, action, config, u, metrics):
         if config[C_ACTION_MODE] == ACTION_MODE_RATE:
             cmd = o_min + 0.5 * (a + 1.0) * (o_max - o_min)
             uk = (cmd * cmd - gamma) / period
+            # Slowing down with gamma_dot held, |Omega_dot| = |u| / (2 Omega) peaks at the end of the
+            # period: hold it to Omega_dot_min there (Omega_end = s with s^2 - 2 od_min T s - gamma = 0).
+            s_end = od_min * period + math.sqrt(od_min * od_min * period * period + gamma)
+            u_slowest = (s_end * s_end - gamma) / period
+            if uk < u_slowest:
+                uk = u_slowest
+                accel_sat += 1.0
         else:
             od = a * od_max if a >= 0.0 else -a * od_min
             uk = 2.0 * omega * od
@@ -372,6 +382,29 @@ def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v
                      obs, metrics, obstacle_distances, body)
 
 
+def _drop_stale_cache() -> None:
+    """Delete this module's numba cache when a module it compiles in has changed.
+
+    numba invalidates a cache only when the file of the cached function itself changes, not
+    when a callee (dynamics, motion, camera, geometry) does; a digest of all of them guards that.
+    """
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256(b"".join((here / name).read_bytes() for name in _COMPILED_SOURCES)).hexdigest()
+    cache_dir = here / "__pycache__"
+    stamp = cache_dir / "kernels.sources.sha256"
+    try:
+        if stamp.is_file() and stamp.read_text() == digest:
+            return
+        cache_dir.mkdir(exist_ok=True)
+        for path in cache_dir.glob("kernels.*.nb[ic]"):
+            path.unlink()
+        stamp.write_text(digest)
+    except OSError:  # read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+_COMPILED_SOURCES = ("kernels.py", "dynamics.py", "geometry.py", "camera.py", "motion.py", "state.py")
+_drop_stale_cache()
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
 step_worlds_serial = numba.njit(step_worlds_impl, **_OPTIONS)
 step_worlds_parallel = numba.njit(step_worlds_impl, parallel=True, **_OPTIONS)

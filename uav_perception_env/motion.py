@@ -70,7 +70,7 @@ class BodyPath:
         return BodyPath(self.times, self.positions + np.asarray(offset, dtype=float), self.velocities)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def path_state(times, positions, velocities, b, j, m, t, out):
     """Write (p, v, a) at time t of path j of world b into out[0:9] (numba-compilable).
 

@@ -17,7 +17,7 @@ NUM_GUSTS = 3  # sinusoids per axis in the gust model
 
 
 def _check_range(name: str, value: tuple[float, float], lo_allowed: float) -> None:
-    require(len(value) == 2 and lo_allowed < value[0] <= value[1], f"Realism.{name}",
+    require(np.shape(value) == (2,) and lo_allowed < value[0] <= value[1], f"Realism.{name}",
             f"a (low, high) pair with {lo_allowed} < low <= high", value)
 
 

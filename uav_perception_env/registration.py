@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from .scenarios import SCENARIOS
-from .simulator import CONTROL_PERIOD
-
 ENV_ENTRY_POINT = "uav_perception_env.env:UAVPerceptionEnv"
 VECTOR_ENTRY_POINT = "uav_perception_env.vector_env:UAVPerceptionVectorEnv"
 
@@ -22,15 +19,18 @@ ENV_IDS: dict[str, tuple[str, dict]] = {
 
 
 def register_envs() -> None:
-    """Register every id (idempotent)."""
+    """Register every id (idempotent).
+
+    No ``max_episode_steps``: the env truncates at its scenario's duration itself, which
+    stays right when ``control_period`` or ``scenario`` are changed through kwargs (a
+    registered step count could not follow them).
+    """
     for env_id, (scenario, kwargs) in ENV_IDS.items():
         if env_id in gym.registry:
             continue
-        duration = SCENARIOS[scenario]().duration
         gym.register(
             id=env_id,
             entry_point=ENV_ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
-            max_episode_steps=int(round(duration / CONTROL_PERIOD)),
             kwargs={"scenario": scenario, **kwargs},
         )

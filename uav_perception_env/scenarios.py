@@ -129,9 +129,12 @@ class Randomization:
     def __post_init__(self) -> None:
         require(self.start_jitter >= 0, "Randomization.start_jitter", ">= 0 m", self.start_jitter)
         require(self.target_jitter >= 0, "Randomization.target_jitter", ">= 0 m", self.target_jitter)
+        for name in ("obstacle_count", "obstacle_speed", "crossing_window"):
+            require(np.shape(getattr(self, name)) == (2,), f"Randomization.{name}", "a (low, high) pair",
+                    getattr(self, name))
         lo, hi = self.obstacle_count
-        require(0 <= lo <= hi, "Randomization.obstacle_count", "(low, high) with 0 <= low <= high",
-                self.obstacle_count)
+        require(0 <= lo <= hi and all(isinstance(n, int | np.integer) for n in (lo, hi)),
+                "Randomization.obstacle_count", "(low, high) integers with 0 <= low <= high", self.obstacle_count)
         s_lo, s_hi = self.obstacle_speed
         require(0 < s_lo <= s_hi, "Randomization.obstacle_speed", "(low, high) with 0 < low <= high",
                 self.obstacle_speed)

@@ -7,10 +7,12 @@ caller passes (the env's ``np_random``).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
+from numba.core.errors import NumbaIRAssumptionWarning
 
 from . import kernels as K
 from .camera import Camera
@@ -61,9 +63,11 @@ class SimulationConfig:
         require(abs(substeps - round(substeps)) < 1e-9 and round(substeps) >= 1, "control_period",
                 f"a positive multiple of 1/simulation_rate = {1 / self.simulation_rate:g} s", self.control_period)
         require(0 < self.max_tilt <= np.pi, "max_tilt", "in (0, pi] rad", self.max_tilt)
-        require(len(self.preview_times) >= 1 and all(t >= 0 for t in self.preview_times), "preview_times",
+        require(np.ndim(self.preview_times) == 1 and len(self.preview_times) >= 1
+                and all(np.isfinite(t) and t >= 0 for t in self.preview_times), "preview_times",
                 "a non-empty tuple of times >= 0 s", self.preview_times)
-        require(self.max_obstacles is None or self.max_obstacles >= 0, "max_obstacles", ">= 0 or None",
+        require(self.max_obstacles is None or (isinstance(self.max_obstacles, int | np.integer)
+                                               and self.max_obstacles >= 0), "max_obstacles", "an int >= 0 or None",
                 self.max_obstacles)
         if not isinstance(self.reward_weights, RewardWeights):
             raise ConfigError(f"reward_weights must be a RewardWeights (got {type(self.reward_weights).__name__})")
@@ -71,6 +75,20 @@ class SimulationConfig:
     @property
     def substeps(self) -> int:
         return int(round(self.control_period * self.simulation_rate))
+
+
+def _call(kernel, *args) -> None:
+    """Call a compiled kernel; its first compilation runs with numba's pedantic IR warning muted.
+
+    Inlining the model into the kernel trips numba's internal ``NumbaIRAssumptionWarning``
+    (an SSA self-check numba itself calls harmless); users should not see it.
+    """
+    if kernel.signatures:
+        kernel(*args)
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+        kernel(*args)
 
 
 class WorldBatch:
@@ -185,21 +203,30 @@ class WorldBatch:
 
     def observe(self, mask: np.ndarray, rngs) -> None:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
-        K.observe_worlds(self.state, self.step_index, mask, self.world, self.path_t, self.path_p, self.path_v,
-                         self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
-                         self.obstacle_distances)
+        _call(K.observe_worlds, self.state, self.step_index, mask, self.world, self.path_t, self.path_p,
+              self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
+              self.obstacle_distances)
         self._add_noise(mask, rngs)
 
     def step(self, rngs) -> None:
         """Advance the active worlds by one control period using ``self.action``."""
-        self._kernel(self._num_chunks, self.state, self.action, self.step_index, self.active, self.plant, self.inertia,
-                     self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world, self.path_t,
-                     self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.weights,
-                     self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward, self.termination)
+        _call(self._kernel, self._num_chunks, self.state, self.action, self.step_index, self.active, self.plant,
+              self.inertia, self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world,
+              self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview,
+              self.weights, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
+              self.termination)
         self._add_noise(self.active, rngs)
 
     def _add_noise(self, mask: np.ndarray, rngs) -> None:
         if self._noise_std is None:
             return
+        sl = self.layout.slices
         for b in np.flatnonzero(mask):
-            self.obs[b] += self._noise_std * rngs[b].standard_normal(self.layout.size)
+            row = self.obs[b]
+            row += self._noise_std * rngs[b].standard_normal(self.layout.size)
+            # Padding is no measurement: absent obstacles and a missing reference stay zero, as documented.
+            absent = np.repeat(row[sl["obstacle_mask"]] < 0.5, 3)
+            row[sl["obstacle_rel_positions"]][absent] = 0.0
+            row[sl["obstacle_velocities"]][absent] = 0.0
+            if row[sl["has_reference"]][0] < 0.5:
+                row[sl["reference_rel_positions"]] = 0.0

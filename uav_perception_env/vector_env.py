@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,9 @@ class UAVPerceptionVectorEnv(VectorEnv):
                  max_episode_steps: int | None = None, **sim_options: Any) -> None:
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ConfigError(f"max_episode_steps must be >= 1 or None (got {max_episode_steps})")
+        if render_mode is not None:
+            raise ConfigError(f"render_mode must be None for the vector env (got {render_mode!r}); "
+                              "render a single UAVPerceptionEnv instead")
         self.max_episode_steps = max_episode_steps
         self.scenario, self.platform, self.camera, self.realism, self.sim_config = resolve(
             scenario, platform, camera, realism, reward_weights, **sim_options)
@@ -56,7 +60,8 @@ class UAVPerceptionVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, int):
+        elif isinstance(seed, numbers.Integral):
+            seed = int(seed)
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             if len(seed) != self.num_envs:
@@ -89,9 +94,10 @@ class UAVPerceptionVectorEnv(VectorEnv):
             world.reward[resetting] = 0.0
             world.termination[resetting] = 0
         terminated = world.termination != 0
-        limit = world.max_steps if self.max_episode_steps is None else np.minimum(world.max_steps,
-                                                                                   self.max_episode_steps)
-        truncated = (world.step_index >= limit) & ~terminated
+        truncated = (world.step_index >= world.max_steps) & ~terminated
+        if self.max_episode_steps is not None:
+            # gym.make's TimeLimit truncates at its limit even on a terminal step; so do we.
+            truncated |= world.step_index >= self.max_episode_steps
         self._autoreset = terminated | truncated
         world.active[:] = True
         return (world.obs.astype(np.float32), world.reward.copy(), terminated, truncated, batch_info(world))

@@ -1,0 +1,165 @@
+"""The batched vector env equals n single envs (seeded seed + i) step for step, autoresets included."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uav_perception_env
+from uav_perception_env import UAVPerceptionVectorEnv, get_scenario, kernels, simulator, static
+
+ENV_IDS = sorted(uav_perception_env.ENV_IDS)
+
+
+def make_vec(env_id: str, num_envs: int, **kwargs):
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def compare_with_single_envs(env_id: str, num_envs: int, num_steps: int, seed: int = 3, **kwargs) -> dict:
+    """Step a vector env and ``num_envs`` single envs with the same actions; assert equality.
+
+    Returns counts of the episode ends seen, so callers can check the autoreset was exercised.
+    """
+    vec = make_vec(env_id, num_envs, **kwargs)
+    singles = [gym.make(env_id, **kwargs) for _ in range(num_envs)]
+    assert isinstance(vec.unwrapped, UAVPerceptionVectorEnv)
+    obs, info = vec.reset(seed=seed)
+    assert obs.dtype == np.float32 and obs.shape == (num_envs,) + vec.single_observation_space.shape
+    for i, env in enumerate(singles):
+        single_obs, single_info = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(obs[i], single_obs)
+        assert info["target_distance"][i] == single_info["target_distance"]
+    rng = np.random.default_rng(seed)
+    done = np.zeros(num_envs, dtype=bool)
+    counts = {"terminated": 0, "truncated": 0, "autoreset_steps": 0}
+    for _ in range(num_steps):
+        actions = rng.uniform(-1, 1, vec.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, info = vec.step(actions)
+        for i, env in enumerate(singles):
+            if done[i]:
+                # next-step autoreset: this step returns the reset observation, reward 0, no end
+                single_obs, _ = env.reset()
+                np.testing.assert_array_equal(obs[i], single_obs)
+                assert reward[i] == 0.0
+                assert not terminated[i] and not truncated[i]
+                counts["autoreset_steps"] += 1
+                done[i] = False
+                continue
+            single_obs, single_reward, single_term, single_trunc, single_info = env.step(actions[i])
+            np.testing.assert_array_equal(obs[i], single_obs)
+            assert reward[i] == single_reward
+            assert terminated[i] == single_term and truncated[i] == single_trunc
+            np.testing.assert_array_equal(vec.unwrapped.states[i], env.unwrapped.state)
+            assert info["target_distance"][i] == single_info["target_distance"]
+            assert info["cos_beta_tgt"][i] == single_info["cos_beta_tgt"]
+            assert bool(info["target_in_fov"][i]) == single_info["target_in_fov"]
+            n_obs = len(single_info["obstacle_distances"])
+            np.testing.assert_array_equal(info["obstacle_distances"][i, :n_obs], single_info["obstacle_distances"])
+            for name, value in single_info["reward_terms"].items():
+                assert info["reward_terms"][name][i] == value
+            assert info["rotor_acceleration_saturations"][i] == single_info["saturations"]["rotor_acceleration"]
+            code = kernels.TERMINATION_REASONS.index(single_info["termination_reason"])
+            assert info["termination_code"][i] == code
+            done[i] = single_term or single_trunc
+            counts["terminated"] += int(single_term)
+            counts["truncated"] += int(single_trunc)
+    vec.close()
+    for env in singles:
+        env.close()
+    return counts
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_vector_env_equals_single_envs_across_autoresets(env_id):
+    # random rotor commands crash the vehicle within ~30-70 steps: several terminations per world
+    counts = compare_with_single_envs(env_id, num_envs=3, num_steps=120)
+    assert counts["terminated"] >= 3
+    assert counts["autoreset_steps"] >= 3
+
+
+@pytest.mark.parametrize("kwargs", [{"platform": "tilted_hexa", "action_mode": "acceleration"},
+                                    {"platform": "hexa", "control_period": 0.01, "max_obstacles": 6}])
+def test_vector_env_equals_single_envs_with_options(kwargs):
+    counts = compare_with_single_envs("UAVPerception/FollowObstaclesRandom-v0", num_envs=2, num_steps=150, **kwargs)
+    assert counts["terminated"] + counts["truncated"] >= 1
+
+
+def test_vector_observation_unpacks_per_world():
+    vec = make_vec("UAVPerception/FollowObstaclesRandom-v0", 3)
+    obs, _ = vec.reset(seed=0)
+    layout = vec.unwrapped.observation_layout
+    fields = layout.unpack(obs)
+    assert fields["obstacle_rel_positions"].shape == (3, layout.max_obstacles, 3)
+    assert fields["position"].shape == (3, 3)
+    for i in range(3):
+        single = layout.unpack(obs[i])
+        np.testing.assert_array_equal(single["obstacle_rel_positions"], fields["obstacle_rel_positions"][i])
+
+
+def test_vector_env_equals_single_envs_across_truncations():
+    counts = compare_with_single_envs("UAVPerception/FollowObstaclesRandom-v0", num_envs=2, num_steps=40,
+                                      max_episode_steps=12)
+    assert counts["truncated"] >= 2
+
+
+def test_terminal_step_at_the_time_limit_matches_time_limit():
+    """A collision on the last allowed step: TimeLimit reports terminated and truncated; so must the vector env."""
+    scenario = replace(get_scenario("follow"), obstacles=(static([0.0, 0.0, 1.0]),))
+    counts = compare_with_single_envs("UAVPerception/Follow-v0", num_envs=2, num_steps=6, scenario=scenario,
+                                      max_episode_steps=1)
+    assert counts["terminated"] == counts["truncated"] == 6
+
+
+def test_parallel_kernel_equals_single_envs(monkeypatch):
+    """Large batches run the prange kernel in chunks; it must give the serial kernel's numbers.
+
+    The threshold is lowered so that a small batch (5 worlds in uneven chunks) takes that path,
+    while the single envs (1 world) stay on the serial kernel.
+    """
+    monkeypatch.setattr(simulator, "PARALLEL_MIN_WORLDS", 2)
+    vec = make_vec("UAVPerception/Follow-v0", 5)
+    assert vec.unwrapped._world._kernel is kernels.step_worlds_parallel
+    counts = compare_with_single_envs("UAVPerception/TrackTrajectoryRandom-v0", num_envs=5, num_steps=90)
+    assert counts["terminated"] >= 5
+
+
+def test_vector_reset_without_seed_continues_each_generator():
+    """Like SyncVectorEnv: reset() after reset(seed=s) continues the worlds' generators."""
+    env_id = "UAVPerception/FollowObstaclesRandom-v0"
+    vec = make_vec(env_id, 2)
+    singles = [gym.make(env_id) for _ in range(2)]
+    vec.reset(seed=21)
+    for i, env in enumerate(singles):
+        env.reset(seed=21 + i)
+    obs, _ = vec.reset()
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset()[0])
+
+
+def test_vector_reset_accepts_a_list_of_seeds():
+    env_id = "UAVPerception/FollowRandom-v0"
+    vec = make_vec(env_id, 2)
+    obs, _ = vec.reset(seed=[40, 7])
+    np.testing.assert_array_equal(obs[0], gym.make(env_id).reset(seed=40)[0])
+    np.testing.assert_array_equal(obs[1], gym.make(env_id).reset(seed=7)[0])
+    with pytest.raises(ValueError, match="seed"):
+        vec.reset(seed=[1, 2, 3])
+
+
+@pytest.mark.parametrize("bad", [np.zeros((3, 4)), np.zeros(4), np.full((2, 4), np.nan), np.full((2, 4), np.inf)])
+def test_vector_env_rejects_bad_actions(bad):
+    vec = make_vec("UAVPerception/Follow-v0", 2)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="actions must"):
+        vec.step(bad)
+
+
+def test_vector_spaces_are_batched():
+    vec = make_vec("UAVPerception/FollowObstacles-v0", 5)
+    assert vec.action_space.shape == (5, 4)
+    assert vec.observation_space.shape == (5,) + vec.single_observation_space.shape
+    obs, _ = vec.reset(seed=0)
+    assert vec.observation_space.contains(obs)
