@@ -1,0 +1,106 @@
+"""Per-control-step time of the RTI NMPC over a full FollowObstacles-v0 episode, and IPOPT on the same OCP.
+
+    python bench/nmpc_speed.py                     # N = 50, two obstacles, FoV slacks
+    python bench/nmpc_speed.py --qp-backend piqp   # another QP backend (piqp, hpipm, osqp)
+
+Times are measured from Python around ``NMPCPolicy.predict`` (everything: observation
+parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
+parameters and initial guess) every ``--ipopt-every`` steps of the same run; the ratio uses
+the medians. The machine may be shared: run it a couple of times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform as host
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import uav_perception_env  # noqa: F401
+from controllers import NMPCConfig, NMPCPolicy, RTIOptions
+from controllers.ipopt import IpoptOCPSolver
+
+
+def stats(values_ms: list[float]) -> dict:
+    v = np.asarray(values_ms, dtype=float)
+    return {"median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95)),
+            "p99_ms": float(np.percentile(v, 99)), "max_ms": float(np.max(v)), "mean_ms": float(np.mean(v)),
+            "count": int(v.size)}
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env-id", default="UAVPerception/FollowObstacles-v0")
+    parser.add_argument("--platform", default="quad_x")
+    parser.add_argument("--horizon", type=int, default=50)
+    parser.add_argument("--qp-backend", default="riccati", choices=["riccati", "piqp", "hpipm", "osqp"])
+    parser.add_argument("--max-steps", type=int, default=None)
+    parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="write the result as JSON")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    env = gym.make(args.env_id, platform=args.platform)
+    policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend)),
+                                 horizon=args.horizon)
+    ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)
+    obs, info = env.reset(seed=args.seed)
+    policy.reset(info)
+    phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
+                                      "qp_update": [], "qp": []}
+    ipopt_ms, ipopt_ok, qp_iters = [], [], []
+    step = 0
+    while True:
+        guess = (policy.solver.xs.copy(), policy.solver.ws.copy())
+        first = step == 0
+        action, _ = policy.predict(obs)
+        li = policy.last_info
+        if not first:  # the first step runs extra SQP iterations from a hover guess
+            for k in phases:
+                if k in li["times"]:
+                    phases[k].append(li["times"][k] * 1e3)
+            qp_iters.append(li["qp_iterations"])
+        if not first and step % args.ipopt_every == 0:
+            x0 = policy._state_from(policy.layout.unpack(np.asarray(obs, dtype=float)))
+            res = ipopt.solve(x0, li["parameters"], guess[0], guess[1])
+            ipopt_ms.append(res.solve_time * 1e3)
+            ipopt_ok.append(res.success)
+        obs, _, terminated, truncated, info = env.step(action)
+        step += 1
+        if terminated or truncated or (args.max_steps is not None and step >= args.max_steps):
+            break
+    env.close()
+    rti = stats(phases["total"])
+    result = {
+        "env_id": args.env_id, "platform": args.platform, "horizon": args.horizon, "qp_backend": args.qp_backend,
+        "obstacle_slots": policy.ocp.options.num_obstacles, "steps": step, "host": host.node(),
+        "rti": rti,
+        "phases": {k: stats(v) for k, v in phases.items() if v and k != "total"},
+        "qp_iterations": stats(qp_iters) if qp_iters else {},
+        "ipopt": {**stats(ipopt_ms), "success_fraction": float(np.mean(ipopt_ok))},
+        "terminated": bool(terminated),
+    }
+    result["ipopt_over_rti_median"] = result["ipopt"]["median_ms"] / rti["median_ms"]
+    rows = [("RTI step (total, from Python)", rti)] + [(f"  {k}", v) for k, v in result["phases"].items()]
+    rows.append(("IPOPT (same OCP, same run)", result["ipopt"]))
+    print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} steps={step}")
+    print(f"| {'phase':34s} | median | p95 | p99 | max |")
+    print("|---|---|---|---|---|")
+    for name, s in rows:
+        print(f"| {name:34s} | {s['median_ms']:.2f} | {s['p95_ms']:.2f} | {s['p99_ms']:.2f} | {s['max_ms']:.2f} |")
+    print(f"IPOPT / RTI (medians): {result['ipopt_over_rti_median']:.1f}x; "
+          f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,19 @@
+"""Policies for the UAV perception envs: the perception-aware RTI NMPC of the thesis.
+
+``from controllers import NMPCPolicy``; ``NMPCPolicy.from_env(env)`` builds it from an env's
+configuration. The modules: :mod:`.model` (CasADi model from the simulator's dynamics),
+:mod:`.ocp` (output, weights, constraints), :mod:`.linearization`, :mod:`.qp_structure`,
+:mod:`.qp` and :mod:`.riccati` (QP backends), :mod:`.rti` (RTI/SQP), :mod:`.ipopt` (IPOPT reference),
+:mod:`.prediction`, :mod:`.policy`.
+"""
+
+from .ocp import OCPOptions, PerceptionOCP
+from .policy import FallbackRung, NMPCConfig, NMPCPolicy
+from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPStatus
+from .riccati import RiccatiSettings
+from .rti import RTIOptions, RTISolver
+from .weights import NMPCWeights, follower, tracking
+
+__all__ = ["FallbackRung", "HPIPMSettings", "NMPCConfig", "NMPCPolicy", "NMPCWeights", "OCPOptions", "OSQPSettings",
+           "PIQPSettings", "PerceptionOCP", "QPStatus", "RTIOptions", "RTISolver", "RiccatiSettings", "follower",
+           "tracking"]

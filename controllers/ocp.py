@@ -1,0 +1,294 @@
+"""The perception-aware OCP (eq. 3.13-3.17 with 4.6-4.7, 4.15, 4.19-4.29) in CasADi.
+
+Decision variables per shooting node i = 0..N-1: the state x_i (n_x) and
+w_i = (u_i, s_i), the rotor input u = gamma_dot (K) and the slacks
+s = (s_tgt_h, s_tgt_v, s_obs_0 = target, s_obs_1..L) (eq. 4.12-4.13, 4.20); node N has x_N only.
+
+Stage parameters p_i (:class:`ParameterLayout`): target position and velocity, the L obstacle
+positions, the reference p~, v~, a~, the desired target distance and d_min.
+
+Everything is a smooth function of the variables: norms are sqrt(||d||^2 + eps) and
+divisions are z / (z^2 + eps), so values and Jacobians stay finite at zero distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from uav_perception_env.camera import Camera, point_in_camera
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.platform import Platform
+from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL, state_size
+
+from .model import continuous_dynamics, erk4
+from .weights import NMPCWeights, get_weights
+
+OBSTACLE_FORMS = ("norm", "squared")
+FOV_FORMS = ("linear", "fraction")
+NORM_EPS = 1e-6  # m^2, smoothing of ||d|| at d = 0
+FRACTION_EPS = 1e-4  # m^2, smoothing of x / z at z = 0
+
+
+@dataclass(frozen=True)
+class OCPOptions:
+    """Options of the OCP.
+
+    Attributes:
+        horizon: N shooting intervals (50).
+        dt: interval length [s] (0.015).
+        num_obstacles: L, obstacle slots (an absent obstacle is parked far away).
+        weights: an :class:`NMPCWeights` or a preset name (``"follower"``, ``"tracking"``).
+        obstacle_form: ``"norm"`` (eq. 4.15) or ``"squared"`` (eq. 4.11 with a slack).
+        fov_form: ``"linear"`` (eq. 4.19-4.20) or ``"fraction"`` (eq. 4.16-4.18 with a slack).
+        integrator_steps: ERK4 steps per interval.
+        control_scale: u scale [Hz^2/s] for the regularisation and the QP's variable scaling.
+    """
+
+    horizon: int = 50
+    dt: float = 0.015
+    num_obstacles: int = 2
+    weights: NMPCWeights | str = "follower"
+    obstacle_form: str = "norm"
+    fov_form: str = "linear"
+    integrator_steps: int = 1
+    control_scale: float = 1e4
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int | np.integer) and self.horizon >= 1):
+            raise ConfigError(f"OCPOptions.horizon must be an integer >= 1 (got {self.horizon!r})")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError(f"OCPOptions.dt must be finite and > 0 s (got {self.dt!r})")
+        if not (isinstance(self.num_obstacles, int | np.integer) and self.num_obstacles >= 0):
+            raise ConfigError(f"OCPOptions.num_obstacles must be an integer >= 0 (got {self.num_obstacles!r})")
+        if self.obstacle_form not in OBSTACLE_FORMS:
+            raise ConfigError(f"OCPOptions.obstacle_form must be one of {OBSTACLE_FORMS} (got {self.obstacle_form!r})")
+        if self.fov_form not in FOV_FORMS:
+            raise ConfigError(f"OCPOptions.fov_form must be one of {FOV_FORMS} (got {self.fov_form!r})")
+        if not (isinstance(self.integrator_steps, int | np.integer) and self.integrator_steps >= 1):
+            raise ConfigError(f"OCPOptions.integrator_steps must be an integer >= 1 (got {self.integrator_steps!r})")
+        if not (np.isfinite(self.control_scale) and self.control_scale > 0):
+            raise ConfigError(f"OCPOptions.control_scale must be finite and > 0 (got {self.control_scale!r})")
+        object.__setattr__(self, "weights", get_weights(self.weights))
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Slices of the stage parameter vector p_i."""
+
+    num_obstacles: int
+
+    @property
+    def target_position(self) -> slice:
+        return slice(0, 3)
+
+    @property
+    def target_velocity(self) -> slice:
+        return slice(3, 6)
+
+    @property
+    def obstacles(self) -> slice:
+        return slice(6, 6 + 3 * self.num_obstacles)
+
+    @property
+    def reference_position(self) -> slice:
+        o = 6 + 3 * self.num_obstacles
+        return slice(o, o + 3)
+
+    @property
+    def reference_velocity(self) -> slice:
+        o = 9 + 3 * self.num_obstacles
+        return slice(o, o + 3)
+
+    @property
+    def reference_acceleration(self) -> slice:
+        o = 12 + 3 * self.num_obstacles
+        return slice(o, o + 3)
+
+    @property
+    def target_distance(self) -> int:
+        return 15 + 3 * self.num_obstacles
+
+    @property
+    def d_min(self) -> int:
+        return 16 + 3 * self.num_obstacles
+
+    @property
+    def size(self) -> int:
+        return 17 + 3 * self.num_obstacles
+
+
+def smooth_norm(d: ca.SX) -> ca.SX:
+    """sqrt(||d||^2 + eps): ||d|| with a finite gradient at d = 0."""
+    return ca.sqrt(ca.sumsqr(d) + NORM_EPS)
+
+
+class PerceptionOCP:
+    """Symbolic stage and terminal terms of the OCP for one platform, camera and options."""
+
+    def __init__(self, platform: Platform, camera: Camera, options: OCPOptions | None = None) -> None:
+        self.platform = platform
+        self.camera = camera
+        self.options = options if options is not None else OCPOptions()
+        opts = self.options
+        self.weights: NMPCWeights = opts.weights  # type: ignore[assignment]
+        self.nx = state_size(platform.num_rotors)
+        self.nu = platform.num_rotors
+        self.ns = 3 + opts.num_obstacles
+        self.nw = self.nu + self.ns
+        self.params = ParameterLayout(opts.num_obstacles)
+        self.np = self.params.size
+        self.x = ca.SX.sym("x", self.nx)
+        self.w = ca.SX.sym("w", self.nw)
+        self.p = ca.SX.sym("p", self.np)
+        self.u = self.w[: self.nu]
+        self.s = self.w[self.nu:]
+        self.x_next = erk4(platform, self.x, self.u, opts.dt, opts.integrator_steps)
+        self.residual = self._residual()
+        self.constraints = self._constraints()
+
+    # -- bounds -------------------------------------------------------------------------
+    @property
+    def state_bound_indices(self) -> np.ndarray:
+        """Indices of x with simple bounds: v, omega (section 4.1.3) and gamma (Omega bounds)."""
+        return np.r_[np.arange(VEL.start, VEL.stop), np.arange(RATE.start, RATE.stop),
+                     np.arange(GAMMA_START, self.nx)]
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on x[state_bound_indices]: |v_j| <= v_max, |omega_j| <= omega_max, Omega in bounds."""
+        pf = self.platform
+        k = self.nu
+        lo = np.r_[np.full(3, -pf.max_speed), np.full(3, -pf.max_body_rate), np.full(k, pf.omega_min**2)]
+        hi = np.r_[np.full(3, pf.max_speed), np.full(3, pf.max_body_rate), np.full(k, pf.omega_max**2)]
+        return lo, hi
+
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box on w = (u, s): |u| <= 2 Omega_max Omega_dot_max (the state-dependent bound is in h), s >= 0."""
+        pf = self.platform
+        u_max = 2.0 * pf.omega_max * max(abs(pf.omega_dot_min), pf.omega_dot_max)
+        lo = np.r_[np.full(self.nu, -u_max), np.zeros(self.ns)]
+        hi = np.r_[np.full(self.nu, u_max), np.full(self.ns, np.inf)]
+        return lo, hi
+
+    # -- output eta (eq. 4.27-4.28) -------------------------------------------------------
+    def camera_point(self, x: ca.SX, target: ca.SX) -> ca.SX:
+        """Target in the camera frame p^C_tgt (section 4.3.1)."""
+        c = point_in_camera(x[0], x[1], x[2], x[QUAT.start], x[QUAT.start + 1], x[QUAT.start + 2],
+                            x[QUAT.start + 3], target[0], target[1], target[2],
+                            np.asarray(self.camera.quaternion), np.asarray(self.camera.offset))
+        return ca.vertcat(*c)
+
+    def cos_beta(self, x: ca.SX, target: ca.SX) -> ca.SX:
+        """cos(beta_tgt) = z^C / ||p^C|| (eq. 4.22), smoothed at zero distance."""
+        c = self.camera_point(x, target)
+        return c[2] / smooth_norm(c)
+
+    def output(self, x: ca.SX, p: ca.SX) -> ca.SX:
+        """eta without the slacks (eq. 4.28): p, v, a, d_tgt, cos(beta), d/dt cos(beta)."""
+        lay = self.params
+        tgt = p[lay.target_position]
+        tgt_vel = p[lay.target_velocity]
+        xdot = continuous_dynamics(self.platform, x, ca.SX.zeros(self.nu))
+        accel = xdot[VEL]
+        d_tgt = smooth_norm(tgt - x[0:3])
+        cb = self.cos_beta(x, tgt)
+        cb_dot = ca.jtimes(cb, x, xdot) + ca.jtimes(cb, tgt, tgt_vel)
+        return ca.vertcat(x[0:3], x[VEL], accel, d_tgt, cb, cb_dot)
+
+    def output_reference(self, p: ca.SX) -> ca.SX:
+        """eta~ (eq. 4.27): p~, v~, a~, d~_tgt, 1, 0."""
+        lay = self.params
+        return ca.vertcat(p[lay.reference_position], p[lay.reference_velocity], p[lay.reference_acceleration],
+                          p[lay.target_distance], 1.0, 0.0)
+
+    def output_weights(self) -> np.ndarray:
+        """Diagonal of W (and W_N) over the non-slack outputs (eq. 4.29)."""
+        wt = self.weights
+        return np.r_[np.full(3, wt.position), np.full(3, wt.velocity), np.full(3, wt.acceleration),
+                     wt.target_distance, wt.centering, wt.centering_rate]
+
+    def slack_weights(self) -> np.ndarray:
+        """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21)."""
+        wt = self.weights
+        return np.r_[wt.fov_horizontal, wt.fov_vertical, np.full(1 + self.options.num_obstacles, wt.obstacle)]
+
+    def input_weights(self) -> np.ndarray:
+        """Diagonal cost on w = (u, s) (Gauss-Newton Hessian of those terms, exact)."""
+        reg = self.weights.control_regularisation / self.options.control_scale**2
+        return np.r_[np.full(self.nu, reg), self.slack_weights()]
+
+    def _residual(self) -> ca.SX:
+        sqrt_w = np.sqrt(self.output_weights())
+        return sqrt_w * (self.output(self.x, self.p) - self.output_reference(self.p))
+
+    # -- constraints g <= 0 ---------------------------------------------------------------
+    def _constraints(self) -> ca.SX:
+        """Stage constraints h(x, w, p) <= 0: FoV (4), target + obstacles (1 + L), Omega_dot (2K)."""
+        x, p, s, u = self.x, self.p, self.s, self.u
+        lay = self.params
+        opts = self.options
+        tgt = p[lay.target_position]
+        c = self.camera_point(x, tgt)
+        tan_h, tan_v = self.camera.tan_half_fov
+        s_h, s_v = s[0], s[1]
+        if opts.fov_form == "linear":  # eq. 4.20
+            fov = ca.vertcat(-tan_h * c[2] - c[0] - s_h, -tan_h * c[2] + c[0] - s_h,
+                             -tan_v * c[2] - c[1] - s_v, -tan_v * c[2] + c[1] - s_v)
+        else:  # eq. 4.18 with a slack; x/z written x z / (z^2 + eps)
+            inv = c[2] / (c[2] ** 2 + FRACTION_EPS)
+            fov = ca.vertcat(-c[0] * inv - tan_h - s_h, c[0] * inv - tan_h - s_h,
+                             -c[1] * inv - tan_v - s_v, c[1] * inv - tan_v - s_v)
+        d_min = p[lay.d_min]
+        bodies = [tgt] + [p[lay.obstacles][3 * j:3 * j + 3] for j in range(opts.num_obstacles)]
+        obs = []
+        for j, body in enumerate(bodies):
+            d = x[0:3] - body
+            if opts.obstacle_form == "norm":  # eq. 4.15
+                obs.append(d_min - smooth_norm(d) - s[2 + j])
+            else:  # eq. 4.11 with a slack
+                obs.append(d_min**2 - ca.sumsqr(d) - s[2 + j])
+        pf = self.platform
+        # Omega_dot = gamma_dot / (2 Omega) within its bounds (section 4.1.3), rows normalised to O(1);
+        # Omega >= 1 Hz inside the sqrt keeps it smooth at any guess.
+        omega_dot = u / (2.0 * ca.sqrt(ca.fmax(x[GAMMA_START:], 1.0)))
+        rate = ca.vertcat(omega_dot / pf.omega_dot_max - 1.0, omega_dot / pf.omega_dot_min - 1.0)
+        return ca.vertcat(fov, *obs, rate)
+
+    @property
+    def nh(self) -> int:
+        return int(self.constraints.shape[0])
+
+    @property
+    def nr(self) -> int:
+        return int(self.residual.shape[0])
+
+    # -- CasADi functions ---------------------------------------------------------------
+    def stage_functions(self) -> dict[str, ca.Function]:
+        """Value functions: dynamics F(x, w), residual r(x, p), constraints h(x, w, p)."""
+        x, w, p = self.x, self.w, self.p
+        return {
+            "F": ca.Function("F", [x, w], [self.x_next]),
+            "r": ca.Function("r", [x, p], [self.residual]),
+            "h": ca.Function("h", [x, w, p], [self.constraints]),
+        }
+
+    def stage_cost(self, x: ca.SX, w: ca.SX, p: ca.SX) -> ca.SX:
+        """1/2 ||eta - eta~||_W^2 + 1/2 w^T diag(input_weights) w (eq. 3.13, 4.14, 4.21)."""
+        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p), ca.vertcat(x, p))
+        return 0.5 * ca.sumsqr(r) + 0.5 * ca.sum1(self.input_weights() * w**2)
+
+    def terminal_cost(self, x: ca.SX, p: ca.SX) -> ca.SX:
+        """1/2 ||eta_N - eta~_N||_{W_N}^2 (eq. 4.28-4.29)."""
+        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p), ca.vertcat(x, p))
+        return 0.5 * ca.sumsqr(r)
+
+    def problem_key(self) -> str:
+        """A string that identifies the symbolic problem (for the code-generation cache)."""
+        pf, cam, opts = self.platform, self.camera, self.options
+        parts = [repr(opts), pf.name, pf.mass, pf.gravity, pf.inertia.tolist(), pf.force_matrix.tolist(),
+                 pf.torque_matrix.tolist(), pf.omega_min, pf.omega_max, pf.omega_dot_min, pf.omega_dot_max,
+                 cam.offset.tolist(), cam.quaternion.tolist(), cam.fov_horizontal, cam.fov_vertical,
+                 NORM_EPS, FRACTION_EPS, ca.__version__]
+        return repr(parts)

@@ -1,0 +1,247 @@
+"""The perception-aware RTI NMPC as a policy on the envs' observations (stable-baselines3 shape).
+
+``NMPCPolicy.from_env(env)`` reads the env's configuration once (platform, camera, scenario,
+action mode, observation layout); afterwards the policy acts from the observation and the
+reset info only. A QP that fails never raises: the fallback ladder
+
+1. ``shifted``      - apply the previous plan's next input (the shifted guess),
+2. ``hover``        - drive the rotors towards the hover rates within the Omega_dot bounds,
+3. ``reinitialise`` - hover, and restart the guess from the measured state,
+
+is recorded in :attr:`NMPCPolicy.last_info` with the QP status.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from uav_perception_env.camera import Camera
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.observation import ObservationLayout
+from uav_perception_env.platform import Platform
+from uav_perception_env.scenarios import Scenario
+from uav_perception_env.state import GAMMA_START, state_size
+
+from .ocp import OCPOptions, PerceptionOCP
+from .prediction import PREDICTIONS, horizon_parameters, unpack
+from .qp import QPStatus
+from .rti import RTIOptions, RTISolver
+
+ACTION_MODES = ("rate", "acceleration")
+
+
+class FallbackRung(enum.Enum):
+    """Which rung of the fallback ladder produced the action."""
+
+    NONE = "none"
+    SHIFTED = "shifted"
+    HOVER = "hover"
+    REINITIALISE = "reinitialise"
+
+
+@dataclass(frozen=True)
+class NMPCConfig:
+    """Configuration of :class:`NMPCPolicy`.
+
+    Attributes:
+        ocp: the OCP (horizon, dt, weights preset, constraint forms, obstacle slots).
+        rti: the solver (QP backend and its settings, code generation).
+        prediction: ``"constant_velocity"`` (from the observation) or ``"known"`` (scenario paths).
+        sqp_iterations: QPs per control step; 1 is the RTI, more iterate towards convergence.
+        initial_iterations: SQP iterations on the first step of an episode (from a hover guess).
+        reinitialise_after: consecutive failed steps after which the guess restarts.
+        action_mode: the env's action mode, ``"rate"`` or ``"acceleration"``.
+        control_period: the env's control period [s] (the action is held that long).
+    """
+
+    ocp: OCPOptions = field(default_factory=OCPOptions)
+    rti: RTIOptions = field(default_factory=RTIOptions)
+    prediction: str = "constant_velocity"
+    sqp_iterations: int = 1
+    initial_iterations: int = 10
+    reinitialise_after: int = 5
+    action_mode: str = "rate"
+    control_period: float = 0.015
+
+    def __post_init__(self) -> None:
+        if self.prediction not in PREDICTIONS:
+            raise ConfigError(f"NMPCConfig.prediction must be one of {PREDICTIONS} (got {self.prediction!r})")
+        for name in ("sqp_iterations", "initial_iterations", "reinitialise_after"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ConfigError(f"NMPCConfig.{name} must be an integer >= 1 (got {v!r})")
+        if self.action_mode not in ACTION_MODES:
+            raise ConfigError(f"NMPCConfig.action_mode must be one of {ACTION_MODES} (got {self.action_mode!r})")
+        if not (np.isfinite(self.control_period) and self.control_period > 0):
+            raise ConfigError(f"NMPCConfig.control_period must be finite and > 0 s (got {self.control_period!r})")
+
+
+class NMPCPolicy:
+    """RTI NMPC acting on observations of :class:`~uav_perception_env.env.UAVPerceptionEnv`."""
+
+    def __init__(self, platform: Platform, camera: Camera, layout: ObservationLayout, scenario: Scenario,
+                 config: NMPCConfig | None = None, preview_times: tuple[float, ...] = (0.0, 0.25, 0.5)) -> None:
+        self.platform = platform
+        self.camera = camera
+        self.layout = layout
+        self.config = config if config is not None else NMPCConfig()
+        if self.config.ocp.num_obstacles < layout.max_obstacles:
+            raise ConfigError(f"NMPCConfig.ocp.num_obstacles ({self.config.ocp.num_obstacles}) must be >= the "
+                              f"observation's obstacle slots ({layout.max_obstacles})")
+        if layout.num_rotors != platform.num_rotors:
+            raise ConfigError(f"observation layout has {layout.num_rotors} rotors, platform {platform.name!r} "
+                              f"has {platform.num_rotors}")
+        self.default_scenario = scenario
+        self.preview_times = tuple(preview_times)
+        self.ocp = PerceptionOCP(platform, camera, self.config.ocp)
+        self.solver = RTISolver(self.ocp, self.config.rti)
+        self.scenario = scenario
+        self.last_info: dict[str, Any] = {}
+        self.reset()
+
+    @classmethod
+    def from_env(cls, env: Any, config: NMPCConfig | None = None, **ocp_overrides: Any) -> NMPCPolicy:
+        """Build from an env's configuration (a ``gym.make`` wrapper is fine); reads config only.
+
+        The weights default to the task's preset (``"follower"`` or ``"tracking"``);
+        ``ocp_overrides`` replace fields of :class:`~controllers.ocp.OCPOptions`.
+        """
+        base = env.unwrapped
+        scenario: Scenario = base.scenario
+        layout: ObservationLayout = base.observation_layout
+        sim = base.sim_config
+        config = config if config is not None else NMPCConfig()
+        ocp_kw = {"num_obstacles": max(layout.max_obstacles, 0), "dt": sim.control_period}
+        if "weights" not in ocp_overrides:
+            ocp_kw["weights"] = "tracking" if scenario.task == "track" else "follower"
+        ocp_kw.update(ocp_overrides)
+        ocp = replace(config.ocp, **ocp_kw)
+        config = replace(config, ocp=ocp, action_mode=sim.action_mode, control_period=sim.control_period)
+        return cls(base.platform, base.camera, layout, scenario, config, tuple(sim.preview_times))
+
+    # -- episode -------------------------------------------------------------------------
+    def reset(self, info: dict | None = None) -> None:
+        """Start an episode; ``info`` is the env's reset info (its ``"scenario"`` is used if present)."""
+        scenario = info.get("scenario") if info else None
+        self.scenario = scenario if isinstance(scenario, Scenario) else self.default_scenario
+        self._started = False
+        self._failures = 0
+        self._plan_left = 0
+        self.last_info = {}
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """The rotor-level action for ``observation`` (and ``None`` as the recurrent state)."""
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset({"scenario": self.scenario})
+        t_start = time.perf_counter()
+        fields = unpack(self.layout, observation)
+        x0 = self._state_from(fields)
+        cfg = self.config
+        ps = horizon_parameters(fields, self.ocp.params, cfg.ocp.horizon, cfg.ocp.dt,
+                                d_target=self.scenario.d_target, d_min=self.scenario.d_min,
+                                prediction=cfg.prediction, scenario=self.scenario,
+                                preview_times=self.preview_times)
+        solver = self.solver
+        solver.set_parameters(ps)
+        if not self._started:
+            solver.initialize(x0)
+            iterations = cfg.initial_iterations
+            self._started = True
+        else:
+            iterations = cfg.sqp_iterations
+        times: dict[str, float] = {}
+        if iterations == 1:
+            step = solver.step(x0)
+            times.update(step.times)
+        else:
+            step = solver.solve(x0, max_iterations=iterations, tolerance=1e-8)
+            times.update(step.times)
+        rung = FallbackRung.NONE
+        if step.accepted:
+            u0 = solver.ws[0, : self.ocp.nu].copy()
+            self._failures = 0
+            self._plan_left = cfg.ocp.horizon - 1
+        else:
+            self._failures += 1
+            guess_ok = bool(np.all(np.isfinite(solver.xs)) and np.all(np.isfinite(solver.ws)))
+            if not guess_ok or self._failures >= cfg.reinitialise_after:
+                rung = FallbackRung.REINITIALISE
+            elif self._plan_left > 0:
+                rung = FallbackRung.SHIFTED
+            else:
+                rung = FallbackRung.HOVER
+            if rung is FallbackRung.SHIFTED:
+                u0 = solver.ws[0, : self.ocp.nu].copy()
+                self._plan_left -= 1
+            else:
+                u0 = self._hover_input(x0)
+            if rung is FallbackRung.REINITIALISE:
+                solver.initialize(x0)
+                self._failures = 0
+                self._plan_left = 0
+        predicted = solver.xs.copy()
+        slacks = solver.ws[:, self.ocp.nu:].copy()
+        action = self._action(u0, x0)
+        if step.accepted or rung is not FallbackRung.REINITIALISE:
+            solver.shift()
+        times["total"] = time.perf_counter() - t_start
+        self.last_info = {
+            "status": step.status.value,
+            "qp_status": step.status,
+            "accepted": step.accepted,
+            "fallback": rung.value,
+            "fallback_rung": rung,
+            "qp_iterations": step.qp_iterations,
+            "sqp_iterations": step.sqp_iterations,
+            "primal_residual": step.primal_residual,
+            "message": step.message,
+            "times": times,
+            "predicted_states": predicted,
+            "slacks": slacks,
+            "control": u0,
+            "parameters": ps,
+        }
+        return action, None
+
+    # -- helpers -------------------------------------------------------------------------
+    def _state_from(self, fields: dict[str, np.ndarray]) -> np.ndarray:
+        x = np.zeros(state_size(self.platform.num_rotors))
+        x[0:3] = fields["position"]
+        q = np.asarray(fields["quaternion"], dtype=float)
+        x[3:7] = q / max(np.linalg.norm(q), 1e-12)
+        x[7:10] = fields["velocity"]
+        x[10:13] = fields["body_rates"]
+        x[GAMMA_START:] = np.asarray(fields["rotor_rates"], dtype=float) ** 2
+        return x
+
+    def _hover_input(self, x0: np.ndarray) -> np.ndarray:
+        """gamma_dot driving gamma to the hover value within the Omega_dot bounds."""
+        pf = self.platform
+        gamma = np.maximum(x0[GAMMA_START:], pf.omega_min**2)
+        omega = np.sqrt(gamma)
+        u = (pf.hover_gamma - gamma) / self.config.control_period
+        return np.clip(u, 2.0 * omega * pf.omega_dot_min, 2.0 * omega * pf.omega_dot_max)
+
+    def _action(self, u0: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """Map u_0 = gamma_dot to the env's normalised action (exact inverse of the plant's mapping)."""
+        pf = self.platform
+        gamma = np.maximum(x0[GAMMA_START:], 0.0)
+        if not np.all(np.isfinite(u0)):
+            u0 = self._hover_input(x0)
+        if self.config.action_mode == "rate":
+            cmd = np.sqrt(np.clip(gamma + u0 * self.config.control_period, pf.omega_min**2, pf.omega_max**2))
+            a = 2.0 * (cmd - pf.omega_min) / (pf.omega_max - pf.omega_min) - 1.0
+        else:
+            omega_dot = u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2)))
+            a = np.where(omega_dot >= 0, omega_dot / pf.omega_dot_max, -omega_dot / pf.omega_dot_min)
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    @property
+    def qp_status(self) -> QPStatus | None:
+        return self.last_info.get("qp_status")

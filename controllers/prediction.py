@@ -1,0 +1,83 @@
+"""Stage parameters over the horizon from an observation (section 4.2: predicted obstacles).
+
+Target and obstacles are extrapolated at constant velocity from the observed relative
+positions and velocities (default), or read from the episode's known paths (the
+scenario of the reset info). The reference p~, v~, a~ comes from the scenario's reference
+path, or, without a scenario, from the observation's preview (interpolated, then extended at
+the reference velocity).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.observation import ObservationLayout
+from uav_perception_env.scenarios import Scenario
+
+from .ocp import ParameterLayout
+
+PREDICTIONS = ("constant_velocity", "known")
+PARKED_DISTANCE = 1e3  # m, where an absent obstacle slot is placed
+
+
+def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, horizon: int, dt: float, *,
+                       d_target: float, d_min: float, prediction: str = "constant_velocity",
+                       scenario: Scenario | None = None, preview_times: tuple[float, ...] = (0.0, 0.25, 0.5)
+                       ) -> np.ndarray:
+    """Parameters p_0..p_N, shape (N + 1, n_p), from an unpacked observation ``fields``."""
+    if prediction not in PREDICTIONS:
+        raise ConfigError(f"prediction must be one of {PREDICTIONS} (got {prediction!r})")
+    if prediction == "known" and scenario is None:
+        raise ConfigError("prediction='known' needs the episode's scenario (pass reset info to NMPCPolicy.reset)")
+    taus = dt * np.arange(horizon + 1)
+    t = float(fields["time"][0])
+    own = np.asarray(fields["position"], dtype=float)
+    ps = np.zeros((horizon + 1, layout.size))
+    if prediction == "known":
+        ps[:, layout.target_position], ps[:, layout.target_velocity], _ = scenario.target.state(t + taus)
+    else:
+        tgt = own + fields["target_rel_position"]
+        vel = np.asarray(fields["target_velocity"], dtype=float)
+        ps[:, layout.target_position] = tgt[None, :] + taus[:, None] * vel[None, :]
+        ps[:, layout.target_velocity] = vel[None, :]
+    rel = np.asarray(fields["obstacle_rel_positions"], dtype=float)
+    vel = np.asarray(fields["obstacle_velocities"], dtype=float)
+    mask = np.asarray(fields["obstacle_mask"], dtype=float) > 0.5
+    known = list(scenario.obstacles) if (prediction == "known" and scenario is not None) else []
+    for j in range(layout.num_obstacles):
+        sl = slice(layout.obstacles.start + 3 * j, layout.obstacles.start + 3 * j + 3)
+        if j < mask.size and mask[j]:
+            if j < len(known):
+                ps[:, sl] = known[j].state(t + taus)[0]
+            else:
+                ps[:, sl] = (own + rel[j])[None, :] + taus[:, None] * vel[j][None, :]
+        else:
+            ps[:, sl] = own[None, :] + PARKED_DISTANCE * (1.0 + j)
+    if scenario is not None and scenario.reference is not None:
+        p, v, a = scenario.reference.state(t + taus)
+        ps[:, layout.reference_position] = p
+        ps[:, layout.reference_velocity] = v
+        ps[:, layout.reference_acceleration] = a
+    elif float(fields["has_reference"][0]) > 0.5:
+        pts = own[None, :] + np.asarray(fields["reference_rel_positions"], dtype=float)
+        ref_v = np.asarray(fields["reference_velocity"], dtype=float)
+        pt = np.asarray(preview_times, dtype=float)
+        for i in range(3):
+            ps[:, layout.reference_position.start + i] = np.interp(taus, pt, pts[:, i])
+        beyond = taus > pt[-1]
+        ps[beyond, layout.reference_position] = pts[-1] + (taus[beyond] - pt[-1])[:, None] * ref_v[None, :]
+        ps[:, layout.reference_velocity] = ref_v[None, :]
+    else:
+        ps[:, layout.reference_position] = own[None, :]
+    ps[:, layout.target_distance] = d_target
+    ps[:, layout.d_min] = d_min
+    return ps
+
+
+def unpack(layout: ObservationLayout, obs: np.ndarray) -> dict[str, np.ndarray]:
+    """Named fields of one observation as float64 arrays."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.shape != (layout.size,):
+        raise ValueError(f"observation must have shape ({layout.size},) (got {obs.shape})")
+    return layout.unpack(obs)

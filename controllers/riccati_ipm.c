@@ -1,0 +1,452 @@
+/* Primal-dual interior-point QP solver for the OCP-structured QP of the RTI (Mehrotra
+ * predictor-corrector), one Riccati recursion per iteration, soft-constraint slacks
+ * eliminated stage by stage (they never enter the recursion).
+ *
+ *   min  sum_k 1/2 x_k'Q_k x_k + q_k'x_k + 1/2 u_k'R_k u_k + r_k'u_k + 1/2 s_k'Z_k s_k + z_k's_k
+ *        + 1/2 x_N'Q_N x_N + q_N'x_N
+ *   s.t. x_0 = x0,  x_{k+1} = A_k x_k + B_k u_k + b_k,
+ *        C_k x_k + D_k u_k - s_k[sidx] <= d_k   (rows with sidx < 0 have no slack),
+ *        lbu_k <= u_k <= ubu_k,  lbx_k <= x_k[idxbx] <= ubx_k (k = 1..N).
+ *
+ * R_k, Z_k diagonal. Bounds with |value| >= BIG are absent. Dimensions are compile-time
+ * constants (-DNX=.. -DNU=.. -DNS=.. -DNG=.. -DNBX=..) so the small loops unroll.
+ */
+#include <math.h>
+#include <string.h>
+
+#ifndef NX
+#error "define NX NU NS NG NBX"
+#endif
+#define NZ (NX + NU)
+#define BIG 1e9
+#define MROW (NG + 2 * NU + 2 * NBX)
+
+typedef struct {
+    int N, max_iter;
+    double tol, mu0, step_tol;
+} ipm_args;
+
+/* per-stage workspace */
+typedef struct {
+    double P[NX][NX];      /* cost-to-go Hessian at x_k */
+    double p[NX];
+    double M[NZ][NZ];      /* augmented stage Hessian after slack elimination */
+    double m[NZ];          /* stage linear term (RHS) */
+    double L[NU][NU];      /* Cholesky of Quu */
+    double K[NU][NX];
+    double kff[NU];
+    double Qux[NU][NX];
+    double hs[NS];         /* slack diagonal after adding barrier terms */
+    double cs[NS][NZ];     /* slack-to-(x,u) coupling */
+    double rs[NS];         /* slack RHS */
+} stage_ws;
+
+static int chol(double a[NU][NU], double l[NU][NU]) {
+    for (int i = 0; i < NU; i++) {
+        for (int j = 0; j <= i; j++) {
+            double s = a[i][j];
+            for (int k = 0; k < j; k++) s -= l[i][k] * l[j][k];
+            if (i == j) {
+                if (!(s > 1e-14)) return -1;
+                l[i][i] = sqrt(s);
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+        for (int j = i + 1; j < NU; j++) l[i][j] = 0.0;
+    }
+    return 0;
+}
+
+static void chol_solve(double l[NU][NU], double *b) { /* in place: (L L') x = b */
+    for (int i = 0; i < NU; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= l[i][k] * b[k];
+        b[i] = s / l[i][i];
+    }
+    for (int i = NU - 1; i >= 0; i--) {
+        double s = b[i];
+        for (int k = i + 1; k < NU; k++) s -= l[k][i] * b[k];
+        b[i] = s / l[i][i];
+    }
+}
+
+/* rows of stage k: 0..NG-1 general, then u upper, u lower, then x upper, x lower (k >= 1)
+ * row r: g_r(z) = a_r . (x,u) - s[sidx_r]; value bound hh_r; active mask. */
+
+static double row_value(int r, int k, const double *x, const double *u, const double *s, const double *C,
+                        const double *D, const int *sidx, const int *idxbx) {
+    if (r < NG) {
+        double v = 0.0;
+        for (int j = 0; j < NX; j++) v += C[r * NX + j] * x[j];
+        for (int j = 0; j < NU; j++) v += D[r * NU + j] * u[j];
+        if (sidx[r] >= 0) v -= s[sidx[r]];
+        return v;
+    }
+    r -= NG;
+    if (r < NU) return u[r];
+    r -= NU;
+    if (r < NU) return -u[r];
+    r -= NU;
+    if (r < NBX) return x[idxbx[r]];
+    r -= NBX;
+    return -x[idxbx[r]];
+}
+
+int riccati_ipm(const ipm_args *args, const double *A, const double *B, const double *b, const double *Q,
+                const double *q, const double *R, const double *r, const double *Zs, const double *zs,
+                const double *C, const double *D, const int *sidx, const double *d, const double *lbu,
+                const double *ubu, const int *idxbx, const double *lbx, const double *ubx, const double *x0,
+                double *x, double *u, double *s, double *lam, double *t, double *work, double *info) {
+    const int N = args->N;
+    stage_ws *ws = (stage_ws *)work;
+    /* work layout after stages: hh[(N+1)*MROW], act[(N+1)*MROW], dz buffers */
+    double *hh = work + (size_t)(N + 1) * (sizeof(stage_ws) / sizeof(double) + 1);
+    double *act = hh + (size_t)(N + 1) * MROW;
+    double *dx = act + (size_t)(N + 1) * MROW;
+    double *du = dx + (size_t)(N + 1) * NX;
+    double *ds = du + (size_t)N * NU;
+    double *dl = ds + (size_t)N * NS;
+    double *dt = dl + (size_t)(N + 1) * MROW;
+    double *rin = dt + (size_t)(N + 1) * MROW;  /* G z + t - hh */
+    double *wv = rin + (size_t)(N + 1) * MROW;  /* (lam * rin - rc) / t */
+    double *rc = wv + (size_t)(N + 1) * MROW;
+    double *dla = rc + (size_t)(N + 1) * MROW;  /* affine steps */
+    double *dta = dla + (size_t)(N + 1) * MROW;
+
+    /* bounds and masks */
+    int n_active = 0;
+    for (int k = 0; k <= N; k++) {
+        double *h = hh + k * MROW, *a = act + k * MROW;
+        for (int i = 0; i < MROW; i++) { h[i] = 0.0; a[i] = 0.0; }
+        if (k < N) {
+            for (int i = 0; i < NG; i++) { h[i] = d[k * NG + i]; a[i] = fabs(h[i]) < BIG; }
+            for (int i = 0; i < NU; i++) {
+                h[NG + i] = ubu[k * NU + i]; a[NG + i] = fabs(h[NG + i]) < BIG;
+                h[NG + NU + i] = -lbu[k * NU + i]; a[NG + NU + i] = fabs(h[NG + NU + i]) < BIG;
+            }
+        }
+        if (k >= 1) {
+            for (int i = 0; i < NBX; i++) {
+                int o = NG + 2 * NU;
+                h[o + i] = ubx[(k - 1) * NBX + i]; a[o + i] = fabs(h[o + i]) < BIG;
+                h[o + NBX + i] = -lbx[(k - 1) * NBX + i]; a[o + NBX + i] = fabs(h[o + NBX + i]) < BIG;
+            }
+        }
+        for (int i = 0; i < MROW; i++) n_active += a[i] > 0.5;
+    }
+    /* initial point: u = 0, s = 0, x from the dynamics (kept feasible by every step) */
+    memcpy(x, x0, sizeof(double) * NX);
+    for (int k = 0; k < N; k++) {
+        for (int i = 0; i < NU; i++) u[k * NU + i] = 0.0;
+        for (int i = 0; i < NS; i++) s[k * NS + i] = 0.0;
+        for (int i = 0; i < NX; i++) {
+            double v = b[k * NX + i];
+            for (int j = 0; j < NX; j++) v += A[(k * NX + i) * NX + j] * x[k * NX + j];
+            x[(k + 1) * NX + i] = v;
+        }
+    }
+    for (int k = 0; k <= N; k++) {
+        const double *xk = x + k * NX, *uk = k < N ? u + k * NU : u, *sk = k < N ? s + k * NS : s;
+        for (int i = 0; i < MROW; i++) {
+            int id = k * MROW + i;
+            if (act[id] < 0.5 || (k == N && i < NG + 2 * NU)) { lam[id] = 0.0; t[id] = 1.0; act[id] = 0.0; continue; }
+            double g = row_value(i, k, xk, uk, sk, C + (size_t)k * NG * NX, D + (size_t)k * NG * NU, sidx, idxbx);
+            double slack = hh[id] - g;
+            t[id] = slack > args->mu0 ? slack : args->mu0;
+            lam[id] = args->mu0 / t[id] > 1.0 ? args->mu0 / t[id] : 1.0;
+        }
+    }
+    n_active = 0;
+    for (int i = 0; i < (N + 1) * MROW; i++) n_active += act[i] > 0.5;
+
+    int iter = 0, status = 1; /* 0 solved, 1 max iterations, 2 numerical failure */
+    double mu = 0.0, res_in = 0.0, alpha = 0.0, step_inf = INFINITY;
+    for (iter = 0; iter < args->max_iter; iter++) {
+        /* residuals of the inequalities and the complementarity */
+        mu = 0.0;
+        res_in = 0.0;
+        for (int k = 0; k <= N; k++) {
+            const double *xk = x + k * NX, *uk = k < N ? u + k * NU : u, *sk = k < N ? s + k * NS : s;
+            for (int i = 0; i < MROW; i++) {
+                int id = k * MROW + i;
+                if (act[id] < 0.5) { rin[id] = 0.0; continue; }
+                double g = row_value(i, k, xk, uk, sk, C + (size_t)k * NG * NX, D + (size_t)k * NG * NU, sidx, idxbx);
+                rin[id] = g + t[id] - hh[id];
+                if (fabs(rin[id]) > res_in) res_in = fabs(rin[id]);
+                mu += lam[id] * t[id];
+            }
+        }
+        mu = n_active > 0 ? mu / n_active : 0.0;
+        /* stationarity check uses the step size: converged when mu and the residuals are small */
+        if (iter > 0 && mu < args->tol && res_in < args->tol && step_inf < args->step_tol) { status = 0; break; }
+
+        for (int pass = 0; pass < 2; pass++) {
+            /* pass 0: affine (rc = lam t); pass 1: corrector (rc = lam t + dla dta - sigma mu) */
+            double sigma = 0.0;
+            if (pass == 1) {
+                /* step length of the affine direction */
+                double a_aff = 1.0;
+                for (int id = 0; id < (N + 1) * MROW; id++) {
+                    if (act[id] < 0.5) continue;
+                    if (dla[id] < 0 && -lam[id] / dla[id] < a_aff) a_aff = -lam[id] / dla[id];
+                    if (dta[id] < 0 && -t[id] / dta[id] < a_aff) a_aff = -t[id] / dta[id];
+                }
+                double mu_aff = 0.0;
+                for (int id = 0; id < (N + 1) * MROW; id++)
+                    if (act[id] > 0.5) mu_aff += (lam[id] + a_aff * dla[id]) * (t[id] + a_aff * dta[id]);
+                mu_aff = n_active > 0 ? mu_aff / n_active : 0.0;
+                double ratio = mu > 0 ? mu_aff / mu : 0.0;
+                sigma = ratio * ratio * ratio;
+            }
+            for (int id = 0; id < (N + 1) * MROW; id++) {
+                if (act[id] < 0.5) { rc[id] = 0.0; wv[id] = 0.0; continue; }
+                rc[id] = lam[id] * t[id] + (pass == 1 ? dla[id] * dta[id] - sigma * mu : 0.0);
+                wv[id] = (lam[id] * rin[id] - rc[id]) / t[id];
+            }
+            /* stage matrices: M = H + G' D G, m = H z + h + G'(lam + w); slacks eliminated */
+            for (int k = N; k >= 0; k--) {
+                stage_ws *W = ws + k;
+                const double *xk = x + k * NX;
+                const double *Qk = Q + (size_t)k * NX * NX, *qk = q + k * NX;
+                const double *Ck = C + (size_t)(k < N ? k : 0) * NG * NX, *Dk = D + (size_t)(k < N ? k : 0) * NG * NU;
+                if (pass == 0) {
+                    memset(W->M, 0, sizeof(W->M));
+                    for (int i = 0; i < NX; i++)
+                        for (int j = 0; j < NX; j++) W->M[i][j] = Qk[i * NX + j];
+                }
+                for (int i = 0; i < NZ; i++) W->m[i] = 0.0;
+                for (int i = 0; i < NX; i++) {
+                    double v = qk[i];
+                    for (int j = 0; j < NX; j++) v += Qk[i * NX + j] * xk[j];
+                    W->m[i] = v;
+                }
+                double zsv[NS > 0 ? NS : 1];
+                if (k < N) {
+                    const double *uk = u + k * NU, *sk = s + k * NS;
+                    for (int i = 0; i < NU; i++) {
+                        if (pass == 0) W->M[NX + i][NX + i] += R[k * NU + i];
+                        W->m[NX + i] = R[k * NU + i] * uk[i] + r[k * NU + i];
+                    }
+                    for (int j = 0; j < NS; j++) {
+                        if (pass == 0) {
+                            W->hs[j] = Zs[k * NS + j];
+                            for (int i = 0; i < NZ; i++) W->cs[j][i] = 0.0;
+                        }
+                        zsv[j] = Zs[k * NS + j] * sk[j] + zs[k * NS + j];
+                    }
+                    const double *lk = lam + k * MROW, *tk = t + k * MROW, *wk = wv + k * MROW, *ak = act + k * MROW;
+                    for (int i = 0; i < NG; i++) {
+                        if (ak[i] < 0.5) continue;
+                        double Dr = lk[i] / tk[i], y = lk[i] + wk[i];
+                        const double *cr = Ck + i * NX, *dr = Dk + i * NU;
+                        double row[NZ];
+                        for (int j = 0; j < NX; j++) row[j] = cr[j];
+                        for (int j = 0; j < NU; j++) row[NX + j] = dr[j];
+                        if (pass == 0)
+                            for (int a = 0; a < NZ; a++) {
+                                double ra = Dr * row[a];
+                                if (ra == 0.0) continue;
+                                for (int c = 0; c < NZ; c++) W->M[a][c] += ra * row[c];
+                            }
+                        for (int a = 0; a < NZ; a++) W->m[a] += y * row[a];
+                        int j = sidx[i];
+                        if (j >= 0) {
+                            if (pass == 0) {
+                                W->hs[j] += Dr;
+                                for (int a = 0; a < NZ; a++) W->cs[j][a] -= Dr * row[a];
+                            }
+                            zsv[j] -= y;
+                        }
+                    }
+                    for (int i = 0; i < NU; i++) {
+                        int iu = NG + i, il = NG + NU + i;
+                        if (ak[iu] > 0.5) {
+                            if (pass == 0) W->M[NX + i][NX + i] += lk[iu] / tk[iu];
+                            W->m[NX + i] += lk[iu] + wk[iu];
+                        }
+                        if (ak[il] > 0.5) {
+                            if (pass == 0) W->M[NX + i][NX + i] += lk[il] / tk[il];
+                            W->m[NX + i] -= lk[il] + wk[il];
+                        }
+                    }
+                    /* eliminate the slacks: M -= cs' cs / hs, m -= cs' zsv / hs */
+                    for (int j = 0; j < NS; j++) {
+                        W->rs[j] = zsv[j];
+                        double inv = 1.0 / W->hs[j];
+                        if (pass == 0)
+                            for (int a = 0; a < NZ; a++) {
+                                double ca = W->cs[j][a] * inv;
+                                if (ca == 0.0) continue;
+                                for (int c = 0; c < NZ; c++) W->M[a][c] -= ca * W->cs[j][c];
+                            }
+                        for (int a = 0; a < NZ; a++) W->m[a] -= W->cs[j][a] * inv * zsv[j];
+                    }
+                }
+                if (k >= 1) {
+                    const double *lk = lam + k * MROW, *tk = t + k * MROW, *wk = wv + k * MROW, *ak = act + k * MROW;
+                    int o = NG + 2 * NU;
+                    for (int i = 0; i < NBX; i++) {
+                        int iu = o + i, il = o + NBX + i, j = idxbx[i];
+                        if (ak[iu] > 0.5) {
+                            if (pass == 0) W->M[j][j] += lk[iu] / tk[iu];
+                            W->m[j] += lk[iu] + wk[iu];
+                        }
+                        if (ak[il] > 0.5) {
+                            if (pass == 0) W->M[j][j] += lk[il] / tk[il];
+                            W->m[j] -= lk[il] + wk[il];
+                        }
+                    }
+                }
+                /* Riccati step (dynamics feasible: no offset in the Newton step) */
+                if (k == N) {
+                    if (pass == 0)
+                        for (int i = 0; i < NX; i++)
+                            for (int j = 0; j < NX; j++) W->P[i][j] = W->M[i][j];
+                    for (int i = 0; i < NX; i++) W->p[i] = W->m[i];
+                    continue;
+                }
+                stage_ws *Wn = ws + k + 1;
+                const double *Ak = A + (size_t)k * NX * NX, *Bk = B + (size_t)k * NX * NU;
+                double PA[NX][NX], PB[NX][NU];
+                if (pass == 0) {
+                    for (int i = 0; i < NX; i++) {
+                        for (int j = 0; j < NX; j++) {
+                            double v = 0.0;
+                            for (int l = 0; l < NX; l++) v += Wn->P[i][l] * Ak[l * NX + j];
+                            PA[i][j] = v;
+                        }
+                        for (int j = 0; j < NU; j++) {
+                            double v = 0.0;
+                            for (int l = 0; l < NX; l++) v += Wn->P[i][l] * Bk[l * NU + j];
+                            PB[i][j] = v;
+                        }
+                    }
+                    double Quu[NU][NU];
+                    for (int i = 0; i < NU; i++) {
+                        for (int j = 0; j < NU; j++) {
+                            double v = W->M[NX + i][NX + j];
+                            for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * PB[l][j];
+                            Quu[i][j] = v;
+                        }
+                        for (int j = 0; j < NX; j++) {
+                            double v = W->M[NX + i][j];
+                            for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * PA[l][j];
+                            W->Qux[i][j] = v;
+                        }
+                    }
+                    if (chol(Quu, W->L) != 0) {
+                        /* barrier terms at round-off scale: the current iterate is the answer if it is accurate */
+                        status = (mu < 1e-9 && res_in < 1e-9) ? 0 : 2;
+                        goto done;
+                    }
+                    for (int j = 0; j < NX; j++) {
+                        double col[NU];
+                        for (int i = 0; i < NU; i++) col[i] = W->Qux[i][j];
+                        chol_solve(W->L, col);
+                        for (int i = 0; i < NU; i++) W->K[i][j] = -col[i];
+                    }
+                    if (k > 0) {
+                        for (int i = 0; i < NX; i++)
+                            for (int j = i; j < NX; j++) {
+                                double v = W->M[i][j];
+                                for (int l = 0; l < NX; l++) v += Ak[l * NX + i] * PA[l][j];
+                                for (int l = 0; l < NU; l++) v += W->Qux[l][i] * W->K[l][j];
+                                W->P[i][j] = v;
+                                W->P[j][i] = v;
+                            }
+                    }
+                }
+                /* linear terms */
+                double qu[NU];
+                for (int i = 0; i < NU; i++) {
+                    double v = W->m[NX + i];
+                    for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * Wn->p[l];
+                    qu[i] = v;
+                }
+                double kf[NU];
+                for (int i = 0; i < NU; i++) kf[i] = qu[i];
+                chol_solve(W->L, kf);
+                for (int i = 0; i < NU; i++) W->kff[i] = -kf[i];
+                if (k > 0)
+                    for (int i = 0; i < NX; i++) {
+                        double v = W->m[i];
+                        for (int l = 0; l < NX; l++) v += Ak[l * NX + i] * Wn->p[l];
+                        for (int l = 0; l < NU; l++) v += W->Qux[l][i] * W->kff[l];
+                        W->p[i] = v;
+                    }
+            }
+            /* forward: dx_0 = 0 */
+            for (int i = 0; i < NX; i++) dx[i] = 0.0;
+            for (int k = 0; k < N; k++) {
+                stage_ws *W = ws + k;
+                const double *Ak = A + (size_t)k * NX * NX, *Bk = B + (size_t)k * NX * NU;
+                double *dxk = dx + k * NX, *duk = du + k * NU;
+                for (int i = 0; i < NU; i++) {
+                    double v = W->kff[i];
+                    for (int j = 0; j < NX; j++) v += W->K[i][j] * dxk[j];
+                    duk[i] = v;
+                }
+                for (int i = 0; i < NX; i++) {
+                    double v = 0.0;
+                    for (int j = 0; j < NX; j++) v += Ak[i * NX + j] * dxk[j];
+                    for (int j = 0; j < NU; j++) v += Bk[i * NU + j] * duk[j];
+                    dx[(k + 1) * NX + i] = v;
+                }
+                for (int j = 0; j < NS; j++) {
+                    double v = -W->rs[j];
+                    for (int a = 0; a < NX; a++) v -= W->cs[j][a] * dxk[a];
+                    for (int a = 0; a < NU; a++) v -= W->cs[j][NX + a] * duk[a];
+                    ds[k * NS + j] = v / W->hs[j];
+                }
+            }
+            /* inequality steps: dt = -(rin + G dz), dlam = (lam (rin + G dz) - rc) / t = D G dz + w */
+            for (int k = 0; k <= N; k++) {
+                const double *dxk = dx + k * NX, *duk = k < N ? du + k * NU : du, *dsk = k < N ? ds + k * NS : ds;
+                for (int i = 0; i < MROW; i++) {
+                    int id = k * MROW + i;
+                    if (act[id] < 0.5) { dl[id] = 0.0; dt[id] = 0.0; continue; }
+                    double gd = row_value(i, k, dxk, duk, dsk, C + (size_t)(k < N ? k : 0) * NG * NX,
+                                          D + (size_t)(k < N ? k : 0) * NG * NU, sidx, idxbx);
+                    dt[id] = -(rin[id] + gd);
+                    dl[id] = (lam[id] / t[id]) * gd + wv[id];
+                }
+            }
+            if (pass == 0) {
+                memcpy(dla, dl, sizeof(double) * (N + 1) * MROW);
+                memcpy(dta, dt, sizeof(double) * (N + 1) * MROW);
+            }
+        }
+        /* fraction to the boundary */
+        alpha = 1.0;
+        for (int id = 0; id < (N + 1) * MROW; id++) {
+            if (act[id] < 0.5) continue;
+            if (dl[id] < 0 && -0.995 * lam[id] / dl[id] < alpha) alpha = -0.995 * lam[id] / dl[id];
+            if (dt[id] < 0 && -0.995 * t[id] / dt[id] < alpha) alpha = -0.995 * t[id] / dt[id];
+        }
+        step_inf = 0.0;
+        for (int i = 0; i < (N + 1) * NX; i++) { x[i] += alpha * dx[i]; if (fabs(alpha * dx[i]) > step_inf) step_inf = fabs(alpha * dx[i]); }
+        for (int i = 0; i < N * NU; i++) { u[i] += alpha * du[i]; if (fabs(alpha * du[i]) > step_inf) step_inf = fabs(alpha * du[i]); }
+        for (int i = 0; i < N * NS; i++) { s[i] += alpha * ds[i]; if (fabs(alpha * ds[i]) > step_inf) step_inf = fabs(alpha * ds[i]); }
+        for (int id = 0; id < (N + 1) * MROW; id++) {
+            if (act[id] < 0.5) continue;
+            lam[id] += alpha * dl[id];
+            t[id] += alpha * dt[id];
+        }
+        int finite = 1;
+        for (int i = 0; i < (N + 1) * NX && finite; i++) finite = isfinite(x[i]);
+        if (!finite) { status = 2; break; }
+    }
+done:
+    info[0] = status;
+    info[1] = iter;
+    info[2] = mu;
+    info[3] = res_in;
+    info[4] = alpha;
+    return status;
+}
+
+int riccati_ipm_work_size(int N) {
+    return (int)((N + 1) * (sizeof(stage_ws) / sizeof(double) + 1) + (N + 1) * MROW * 10 + (N + 1) * NX +
+                 N * NU + N * NS + 16);
+}

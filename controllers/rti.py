@@ -1,0 +1,253 @@
+"""Real-Time Iteration (section 3.3): one Gauss-Newton QP per control step, or SQP to convergence.
+
+Each step is split as in Diehl, Bock and Schloeder (2005):
+
+1. :meth:`RTISolver.prepare` - linearise along the shifted guess and load the QP values
+   (matrix updates refactorise the KKT system here, before x0 is known);
+2. :meth:`RTISolver.feedback` - embed the measured x0 (bounds of the first rows only) and
+   solve the QP; the full step is applied to the guess;
+3. :meth:`RTISolver.shift` - move the solution one interval earlier as the next guess.
+
+A failed or inaccurate QP is reported by :class:`~controllers.qp.QPStatus`, never raised;
+the guess is left untouched then.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uav_perception_env.errors import ConfigError
+
+from .codegen import compiler_available
+from .linearization import Linearizer
+from .ocp import PerceptionOCP
+from .qp import (
+    HPIPMBackend,
+    HPIPMSettings,
+    OSQPBackend,
+    OSQPSettings,
+    PIQPBackend,
+    PIQPSettings,
+    QPResult,
+    QPStatus,
+    make_backend,
+)
+from .qp_structure import SparseQP
+from .riccati import RiccatiSettings
+
+
+@dataclass(frozen=True)
+class RTIOptions:
+    """Options of the RTI/SQP solver.
+
+    Attributes:
+        qp_backend: ``"auto"`` (``"riccati"`` where gcc is available, else ``"piqp"``),
+            ``"riccati"`` (this package's Riccati interior point, :mod:`controllers.riccati`),
+            ``"piqp"`` (sparse proximal interior point), ``"hpipm"`` (through CasADi), ``"osqp"``
+            (ADMM, warm-started) or a backend object with ``setup``/``update``/``solve``.
+        osqp, piqp, hpipm, riccati: settings of those backends.
+        compiled: evaluate the linearisation from gcc-compiled C (cached), else CasADi's VM.
+        accept_primal_residual: an iteration-capped QP solution is applied if its primal
+            residual is below this (the units of the QP rows: m, rad/s, scaled gamma).
+    """
+
+    qp_backend: str | object = "auto"
+    osqp: OSQPSettings = field(default_factory=OSQPSettings)
+    piqp: PIQPSettings = field(default_factory=PIQPSettings)
+    hpipm: HPIPMSettings = field(default_factory=HPIPMSettings)
+    riccati: RiccatiSettings = field(default_factory=RiccatiSettings)
+    compiled: bool = True
+    accept_primal_residual: float = 5e-2
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.accept_primal_residual) and self.accept_primal_residual > 0):
+            raise ConfigError("RTIOptions.accept_primal_residual must be finite and > 0 "
+                              f"(got {self.accept_primal_residual!r})")
+
+
+@dataclass
+class StepInfo:
+    """What one RTI step (or SQP solve) did; times in seconds."""
+
+    status: QPStatus
+    accepted: bool
+    qp_iterations: int = 0
+    sqp_iterations: int = 0
+    primal_residual: float = float("nan")
+    step_norm: float = float("nan")
+    times: dict = field(default_factory=dict)
+    message: str = ""
+
+
+class RTISolver:
+    """RTI for a :class:`PerceptionOCP`: holds the guess (xs, ws), the parameters and the QP."""
+
+    def __init__(self, ocp: PerceptionOCP, options: RTIOptions | None = None) -> None:
+        self.ocp = ocp
+        self.options = options if options is not None else RTIOptions()
+        backend = self.options.qp_backend
+        if backend == "auto":
+            backend = "riccati" if compiler_available() else "piqp"
+        self.backend_name = backend if isinstance(backend, str) else type(backend).__name__
+        if backend == "osqp":
+            self.backend = OSQPBackend(self.options.osqp)
+        elif backend == "piqp":
+            self.backend = PIQPBackend(self.options.piqp)
+        elif backend == "hpipm":
+            self.backend = HPIPMBackend(self.options.hpipm)
+        elif backend == "riccati":
+            from .riccati import RiccatiBackend
+
+            self.backend = RiccatiBackend(self.options.riccati)
+        else:
+            self.backend = make_backend(backend)
+        self.linearizer = Linearizer(ocp, compiled=self.options.compiled)
+        self.qp = SparseQP(ocp, self.linearizer)
+        n = ocp.options.horizon
+        self.N = n
+        self.xs = np.zeros((n + 1, ocp.nx))
+        self.ws = np.zeros((n, ocp.nw))
+        self.ps = np.zeros((n + 1, ocp.np))
+        self._F = ocp.stage_functions()["F"]
+        self._is_setup = False
+        self._prepared = False
+        self._y: np.ndarray | None = None
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_lin: dict | None = None
+
+    # -- guess ------------------------------------------------------------------------
+    def initialize(self, x0: np.ndarray, ws: np.ndarray | None = None) -> None:
+        """Guess: the rollout of ``ws`` (default zero input: rotor rates held) from ``x0``."""
+        x0 = np.asarray(x0, dtype=float)
+        self.ws[:] = 0.0 if ws is None else ws
+        self.xs[0] = x0
+        for i in range(self.N):
+            self.xs[i + 1] = np.asarray(self._F(self.xs[i], self.ws[i])).ravel()
+        self._y = None
+        self._prepared = False
+
+    def set_parameters(self, ps: np.ndarray) -> None:
+        """Stage parameters over the horizon, (N + 1, n_p) (see :class:`~controllers.ocp.ParameterLayout`)."""
+        ps = np.asarray(ps, dtype=float)
+        if ps.shape != self.ps.shape:
+            raise ValueError(f"parameters must have shape {self.ps.shape} (got {ps.shape})")
+        self.ps[:] = ps
+        self._prepared = False
+
+    def shift(self) -> None:
+        """Shift the guess one interval (u_{N-1} repeated, x_N propagated) and the duals."""
+        self.xs[:-1] = self.xs[1:]
+        self.ws[:-1] = self.ws[1:]
+        x_last = np.asarray(self._F(self.xs[-2], self.ws[-1])).ravel()
+        self.xs[-1] = x_last if np.all(np.isfinite(x_last)) else self.xs[-2]
+        if self._y is not None:
+            self._y = self.qp.shift_duals(self._y)
+        self._prepared = False
+
+    # -- RTI phases ----------------------------------------------------------------------
+    def prepare(self) -> dict:
+        """Preparation phase: linearise and load the QP (before x0 is known). Returns times."""
+        t0 = time.perf_counter()
+        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
+        t1 = time.perf_counter()
+        Px, Ax, q, lo, hi = self.qp.assemble(lin, self.xs, self.ws)
+        finite = bool(np.all(np.isfinite(Px)) and np.all(np.isfinite(Ax)) and np.all(np.isfinite(q))
+                      and np.all(np.isfinite(lo[self.qp.nx:])) and np.all(np.isfinite(hi[self.qp.nx:])))
+        self._finite = finite
+        if finite:
+            if not self._is_setup:
+                P = self.qp.P_pattern.copy()
+                P.data = Px.copy()
+                A = self.qp.A_pattern.copy()
+                A.data = Ax.copy()
+                self.backend.setup(P, q.copy(), A, lo.copy(), hi.copy(), self.qp.row_structure())
+                self._is_setup = True
+            else:
+                self.backend.update(Px=Px, Ax=Ax, q=q)
+        self._bounds = (lo, hi)
+        self.last_lin = lin
+        t2 = time.perf_counter()
+        self._prepared = True
+        return {"linearization": t1 - t0, "qp_update": t2 - t1, "preparation": t2 - t0}
+
+    def feedback(self, x0: np.ndarray) -> StepInfo:
+        """Feedback phase: embed x0, solve the QP, apply the full step if accepted."""
+        if not self._prepared:
+            raise RuntimeError("RTISolver.feedback called without prepare()")
+        t0 = time.perf_counter()
+        self._prepared = False
+        x0 = np.asarray(x0, dtype=float)
+        if not (self._finite and np.all(np.isfinite(x0))):
+            return StepInfo(QPStatus.NON_FINITE, False, times={"feedback": time.perf_counter() - t0, "qp": 0.0},
+                            message="non-finite linearisation or state")
+        lo, hi = self._bounds
+        d0 = x0 - self.xs[0]
+        lo[: self.qp.nx] = d0
+        hi[: self.qp.nx] = d0
+        try:
+            self.backend.update(l=lo, u=hi)
+            y0 = self._y if self._y is not None and self._y.shape == (self.qp.m,) else np.zeros(self.qp.m)
+            res: QPResult = self.backend.solve(np.zeros(self.qp.nv), y0)
+        except Exception as exc:  # a backend must not take the controller down
+            res = QPResult(QPStatus.ERROR, np.full(self.qp.nv, np.nan), np.full(self.qp.m, np.nan),
+                           message=f"{type(exc).__name__}: {exc}")
+        accepted = res.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE) or (
+            res.status.usable and res.primal_residual <= self.options.accept_primal_residual)
+        if accepted and not (np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
+            res.status, accepted = QPStatus.NON_FINITE, False
+        step_norm = float("nan")
+        if accepted:
+            dx, dw = self.qp.unscale(res.z)
+            self.xs += dx
+            self.ws += dw
+            self._y = res.y.copy()
+            step_norm = float(np.max(np.abs(res.z)))
+        else:
+            self._y = None
+        t1 = time.perf_counter()
+        return StepInfo(res.status, accepted, res.iterations, 1, res.primal_residual, step_norm,
+                        {"feedback": t1 - t0, "qp": res.solve_time}, res.message)
+
+    def step(self, x0: np.ndarray) -> StepInfo:
+        """One RTI step: prepare then feedback (the caller shifts afterwards)."""
+        times = self.prepare()
+        info = self.feedback(x0)
+        info.times.update(times)
+        return info
+
+    def solve(self, x0: np.ndarray, max_iterations: int = 50, tolerance: float = 1e-6) -> StepInfo:
+        """SQP: Gauss-Newton iterations with full steps until the scaled step is below ``tolerance``."""
+        t0 = time.perf_counter()
+        info = StepInfo(QPStatus.ERROR, False)
+        total_qp = 0
+        iterations = 0
+        for _ in range(max_iterations):
+            info = self.step(x0)
+            iterations += 1
+            total_qp += info.qp_iterations
+            if not info.accepted:
+                break
+            if info.step_norm < tolerance:
+                break
+        info.sqp_iterations = iterations
+        info.qp_iterations = total_qp
+        info.times = {"total": time.perf_counter() - t0}
+        return info
+
+    # -- diagnostics ---------------------------------------------------------------------
+    def objective(self) -> float:
+        """The OCP objective (eq. 3.13 with the slack terms) at the current guess."""
+        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
+        return float(np.sum(lin["cost"]) + lin["costN"])
+
+    def constraint_values(self) -> np.ndarray:
+        """h(x_i, w_i, p_i) <= 0 at the current guess, (N, n_h)."""
+        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
+        return lin["h"].copy()
+
+    def dynamics_defect(self) -> float:
+        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
+        return float(np.max(np.abs(self.xs[1:] - lin["x_next"])))

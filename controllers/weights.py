@@ -1,0 +1,69 @@
+"""Least-squares weights W, W_N of the NMPC objective (eq. 4.29) as named presets (chapter 5)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from uav_perception_env.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class NMPCWeights:
+    """Diagonal of W (eq. 4.29); W_N uses the same values without the slack entries (eq. 4.28).
+
+    Attributes:
+        position, velocity, acceleration: w_p, w_v, w_a (tracking of p, v, a = v_dot).
+        target_distance: w_tgt-dist on d_tgt - d~_tgt (eq. 4.26).
+        centering: w_tgt on cos(beta_tgt) - 1 (eq. 4.23).
+        centering_rate: w_tgt-dot on d/dt cos(beta_tgt) (eq. 4.24).
+        fov_horizontal, fov_vertical: w_tgt_h, w_tgt_v on the FoV slacks (eq. 4.21).
+        obstacle: w_obs on every obstacle slack, the target's included (eq. 4.14).
+        control_regularisation: weight on (gamma_dot / u_scale)^2, not in the thesis; a small value
+            keeps the QP strictly convex in the rotor inputs whose effect the outputs do not see
+            (e.g. u_{N-1}); at 1e-2 it costs 5e-3 at |gamma_dot| = u_scale, far below the other terms.
+    """
+
+    position: float
+    velocity: float
+    acceleration: float
+    target_distance: float
+    centering: float
+    centering_rate: float
+    fov_horizontal: float
+    fov_vertical: float
+    obstacle: float
+    control_regularisation: float = 1e-2
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"NMPCWeights.{name} must be finite and >= 0 (got {value!r})")
+
+    def with_changes(self, **changes: float) -> NMPCWeights:
+        return replace(self, **changes)
+
+
+def follower() -> NMPCWeights:
+    """Section 5.2: follow the target, no reference (w_p = 0, v~ = a~ = 0)."""
+    return NMPCWeights(position=0.0, velocity=0.1, acceleration=0.1, target_distance=2.0, centering=10.0,
+                       centering_rate=10.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4)
+
+
+def tracking() -> NMPCWeights:
+    """Section 5.3: track a reference trajectory while keeping the target in view."""
+    return NMPCWeights(position=1.0, velocity=0.1, acceleration=0.005, target_distance=0.0, centering=10.0,
+                       centering_rate=1.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4)
+
+
+WEIGHT_PRESETS = {"follower": follower, "tracking": tracking}
+
+
+def get_weights(weights: str | NMPCWeights) -> NMPCWeights:
+    """A preset by name (``"follower"``, ``"tracking"``) or the given weights."""
+    if isinstance(weights, NMPCWeights):
+        return weights
+    if isinstance(weights, str) and weights in WEIGHT_PRESETS:
+        return WEIGHT_PRESETS[weights]()
+    raise ConfigError(f"weights must be an NMPCWeights or one of {sorted(WEIGHT_PRESETS)} (got {weights!r})")

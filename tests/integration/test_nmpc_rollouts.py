@@ -1,0 +1,55 @@
+"""Closed-loop outcomes of the NMPC on the thesis scenarios (issue 3, chapter 5)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uav_perception_env  # noqa: F401
+from controllers import NMPCPolicy
+from controllers.rollout import run_episode
+
+
+def _episode(env_id, **env_kwargs):
+    env = gym.make(env_id, **env_kwargs)
+    policy = NMPCPolicy.from_env(env)
+    rec = run_episode(env, policy, seed=0)
+    env.close()
+    return rec
+
+
+def _assert_safe(rec, d_min):
+    m = rec.metrics()
+    assert not rec.terminated, rec.termination_reason
+    assert rec.truncated
+    assert m["min_obstacle_distance"] >= 0.95 * d_min
+    assert m["min_target_distance"] >= 0.95 * d_min
+    assert m["target_in_view_fraction"] >= 0.95
+    return m
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("platform", ["quad_x", "tilted_hexa"])
+def test_follow_obstacles(platform):
+    rec = _episode("UAVPerception/FollowObstacles-v0", platform=platform)
+    _assert_safe(rec, rec.scenario.d_min)
+
+
+@pytest.mark.slow
+def test_track_trajectory_ends_at_goal():
+    rec = _episode("UAVPerception/TrackTrajectory-v0")
+    _assert_safe(rec, rec.scenario.d_min)
+    assert np.linalg.norm(np.asarray(rec.positions[-1]) - np.array([4.0, 2.0, 0.0])) <= 0.1
+
+
+@pytest.mark.slow
+def test_follow_regains_target_after_rapid_turn():
+    rec = _episode("UAVPerception/Follow-v0")
+    in_fov = np.asarray(rec.in_fov)
+    assert not rec.terminated and rec.truncated
+    lost = np.flatnonzero(in_fov < 0.5)
+    # the rapid turn of fig. 5.1-5.3 may break the FoV constraint for a while ...
+    if lost.size:
+        # ... but the target comes back and stays in view for the rest of the episode
+        assert lost[-1] < 0.6 * in_fov.size
+        assert np.all(in_fov[lost[-1] + 1:] > 0.5)
+    assert in_fov[-int(2.0 / rec.dt):].mean() == 1.0
