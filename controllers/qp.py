@@ -216,7 +216,32 @@ def _submatrix_map(A: sp.csc_matrix, rows: np.ndarray) -> tuple[sp.csc_matrix, n
     return sub, perm
 
 
-class PIQPBackend:
+class StoredQPData:
+    """For backends that load the QP at solve time: ``update`` stores the new values in place."""
+
+    def _store(self, P: sp.csc_matrix, A: sp.csc_matrix, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+        self._Px, self._Ax = P.data.copy(), A.data.copy()
+        self._q, self._l, self._u = q.copy(), l.copy(), u.copy()
+        self._matrices_dirty = True
+
+    def update(self, *, Px: np.ndarray | None = None, Ax: np.ndarray | None = None, q: np.ndarray | None = None,
+               l: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
+        """Overwrite any of the QP's values (same sparsity pattern)."""
+        if Px is not None:
+            self._Px[:] = Px
+            self._matrices_dirty = True
+        if Ax is not None:
+            self._Ax[:] = Ax
+            self._matrices_dirty = True
+        if q is not None:
+            self._q[:] = q
+        if l is not None:
+            self._l[:] = l
+        if u is not None:
+            self._u[:] = u
+
+
+class PIQPBackend(StoredQPData):
     """PIQP (proximal interior point): equalities, inequalities and variable bounds split once.
 
     Interior-point iterations converge in a near-constant number of steps, which bounds the
@@ -250,24 +275,7 @@ class PIQPBackend:
         self._b_cols = bound.indices.copy()
         self._b_data_idx = bound.data.astype(np.int64) - 1
         self._solver = None
-        self._Px, self._Ax = P.data.copy(), A.data.copy()
-        self._q, self._l, self._u = q.copy(), l.copy(), u.copy()
-        self._dirty_matrices = True
-
-    def update(self, *, Px: np.ndarray | None = None, Ax: np.ndarray | None = None, q: np.ndarray | None = None,
-               l: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
-        if Px is not None:
-            self._Px[:] = Px
-            self._dirty_matrices = True
-        if Ax is not None:
-            self._Ax[:] = Ax
-            self._dirty_matrices = True
-        if q is not None:
-            self._q[:] = q
-        if l is not None:
-            self._l[:] = l
-        if u is not None:
-            self._u[:] = u
+        self._store(P, A, q, l, u)
 
     def _load(self) -> None:
         st = self.structure
@@ -295,12 +303,12 @@ class PIQPBackend:
             solver.settings.kkt_solver = getattr(piqp.KKTSolver, s.kkt_solver)
             solver.setup(self._P, self._q, self._Aeq, b, self._G, h_l, h_u, x_l, x_u)
             self._solver = solver
-        elif self._dirty_matrices:
+        elif self._matrices_dirty:
             self._solver.update(P=self._P, c=self._q, A=self._Aeq, b=b, G=self._G, h_l=h_l, h_u=h_u, x_l=x_l,
                                 x_u=x_u)
         else:
             self._solver.update(c=self._q, b=b, h_l=h_l, h_u=h_u, x_l=x_l, x_u=x_u)
-        self._dirty_matrices = False
+        self._matrices_dirty = False
 
     def solve(self, z0: np.ndarray | None = None, y0: np.ndarray | None = None) -> QPResult:
         t0 = time.perf_counter()

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 from uav_perception_env.errors import ConfigError
 
 from .codegen import cache_dir, compiler_available
-from .qp import QPResult, QPStatus, RowStructure
+from .qp import QPResult, QPStatus, RowStructure, StoredQPData
 
 SOURCE = Path(__file__).with_name("riccati_ipm.c")
 FLAGS = ("-O3", "-march=native", "-fno-math-errno")
@@ -80,7 +80,7 @@ def _ptr(a: np.ndarray, ctype=ctypes.c_double):
     return a.ctypes.data_as(ctypes.POINTER(ctype))
 
 
-class RiccatiBackend:
+class RiccatiBackend(StoredQPData):
     """Structure-exploiting interior point for the OCP QP (needs gcc; see the module docstring)."""
 
     name = "riccati"
@@ -214,24 +214,7 @@ class RiccatiBackend:
                       _ptr(self.sidx, ctypes.c_int), _ptr(b["d"]), _ptr(b["lbu"]), _ptr(b["ubu"]),
                       _ptr(self.idxbx, ctypes.c_int), _ptr(b["lbx"]), _ptr(b["ubx"]), _ptr(b["x0"]), _ptr(b["x"]),
                       _ptr(b["u"]), _ptr(b["s"]), _ptr(b["lam"]), _ptr(b["t"]), _ptr(b["work"]), _ptr(b["info"]))
-        self._Px, self._Ax = P.data.copy(), A.data.copy()
-        self._q, self._l, self._u = q.copy(), l.copy(), u.copy()
-        self._matrices_dirty = True
-
-    def update(self, *, Px: np.ndarray | None = None, Ax: np.ndarray | None = None, q: np.ndarray | None = None,
-               l: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
-        if Px is not None:
-            self._Px[:] = Px
-            self._matrices_dirty = True
-        if Ax is not None:
-            self._Ax[:] = Ax
-            self._matrices_dirty = True
-        if q is not None:
-            self._q[:] = q
-        if l is not None:
-            self._l[:] = l
-        if u is not None:
-            self._u[:] = u
+        self._store(P, A, q, l, u)
 
     def solve(self, z0: np.ndarray | None = None, y0: np.ndarray | None = None) -> QPResult:
         t0 = time.perf_counter()
