@@ -63,6 +63,29 @@ def time_vector(num_envs: int, action: np.ndarray, seconds: float) -> float:
             return num_envs * calls / elapsed
 
 
+def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20) -> float:
+    """Serial kernel cost [us per world-step], best of ``repeats`` (a steadier signal than wall-clock rates)."""
+    from uav_perception_env import kernels
+
+    env = gym.make_vec(ENV_ID, num_envs=num_worlds, vectorization_mode="vector_entry_point")
+    w = env.unwrapped._world
+    env.reset(seed=0)
+    w.action[:] = hover_action(env.unwrapped.platform)
+    args = (w.state, w.action, w.step_index, w.active, w.plant, w.inertia, w.inertia_inv, w.force_matrix,
+            w.torque_matrix, w.wind, w.world, w.path_t, w.path_p, w.path_v, w.path_n, w.sim_config, w.cam,
+            w.preview, w.weights, w.obs, w.metrics, w.obstacle_distances, w.terms, w.reward, w.termination)
+    kernels.step_worlds_serial(1, *args)  # compilation
+    state, step_index = w.state.copy(), w.step_index.copy()
+    best = np.inf
+    for _ in range(repeats):
+        w.state[:], w.step_index[:] = state, step_index
+        start = time.perf_counter()
+        kernels.step_worlds_serial(1, *args)
+        best = min(best, time.perf_counter() - start)
+    env.close()
+    return best / num_worlds * 1e6
+
+
 def run(num_envs: list[int], seconds: float) -> list[tuple[str, float]]:
     rows = []
     pendulum = gym.make("Pendulum-v1")
@@ -96,6 +119,7 @@ def main(argv: list[str] | None = None) -> list[tuple[str, float]]:
     single = rows[1][1]
     print(f"\nsingle env: {single:,.0f} steps/s (target {SINGLE_TARGET:,.0f}: "
           f"{'met' if single >= SINGLE_TARGET else 'missed'})")
+    print(f"serial kernel at 4096 worlds: {time_kernel_serial():.3f} us per world-step")
     largest = rows[-1]
     if args.num_envs[-1] == 4096:
         print(f"vector env at 4096: {largest[1]:,.0f} steps/s (target {VECTOR_TARGET:,.0f}: "

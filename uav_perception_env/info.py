@@ -48,26 +48,37 @@ def world_info(world: WorldBatch, b: int) -> dict[str, Any]:
 
 
 def batch_info(world: WorldBatch) -> dict[str, Any]:
-    """Metrics of every world as arrays with a leading batch axis (vector env)."""
-    m = world.metrics
+    """Metrics of every world as arrays with a leading batch axis (vector env).
+
+    The metric and reward-term rows are transposed into fresh blocks once per call, so every
+    entry is a contiguous row of a new array (not a view of the kernel's buffers).
+    """
+    m = world.metrics.T.copy()  # (METRICS_SIZE, B)
+    terms = world.terms.T.copy()  # (REWARD_SIZE, B)
     d_min = world.world[:, K.W_D_MIN]
-    obstacle_violation = (m[:, K.M_TARGET_DIST] < d_min) | np.any(world.obstacle_distances < d_min[:, None], axis=1)
+    target_distance = m[K.M_TARGET_DIST]
+    obstacle_violation = target_distance < d_min
+    distances = world.obstacle_distances
+    for l in range(distances.shape[1]):
+        obstacle_violation |= distances[:, l] < d_min
+    counts = m[K.M_RATE_SAT:K.M_CLIPPED + 1].astype(np.int64)  # rotor rate, rotor acceleration, action clipped
+    in_fov = m[K.M_IN_FOV]
     return {
         "time": world.step_index * world.config.control_period,
-        "target_in_fov": m[:, K.M_IN_FOV] > 0.5,
-        "cos_beta_tgt": m[:, K.M_COS_BETA].copy(),
-        "target_distance": m[:, K.M_TARGET_DIST].copy(),
-        "obstacle_distances": world.obstacle_distances.copy(),
-        "min_obstacle_distance": m[:, K.M_MIN_OBS_DIST].copy(),
-        "tracking_error": m[:, K.M_TRACK_ERR].copy(),
-        "control_effort": m[:, K.M_EFFORT].copy(),
-        "fov_violation": m[:, K.M_IN_FOV] < 0.5,
+        "target_in_fov": in_fov > 0.5,
+        "cos_beta_tgt": m[K.M_COS_BETA],
+        "target_distance": target_distance,
+        "obstacle_distances": distances.copy(),
+        "min_obstacle_distance": m[K.M_MIN_OBS_DIST],
+        "tracking_error": m[K.M_TRACK_ERR],
+        "control_effort": m[K.M_EFFORT],
+        "fov_violation": in_fov < 0.5,
         "obstacle_violation": obstacle_violation,
-        "speed_violation": m[:, K.M_SPEED] > world.platform.max_speed,
-        "body_rate_violation": m[:, K.M_BODY_RATE] > world.platform.max_body_rate,
-        "action_clipped": m[:, K.M_CLIPPED].astype(np.int64),
-        "rotor_rate_saturations": m[:, K.M_RATE_SAT].astype(np.int64),
-        "rotor_acceleration_saturations": m[:, K.M_ACCEL_SAT].astype(np.int64),
-        "reward_terms": {name: world.terms[:, i].copy() for i, name in enumerate(REWARD_TERMS)},
+        "speed_violation": m[K.M_SPEED] > world.platform.max_speed,
+        "body_rate_violation": m[K.M_BODY_RATE] > world.platform.max_body_rate,
+        "action_clipped": counts[K.M_CLIPPED - K.M_RATE_SAT],
+        "rotor_rate_saturations": counts[0],
+        "rotor_acceleration_saturations": counts[K.M_ACCEL_SAT - K.M_RATE_SAT],
+        "reward_terms": {name: terms[i] for i, name in enumerate(REWARD_TERMS)},
         "termination_code": world.termination.copy(),
     }

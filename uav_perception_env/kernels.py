@@ -45,12 +45,12 @@ CONFIG_SIZE = 12
 ACTION_MODE_RATE, ACTION_MODE_ACCELERATION = 0, 1
 # metrics columns
 (M_IN_FOV, M_COS_BETA, M_TARGET_DIST, M_TRACK_ERR, M_MIN_OBS_DIST, M_FOV_H, M_FOV_V, M_SPEED, M_BODY_RATE,
- M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_TILT) = range(14)
+ M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_COS_TILT) = range(14)
 METRICS_SIZE = 14
 METRIC_NAMES = ("target_in_fov", "cos_beta_tgt", "target_distance", "tracking_error", "min_obstacle_distance",
                 "fov_horizontal_residual", "fov_vertical_residual", "speed", "max_body_rate",
                 "rotor_rate_saturations", "rotor_acceleration_saturations", "action_clipped",
-                "control_effort", "tilt")
+                "control_effort", "cos_tilt")
 # reward terms (order of RewardWeights)
 R_TRACK, R_TGT_DIST, R_IN_VIEW, R_CENTER, R_OBSTACLE, R_EFFORT, R_ALIVE, R_TERMINATION = range(8)
 REWARD_SIZE = 8
@@ -63,7 +63,7 @@ NUM_GUSTS = 3
 O_POS, O_QUAT, O_VEL, O_RATE, O_ROTOR = 0, 3, 7, 10, 13
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _wind(wind, b, t, axis):
     f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
@@ -72,7 +72,7 @@ def _wind(wind, b, t, axis):
     return f
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _integrate(x, u, t0, dt, substeps, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, wind, b,
                windy, k1, k2, k3, k4, tmp, f_ext):
     """RK4 substeps with u held (zero-order hold over the control period), q renormalised.
@@ -106,7 +106,7 @@ def _integrate(x, u, t0, dt, substeps, mass, gravity, inertia, inertia_inv, forc
             x[i] = x[i] / n
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
@@ -171,15 +171,18 @@ def _rotor_input(b, x, action, config, u, metrics):
     metrics[b, M_EFFORT] = effort / num_rotors
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _body(b, j, t, path_t, path_p, path_v, path_n, out):
     path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
 
-@register_jitable
-def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
+@register_jitable(inline="always")
+def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, obs, metrics,
              obstacle_distances, body):
-    """Observation row and the geometric metrics of world b (own state ``x``) at time t."""
+    """Observation row and the geometric metrics of world b (own state ``x``) at time t.
+
+    ``cam_q``/``cam_offset`` are tuples (no array views in the hot loop).
+    """
     num_rotors = x.shape[0] - GAMMA_START
     max_obs = obstacle_distances.shape[1]
     o = obs
@@ -194,7 +197,7 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam, previe
         o[b, i0 + i] = body[i] - x[i]
         o[b, i0 + 3 + i] = body[3 + i]
     cx, cy, cz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], body[0], body[1], body[2],
-                                 cam[0:4], cam[4:7])
+                                 cam_q, cam_offset)
     o[b, i0 + 6] = cx
     o[b, i0 + 7] = cy
     o[b, i0 + 8] = cz
@@ -236,50 +239,50 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam, previe
                 o[b, i_vel + 3 * l + i] = 0.0
             o[b, i_mask + l] = 0.0
     metrics[b, M_MIN_OBS_DIST] = d_min_obs
-    # reference ahead
+    # reference ahead: evaluated once at t (tracking error, velocity, and a preview time of 0)
     i_ref = i_mask + max_obs
     j_ref = 1 + max_obs
     has_ref = world[b, W_HAS_REF] > 0.5
     n_prev = preview.shape[0]
-    for j in range(n_prev):
-        if has_ref:
-            _body(b, j_ref, t + preview[j], path_t, path_p, path_v, path_n, body)
-            for i in range(3):
-                o[b, i_ref + 3 * j + i] = body[i] - x[i]
-        else:
-            for i in range(3):
-                o[b, i_ref + 3 * j + i] = 0.0
     i_rv = i_ref + 3 * n_prev
     if has_ref:
         _body(b, j_ref, t, path_t, path_p, path_v, path_n, body)
-        dx = body[0] - x[0]
-        dy = body[1] - x[1]
-        dz = body[2] - x[2]
-        metrics[b, M_TRACK_ERR] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        rx = body[0] - x[0]
+        ry = body[1] - x[1]
+        rz = body[2] - x[2]
+        metrics[b, M_TRACK_ERR] = math.sqrt(rx * rx + ry * ry + rz * rz)
         for i in range(3):
             o[b, i_rv + i] = body[3 + i]
         o[b, i_rv + 3] = 1.0
+        for j in range(n_prev):
+            if preview[j] == 0.0:
+                o[b, i_ref + 3 * j] = rx
+                o[b, i_ref + 3 * j + 1] = ry
+                o[b, i_ref + 3 * j + 2] = rz
+            else:
+                _body(b, j_ref, t + preview[j], path_t, path_p, path_v, path_n, body)
+                for i in range(3):
+                    o[b, i_ref + 3 * j + i] = body[i] - x[i]
     else:
         metrics[b, M_TRACK_ERR] = np.nan
-        for i in range(3):
-            o[b, i_rv + i] = 0.0
-        o[b, i_rv + 3] = 0.0
+        for j in range(3 * n_prev + 4):
+            o[b, i_ref + j] = 0.0
     o[b, i_rv + 4] = t
     # kinematic limits (state constraints of section 4.1.3)
     metrics[b, M_SPEED] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     metrics[b, M_BODY_RATE] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
     r22 = 1.0 - 2.0 * (x[4] * x[4] + x[5] * x[5])
-    metrics[b, M_TILT] = math.acos(max(-1.0, min(1.0, r22)))
+    metrics[b, M_COS_TILT] = max(-1.0, min(1.0, r22))  # cos(tilt); the crash test compares cosines
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _termination(b, x, metrics, world, config):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return TERM_NONFINITE
     if metrics[b, M_TARGET_DIST] < world[b, W_COLLISION] or metrics[b, M_MIN_OBS_DIST] < world[b, W_COLLISION]:
         return TERM_COLLISION
-    if math.cos(metrics[b, M_TILT]) < config[C_COS_MAX_TILT]:
+    if metrics[b, M_COS_TILT] < config[C_COS_MAX_TILT]:
         return TERM_CRASH
     for i in range(3):
         if x[i] < world[b, W_ARENA_LO + i] or x[i] > world[b, W_ARENA_HI + i]:
@@ -287,7 +290,7 @@ def _termination(b, x, metrics, world, config):
     return TERM_NONE
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     track = metrics[b, M_TRACK_ERR]
     terms[b, R_TRACK] = -weights[R_TRACK] * track if world[b, W_HAS_REF] > 0.5 else 0.0
@@ -327,6 +330,8 @@ def step_worlds_impl(num_chunks, state, action, step_index, active, plant, inert
     num_worlds = state.shape[0]
     nx = state.shape[1]
     num_rotors = action.shape[1]
+    cam_q = (cam[0], cam[1], cam[2], cam[3])
+    cam_offset = (cam[4], cam[5], cam[6])
     for c in prange(num_chunks):
         x = np.empty(nx)
         k1 = np.empty(nx)
@@ -361,8 +366,8 @@ def step_worlds_impl(num_chunks, state, action, step_index, active, plant, inert
                 state[b, i] = x[i]
             step_index[b] += 1
             t1 = step_index[b] * period
-            _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam, preview, obs, metrics,
-                     obstacle_distances, body)
+            _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, obs,
+                     metrics, obstacle_distances, body)
             code = _termination(b, x, metrics, world, config)
             termination[b] = code
             reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
@@ -374,12 +379,14 @@ def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v
     period = config[C_PERIOD]
     x = np.empty(state.shape[1])
     body = np.empty(9)
+    cam_q = (cam[0], cam[1], cam[2], cam[3])
+    cam_offset = (cam[4], cam[5], cam[6])
     for b in range(state.shape[0]):
         if active[b]:
             for i in range(state.shape[1]):
                 x[i] = state[b, i]
-            _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam, preview,
-                     obs, metrics, obstacle_distances, body)
+            _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset,
+                     preview, obs, metrics, obstacle_distances, body)
 
 
 def _drop_stale_cache() -> None:
@@ -405,7 +412,10 @@ def _drop_stale_cache() -> None:
 
 _COMPILED_SOURCES = ("kernels.py", "dynamics.py", "geometry.py", "camera.py", "motion.py", "state.py")
 _drop_stale_cache()
-_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+# fastmath: only fused multiply-add (contract) and reciprocal-multiply for divisions (arcp); no nnan/ninf
+# (the termination test relies on isfinite), no reassociation. Serial and parallel kernels stay bitwise
+# equal (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no array arguments.
+_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract", "arcp"}}
 step_worlds_serial = numba.njit(step_worlds_impl, **_OPTIONS)
 step_worlds_parallel = numba.njit(step_worlds_impl, parallel=True, **_OPTIONS)
 observe_worlds = numba.njit(observe_worlds_impl, **_OPTIONS)

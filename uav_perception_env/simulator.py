@@ -29,6 +29,7 @@ SIMULATION_RATE = 200.0  # Hz, section 5.1
 CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
 PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
 PARALLEL_MIN_WORLDS = 256
+CHUNKS_PER_THREAD = 4
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ def _call(kernel, *args) -> None:
     Inlining the model into the kernel trips numba's internal ``NumbaIRAssumptionWarning``
     (an SSA self-check numba itself calls harmless); users should not see it.
     """
-    if kernel.signatures:
+    if kernel.overloads:  # a plain dict lookup; ``signatures`` rebuilds a list of hashed types per call
         kernel(*args)
         return
     with warnings.catch_warnings():
@@ -150,7 +151,9 @@ class WorldBatch:
         # Below a few hundred worlds, starting threads costs more than it saves.
         self._parallel = b >= PARALLEL_MIN_WORLDS
         self._kernel = K.step_worlds_parallel if self._parallel else K.step_worlds_serial
-        self._num_chunks = numba.get_num_threads() if self._parallel else 1
+        # A few chunks per thread, handed out one at a time (``parallel_chunksize(1)``): a thread that shares
+        # its core with another process then does less of the batch instead of holding up the step.
+        self._num_chunks = min(b, CHUNKS_PER_THREAD * numba.get_num_threads()) if self._parallel else 1
 
     def _observation_noise_std(self) -> np.ndarray | None:
         if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
@@ -210,12 +213,19 @@ class WorldBatch:
 
     def step(self, rngs) -> None:
         """Advance the active worlds by one control period using ``self.action``."""
+        if self._parallel:
+            with numba.parallel_chunksize(1):
+                self._step_kernel()
+        else:
+            self._step_kernel()
+        self._add_noise(self.active, rngs)
+
+    def _step_kernel(self) -> None:
         _call(self._kernel, self._num_chunks, self.state, self.action, self.step_index, self.active, self.plant,
               self.inertia, self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world,
               self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview,
               self.weights, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
               self.termination)
-        self._add_noise(self.active, rngs)
 
     def _add_noise(self, mask: np.ndarray, rngs) -> None:
         if self._noise_std is None:
