@@ -1,0 +1,81 @@
+"""Tiny PPO, SAC and residual-SAC runs: save, load, identical actions; seeded determinism."""
+
+import numpy as np
+import pytest
+import torch
+from training_test_utils import tiny_config
+
+from training.agents import AgentPolicy, make_policy, resolve_model_path
+from training.envs import make_env
+from training.residual import make_base_policy, residual_action, residual_observation
+from training.train import ALGORITHMS, train
+
+CASES = {
+    "ppo": dict(algo="ppo"),
+    "sac": dict(algo="sac"),
+    "residual_sac": dict(algo="sac", env_id="UAVPerception/FollowObstacles-v0", residual=True, base="geometric",
+                         env__n_envs=2),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_train_save_load_identical_actions(tmp_path, case):
+    cfg = tiny_config(out=tmp_path / case, **CASES[case])
+    result = train(cfg)
+    for name in ("final_model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "config.json",
+                 "eval/evaluations.npz"):
+        assert (tmp_path / case / name).exists(), name
+    assert list((tmp_path / case / "checkpoints").glob("model_*_steps.zip"))
+    assert list((tmp_path / case / "tb").iterdir())
+    assert result.timesteps >= cfg.total_timesteps
+
+    env = make_env(cfg.env.env_id)
+    a = AgentPolicy(result.final_model, env)
+    b = make_policy(str(result.final_model), env)
+    model = ALGORITHMS[cfg.algo].load(result.final_model, device="cpu")
+    ref_base = make_base_policy("geometric", env)
+    obs, info = env.reset(seed=1)
+    for p in (a, b, ref_base):
+        p.reset(info)
+    for _ in range(30):
+        act_a, _ = a.predict(obs)
+        act_b, _ = b.predict(obs)
+        np.testing.assert_array_equal(act_a, act_b)
+        assert env.action_space.contains(act_a)
+        # The policy equals a fresh load of the zip applied by hand: normalise, predict, compose.
+        if a.residual:
+            base_action, _ = ref_base.predict(obs)
+            x = residual_observation(obs, base_action)
+            raw, _ = model.predict(a.obs_rms.normalize_obs(x), deterministic=True)
+            expected = residual_action(base_action, raw, cfg.residual.scale)
+        else:
+            raw, _ = model.predict(a.obs_rms.normalize_obs(obs), deterministic=True)
+            expected = a.action_map(raw).astype(np.float32)
+        np.testing.assert_array_equal(act_a, expected)
+        obs, _, term, trunc, _ = env.step(act_a)
+        if term or trunc:
+            break
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_seeded_training_is_deterministic(tmp_path, algo):
+    runs = [train(tiny_config(algo, tmp_path / f"r{i}", eval_freq=0, checkpoint_freq=0, seed=7)) for i in range(3)]
+    cls = ALGORITHMS[algo]
+    params = [torch.cat([p.detach().flatten() for p in cls.load(r.final_model, device="cpu").policy.parameters()])
+              for r in runs[:2]]
+    assert torch.equal(params[0], params[1])
+    other = train(tiny_config(algo, tmp_path / "other", eval_freq=0, checkpoint_freq=0, seed=8))
+    p_other = torch.cat([p.detach().flatten() for p in cls.load(other.final_model, device="cpu").policy.parameters()])
+    assert not torch.equal(params[0], p_other)
+
+
+def test_model_paths_resolve_and_fail_clearly(tmp_path):
+    result = train(tiny_config("ppo", tmp_path / "run", checkpoint_freq=0))
+    assert resolve_model_path(tmp_path / "run") == tmp_path / "run" / "best_model.zip"
+    assert resolve_model_path(tmp_path / "run" / "final_model") == result.final_model
+    with pytest.raises(ValueError, match="model must be a saved .zip"):
+        resolve_model_path(tmp_path / "missing.zip")
+    with pytest.raises(ValueError, match="was trained on UAVPerception/Follow-v0"):
+        AgentPolicy(result.final_model, make_env("UAVPerception/FollowObstacles-v0"))
+    with pytest.raises(ValueError, match="policy must be one of"):
+        make_policy("not-a-policy", make_env("UAVPerception/Follow-v0"))

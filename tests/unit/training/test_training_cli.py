@@ -1,0 +1,79 @@
+"""The ``uavpe`` command line: --help of every subcommand, errors, a tiny train then evaluate."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from training.cli import build_parser, main
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "benchmark", "report", "sweep"])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    assert f"usage: uavpe {command}" in capsys.readouterr().out
+
+
+def test_console_script_help():
+    out = subprocess.run([sys.executable, "-m", "training.cli", "--help"], capture_output=True, text=True, check=True)
+    assert "train" in out.stdout and "benchmark" in out.stdout
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--env", "UAVPerception/Nope-v0", "--out", "x", "--timesteps", "10"], "env_id must be a registered id"),
+    (["train", "--timesteps", "0", "--out", "x"], "total_timesteps must be > 0"),
+    (["train", "--hover-band", "5", "--out", "x"], "hover_band must be in"),
+    (["train", "--set", "sac.batch_size", "--out", "x"], "--set must look like"),
+    (["evaluate", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--seeds", "a:b", "--out", "x"],
+     "seeds must look like"),
+    (["benchmark", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--reference", "nmpc",
+      "--out", "x"], "--reference must be one of"),
+    (["report", "--episodes", "missing.csv", "--out", "x"], "--episodes must be an episodes.csv file"),
+    (["evaluate", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--env-kwargs", "[1]", "--out", "x"],
+     "--env-kwargs must be a JSON object"),
+])
+def test_bad_input_is_a_clear_error(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_train_then_evaluate_then_benchmark(tmp_path, capsys):
+    run = tmp_path / "run"
+    code = main(["train", "--algo", "ppo", "--env", "UAVPerception/Follow-v0", "--timesteps", "256", "--seed", "0",
+                 "--out", str(run), "--n-envs", "2", "--eval-freq", "128", "--eval-episodes", "1",
+                 "--max-episode-steps", "50", "--set", "ppo.n_steps=64", "--set", "ppo.batch_size=64",
+                 "--set", "ppo.net_arch=[16,16]", "--no-progress"])
+    assert code == 0
+    assert (run / "final_model.zip").exists() and (run / "vecnormalize.pkl").exists()
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["ppo"]["n_steps"] == 64 and cfg["env"]["n_envs"] == 2 and cfg["total_timesteps"] == 256
+    ev = tmp_path / "eval"
+    assert main(["evaluate", "--policy", str(run / "final_model.zip"), "--env", "UAVPerception/Follow-v0",
+                 "--seeds", "0,1", "--out", str(ev), "--max-steps", "30"]) == 0
+    assert (ev / "episodes.csv").exists() and (ev / "summary.md").exists()
+    bench = tmp_path / "bench"
+    assert main(["benchmark", "--policy", f"ppo={run}", "--policy", "geometric", "--env", "UAVPerception/Follow-v0",
+                 "--seeds", "0:2", "--out", str(bench), "--reference", "geometric", "--run", f"ppo={run}",
+                 "--max-steps", "30", "--resamples", "100"]) == 0
+    for name in ("episodes.csv", "summary.json", "summary.csv", "summary.md", "metrics.png", "learning_curves.png"):
+        assert (bench / name).exists(), name
+    assert "Paired differences to `geometric`" in (bench / "summary.md").read_text()
+    # report re-aggregates the episodes without rollouts, to the same numbers.
+    again = tmp_path / "again"
+    assert main(["report", "--episodes", str(bench / "episodes.csv"), "--out", str(again), "--reference", "geometric",
+                 "--resamples", "100"]) == 0
+    first = json.loads((bench / "summary.json").read_text())["policies"]
+    second = json.loads((again / "summary.json").read_text())["policies"]
+    assert second["geometric"]["return"]["point"] == pytest.approx(first["geometric"]["return"]["point"])
+    assert second["ppo"]["terminated"] == first["ppo"]["terminated"]
+
+
+def test_parser_defaults():
+    args = build_parser().parse_args(["train", "--residual", "--out", "x"])
+    assert args.algo is None and args.base == "nmpc" and args.residual

@@ -1,0 +1,142 @@
+"""Trained agents as policies with the base-policy protocol, and policies by name.
+
+:class:`AgentPolicy` wraps a saved SB3 model so that it decides from the env's raw
+observation like the NMPC does: it applies the saved ``VecNormalize`` statistics, the hover
+band (pure RL) or the residual composition with its base policy (residual RL), and returns
+the env action. :func:`make_policy` builds any benchmark policy from a spec string:
+
+- ``"nmpc"``: :class:`controllers.NMPCPolicy`
+- ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
+- ``"hover"``: :class:`training.residual.HoverPolicy`
+- ``"random"``: uniform random actions (seeded by the episode)
+- a path to a ``.zip`` saved by :func:`training.train.train` (or a run directory: its ``best_model.zip``)
+"""
+
+from __future__ import annotations
+
+import pickle
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecNormalize
+
+from .config import TrainConfig
+from .envs import HoverActionMap
+from .residual import BasePolicy, make_base_policy, residual_action, residual_observation
+from .train import ALGORITHMS
+
+NAMED_POLICIES = ("nmpc", "geometric", "hover", "random")
+
+
+def resolve_model_path(path: str | Path) -> Path:
+    """A model ``.zip``: the path itself, or a run directory's ``best_model.zip`` (else ``final_model.zip``)."""
+    p = Path(path)
+    if p.is_dir():
+        for name in ("best_model.zip", "final_model.zip"):
+            if (p / name).exists():
+                return p / name
+        raise ValueError(f"model directory {p} holds neither best_model.zip nor final_model.zip")
+    if p.suffix != ".zip":
+        p = p.with_suffix(".zip")
+    if not p.exists():
+        raise ValueError(f"model must be a saved .zip or a run directory (no file at {p})")
+    return p
+
+
+def _run_dir(model_path: Path) -> Path:
+    for d in (model_path.parent, model_path.parent.parent):
+        if (d / "config.json").exists():
+            return d
+    raise ValueError(f"no config.json next to {model_path} or in its parent; was it saved by training.train?")
+
+
+def _vecnormalize_path(model_path: Path) -> Path:
+    name = model_path.stem
+    if name == "best_model":
+        return model_path.parent / "best_vecnormalize.pkl"
+    match = re.fullmatch(r"(.*)_(\d+)_steps", name)
+    if match:
+        return model_path.parent / f"{match.group(1)}_vecnormalize_{match.group(2)}_steps.pkl"
+    return model_path.parent / "vecnormalize.pkl"
+
+
+class AgentPolicy:
+    """A saved agent acting on raw env observations (``reset(info)``, ``predict(obs)``).
+
+    Args:
+        model_path: the ``.zip`` (or run directory).
+        env: the env it will act in (builds the residual's base policy and the hover band).
+    """
+
+    def __init__(self, model_path: str | Path, env: gym.Env) -> None:
+        self.model_path = resolve_model_path(model_path)
+        self.config = TrainConfig.load(_run_dir(self.model_path) / "config.json")
+        self.model = ALGORITHMS[self.config.algo].load(self.model_path, device="cpu")
+        self.obs_rms: VecNormalize | None = None
+        vn_path = _vecnormalize_path(self.model_path)
+        if self.config.env.normalize_obs:
+            if not vn_path.exists():
+                raise ValueError(f"the run normalised observations but {vn_path} is missing")
+            with vn_path.open("rb") as f:
+                self.obs_rms = pickle.load(f)
+            self.obs_rms.training = False
+        self.residual = self.config.residual.enabled
+        self.base: BasePolicy | None = make_base_policy(self.config.residual.base, env) if self.residual else None
+        expected = env.observation_space.shape[0] + (env.action_space.shape[0] if self.residual else 0)
+        if self.model.observation_space.shape != (expected,):
+            raise ValueError(f"model {self.model_path} was trained on {self.config.env.env_id} with observations of "
+                             f"shape {self.model.observation_space.shape}; this env needs ({expected},)")
+        band = self.config.env.hover_band
+        self.action_map = HoverActionMap(env.unwrapped.platform, band) if (band and not self.residual) else None
+        self.last_info: dict = {}
+
+    def reset(self, info: dict | None = None) -> None:
+        """Start an episode (resets the residual's base policy)."""
+        if self.base is not None:
+            self.base.reset(info)
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        """The env action for one raw observation; returns ``(action, None)``."""
+        obs = np.asarray(obs, dtype=np.float32)
+        base_action = None
+        if self.base is not None:
+            base_action, _ = self.base.predict(obs)
+            obs = residual_observation(obs, base_action)
+        x = self.obs_rms.normalize_obs(obs) if self.obs_rms is not None else obs
+        action, _ = self.model.predict(x, deterministic=deterministic)
+        if base_action is not None:
+            self.last_info = {"correction": action}
+            return residual_action(base_action, action, self.config.residual.scale), None
+        if self.action_map is not None:
+            action = self.action_map(action)
+        return np.asarray(action, dtype=np.float32), None
+
+
+class RandomPolicy:
+    """Uniform random actions, reseeded at every reset from the episode's scenario seed."""
+
+    def __init__(self, env: gym.Env, seed: int = 0) -> None:
+        self.space = env.action_space
+        self._seed = seed
+        self.space.seed(seed)
+
+    def reset(self, info: dict | None = None) -> None:
+        """Draws continue from the seeded space."""
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        return self.space.sample(), None
+
+
+def make_policy(spec: str, env: gym.Env) -> BasePolicy:
+    """A policy for ``env`` from a spec (one of ``NAMED_POLICIES`` or a model path)."""
+    if spec == "random":
+        return RandomPolicy(env)
+    if spec in ("nmpc", "geometric", "hover"):
+        return make_base_policy(spec, env)
+    path = Path(spec)
+    if path.suffix == ".zip" or path.is_dir():
+        return AgentPolicy(path, env)
+    raise ValueError(f"policy must be one of {NAMED_POLICIES} or a path to a saved model .zip / run directory "
+                     f"(got {spec!r})")

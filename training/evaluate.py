@@ -1,0 +1,309 @@
+"""One evaluation path for every policy: seeded episodes -> per-episode metrics -> intervals.
+
+:func:`run_episode` plays one episode of any policy with the base-policy protocol
+(``reset(info)``, ``predict(obs)``) and reduces the env's step ``info`` to the benchmark's
+metrics (:class:`EpisodeMetrics`). :func:`evaluate` runs one policy on the seeded
+scenarios of several envs: seed ``s`` gives every policy the same layout, plant
+perturbation and wind. :func:`summarize` aggregates across seeds with the interquartile
+mean (or the mean, for rates) and a 95 % stratified bootstrap interval (strata: envs;
+``scipy.stats.bootstrap`` resampling each env's episodes independently, percentile method),
+and paired differences to a reference policy with their intervals.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from scipy import stats
+
+from .envs import make_env
+from .residual import BasePolicy
+
+SUCCESS_IN_VIEW = 0.5  # an episode that loses the target for most of it has not done the task
+
+# metric -> (aggregate, higher is better, description)
+METRICS: dict[str, tuple[str, bool, str]] = {
+    "success": ("mean", True, "not terminated, obstacle, speed and body-rate constraints met at every step, "
+                "target in view >= 50 % of the steps"),
+    "terminated": ("mean", False, "episode ended early (collision, crash, out of arena)"),
+    "collision": ("mean", False, "terminated by a collision with the target or an obstacle"),
+    "in_view_fraction": ("iqm", True, "fraction of steps with the target inside the FoV"),
+    "min_obstacle_distance": ("iqm", True, "closest approach to any obstacle or the target [m]"),
+    "tracking_error": ("iqm", False, "mean |p - p_ref| (track tasks) [m]"),
+    "distance_error": ("iqm", False, "mean |d_target - d*| (follow tasks) [m]"),
+    "control_effort": ("iqm", False, "mean (Omega_dot / Omega_dot_max)^2"),
+    "constraint_violation_fraction": ("iqm", False, "fraction of steps violating obstacle, speed or body rate"),
+    "return": ("iqm", True, "undiscounted episode return"),
+    "compute_ms": ("iqm", False, "median wall time per decision [ms]"),
+}
+
+
+@dataclass
+class EpisodeMetrics:
+    """Metrics of one episode (NaN where a metric does not apply, e.g. tracking in a follow task)."""
+
+    policy: str
+    env_id: str
+    seed: int
+    steps: int
+    termination_reason: str
+    success: float
+    collision: float
+    in_view_fraction: float
+    min_obstacle_distance: float
+    tracking_error: float
+    distance_error: float
+    control_effort: float
+    constraint_violation_fraction: float
+    fov_violation_steps: int
+    obstacle_violation_steps: int
+    speed_violation_steps: int
+    body_rate_violation_steps: int
+    saturated_steps: int
+    compute_ms: float
+    compute_ms_max: float
+
+    # "return" is a keyword: stored as episode_return, reported as "return".
+    episode_return: float = 0.0
+
+    def as_row(self) -> dict[str, Any]:
+        row = asdict(self)
+        row["return"] = row.pop("episode_return")
+        row["terminated"] = float(self.termination_reason != "")
+        return row
+
+
+def run_episode(env: gym.Env, policy: BasePolicy, seed: int, label: str = "policy",
+                max_steps: int | None = None) -> EpisodeMetrics:
+    """Play one episode of ``policy`` on ``env`` reset with ``seed`` and reduce its step infos."""
+    obs, info = env.reset(seed=seed)
+    policy.reset(info)
+    scenario = info["scenario"]
+    total, steps = 0.0, 0
+    in_view = dist_err = effort = 0.0
+    track: list[float] = []
+    min_dist = math.inf
+    viol = {"fov": 0, "obstacle": 0, "speed": 0, "body_rate": 0}
+    any_viol = saturated = 0
+    times: list[float] = []
+    while True:
+        t0 = time.perf_counter()
+        action, _ = policy.predict(obs)
+        times.append(time.perf_counter() - t0)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        steps += 1
+        in_view += float(info["target_in_fov"])
+        dist_err += abs(info["target_distance"] - scenario.d_target)
+        effort += info["control_effort"]
+        if "tracking_error" in info:
+            track.append(info["tracking_error"])
+        min_dist = min(min_dist, info["min_obstacle_distance"], info["target_distance"])
+        cv = info["constraint_violations"]
+        for k in viol:
+            viol[k] += int(cv[k])
+        any_viol += int(cv["obstacle"] or cv["speed"] or cv["body_rate"])
+        saturated += int(any(v > 0 for v in info["saturations"].values()))
+        if terminated or truncated or (max_steps is not None and steps >= max_steps):
+            break
+    reason = info["termination_reason"] if terminated else ""
+    ok = ((not terminated) and viol["obstacle"] == 0 and viol["speed"] == 0 and viol["body_rate"] == 0
+          and in_view / steps >= SUCCESS_IN_VIEW)
+    follow = scenario.task == "follow"
+    return EpisodeMetrics(
+        policy=label, env_id=env.spec.id if env.spec is not None else "?", seed=int(seed), steps=steps,
+        termination_reason=reason, success=float(ok), collision=float(reason == "collision"),
+        in_view_fraction=in_view / steps, min_obstacle_distance=min_dist,
+        tracking_error=float(np.mean(track)) if track else math.nan,
+        distance_error=dist_err / steps if follow else math.nan, control_effort=effort / steps,
+        constraint_violation_fraction=any_viol / steps, fov_violation_steps=viol["fov"],
+        obstacle_violation_steps=viol["obstacle"], speed_violation_steps=viol["speed"],
+        body_rate_violation_steps=viol["body_rate"], saturated_steps=saturated,
+        compute_ms=1e3 * float(np.median(times)), compute_ms_max=1e3 * float(np.max(times)), episode_return=total)
+
+
+PolicyFactory = Callable[[gym.Env], BasePolicy]
+
+
+def evaluate(policy: str | PolicyFactory, env_ids: Sequence[str], seeds: Sequence[int], label: str | None = None,
+             env_kwargs: dict[str, Any] | None = None, max_steps: int | None = None,
+             progress: bool = False) -> list[EpisodeMetrics]:
+    """Every (env, seed) episode of one policy.
+
+    Args:
+        policy: a spec for :func:`training.agents.make_policy` (``"nmpc"``, ``"geometric"``, a model
+            path, ...) or a factory ``env -> policy``.
+        env_ids: registered ids; the policy is built once per env.
+        seeds: episode seeds (the same for every policy: same layouts, perturbations, wind).
+        label: name in the results (default: the spec).
+        env_kwargs: extra ``gym.make`` kwargs for every env.
+        max_steps: cap episodes (quick checks); ``None`` plays them to the end.
+    """
+    if not seeds:
+        raise ValueError("seeds must be a non-empty sequence of integers")
+    if not env_ids:
+        raise ValueError("env_ids must name at least one env")
+    from .agents import make_policy
+
+    if isinstance(policy, str):
+        spec = policy
+
+        def factory(env: gym.Env) -> BasePolicy:
+            return make_policy(spec, env)
+
+        label = label or spec
+    else:
+        factory = policy
+        label = label or getattr(policy, "__name__", "policy")
+    out = []
+    for env_id in env_ids:
+        env = make_env(env_id, env_kwargs)
+        pol = factory(env)
+        iterator = seeds
+        if progress:
+            from tqdm.auto import tqdm
+
+            iterator = tqdm(seeds, desc=f"{label} {env_id}", leave=False)
+        for seed in iterator:
+            out.append(run_episode(env, pol, int(seed), label, max_steps))
+        env.close()
+    return out
+
+
+# -- aggregation ----------------------------------------------------------------------------
+
+def iqm(x: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean(x, 0.25)``)."""
+    return stats.trim_mean(x, 0.25, axis=axis)
+
+
+def _mean(x: np.ndarray, axis: int | None = None) -> np.ndarray:
+    return np.mean(x, axis=axis)
+
+
+AGGREGATES: dict[str, Callable[..., np.ndarray]] = {"iqm": iqm, "mean": _mean}
+
+
+@dataclass
+class Interval:
+    """A point estimate with its confidence interval, from ``n`` values."""
+
+    point: float
+    low: float
+    high: float
+    n: int
+
+    def excludes_zero(self) -> bool:
+        """True where the interval lies on one side of 0 (never for fewer than 2 values: no interval)."""
+        return bool(self.n >= 2 and (self.low > 0 or self.high < 0))
+
+
+def stratified_bootstrap(strata: Sequence[np.ndarray], aggregate: str = "iqm", confidence: float = 0.95,
+                         n_resamples: int = 2000, seed: int = 0) -> Interval:
+    """Aggregate of the pooled values with a stratified bootstrap interval.
+
+    Each stratum (an env's episodes) is resampled with replacement on its own, the
+    aggregate computed on the pooled resample (rliable's stratified bootstrap), percentile
+    interval. NaN values are dropped; strata left empty are ignored.
+    """
+    if aggregate not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {sorted(AGGREGATES)} (got {aggregate!r})")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1) (got {confidence!r})")
+    func = AGGREGATES[aggregate]
+    clean = [np.asarray(s, dtype=float)[np.isfinite(np.asarray(s, dtype=float))] for s in strata]
+    clean = [s for s in clean if s.size > 0]
+    n = int(sum(s.size for s in clean))
+    if n == 0:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    point = float(func(np.concatenate(clean)))
+    if all(s.size < 2 for s in clean):
+        return Interval(point, point, point, n)
+    # scipy cannot resample a stratum of one value; it is pooled into every resample as it is.
+    resampled = [s for s in clean if s.size >= 2]
+    fixed = [s for s in clean if s.size < 2]
+    fixed_values = np.concatenate(fixed) if fixed else np.empty(0)
+
+    def statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        pooled = np.concatenate(samples, axis=axis)
+        if fixed_values.size:
+            extra = np.broadcast_to(fixed_values, pooled.shape[:-1] + fixed_values.shape)
+            pooled = np.concatenate([pooled, extra], axis=-1)
+        return func(pooled, axis=-1)
+
+    res = stats.bootstrap(tuple(resampled), statistic, n_resamples=n_resamples, confidence_level=confidence,
+                          method="percentile", vectorized=True, paired=False,
+                          rng=np.random.default_rng(seed))
+    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not np.isfinite(low) or not np.isfinite(high):  # degenerate (constant) resamples
+        low = high = point
+    return Interval(point, min(low, point), max(high, point), n)
+
+
+def _strata(episodes: Sequence[EpisodeMetrics], metric: str) -> list[np.ndarray]:
+    by_env: dict[str, list[float]] = {}
+    for e in episodes:
+        by_env.setdefault(e.env_id, []).append(float(e.as_row()[metric]))
+    return [np.array(v) for _, v in sorted(by_env.items())]
+
+
+def summarize(episodes: Sequence[EpisodeMetrics], reference: str | None = None, confidence: float = 0.95,
+              n_resamples: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """Per-policy aggregates of every metric, and paired differences to ``reference``.
+
+    Returns ``{"policies": {policy: {metric: Interval}}, "differences": {policy: {metric: Interval}},
+    "reference": reference, "envs": [...], "seeds": [...]}``. A difference is ``policy - reference``
+    on the same (env, seed), aggregated with the metric's aggregate.
+    """
+    policies = list(dict.fromkeys(e.policy for e in episodes))
+    if reference is not None and reference not in policies:
+        raise ValueError(f"reference must be one of the evaluated policies {policies} (got {reference!r})")
+    result: dict[str, Any] = {"policies": {}, "differences": {}, "reference": reference,
+                              "envs": sorted({e.env_id for e in episodes}),
+                              "seeds": sorted({e.seed for e in episodes})}
+    for p in policies:
+        eps = [e for e in episodes if e.policy == p]
+        result["policies"][p] = {m: stratified_bootstrap(_strata(eps, m), agg, confidence, n_resamples, seed)
+                                 for m, (agg, _, _) in METRICS.items()}
+    if reference is not None:
+        ref = {(e.env_id, e.seed): e.as_row() for e in episodes if e.policy == reference}
+        for p in policies:
+            if p == reference:
+                continue
+            diffs: dict[str, dict[str, list[float]]] = {m: {} for m in METRICS}
+            for e in episodes:
+                if e.policy != p or (e.env_id, e.seed) not in ref:
+                    continue
+                row, r = e.as_row(), ref[(e.env_id, e.seed)]
+                for m in METRICS:
+                    diffs[m].setdefault(e.env_id, []).append(float(row[m]) - float(r[m]))
+            result["differences"][p] = {
+                m: stratified_bootstrap([np.array(v) for _, v in sorted(diffs[m].items())], METRICS[m][0],
+                                        confidence, n_resamples, seed) for m in METRICS}
+    return result
+
+
+def episodes_from_rows(rows: Sequence[dict[str, Any]]) -> list[EpisodeMetrics]:
+    """Rebuild :class:`EpisodeMetrics` from CSV/JSON rows (as written by :mod:`training.report`)."""
+    names = {f.name: f.type for f in fields(EpisodeMetrics)}
+    out = []
+    for row in rows:
+        kw = {}
+        for key, value in row.items():
+            name = "episode_return" if key == "return" else key
+            if name not in names:  # derived columns ("terminated")
+                continue
+            if name in ("policy", "env_id", "termination_reason"):
+                kw[name] = "" if value is None else str(value)
+            elif name in ("seed", "steps") or name.endswith("_steps"):
+                kw[name] = int(float(value))
+            else:
+                kw[name] = float(value) if value not in ("", None) else math.nan
+        out.append(EpisodeMetrics(**kw))
+    return out

@@ -1,0 +1,129 @@
+"""Residual RL: a learned correction on top of a base policy (the NMPC by default).
+
+The base-policy protocol (what the NMPC, :class:`controllers.baselines.GeometricBaseline`
+and :class:`HoverPolicy` implement)::
+
+    policy.reset(info)            # at the start of every episode, with the reset info
+    action, _ = policy.predict(obs)   # env action in [-1, 1]^K for one observation
+
+:class:`ResidualWrapper` turns an env into the residual agent's env:
+
+- action: ``a_env = clip(a_base + scale * c, -1, 1)`` for the agent's correction
+  ``c in [-1, 1]^K`` (``scale`` documented in :class:`training.config.ResidualConfig`);
+  ``c = 0`` gives exactly ``a_base`` (as float32, the env's action dtype).
+- observation: ``concat(obs, a_base)``, so the agent sees what the base policy is about to do.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Protocol, runtime_checkable
+
+import gymnasium as gym
+import numpy as np
+
+
+@runtime_checkable
+class BasePolicy(Protocol):
+    """What a base policy of the residual agent (and any policy of the benchmark) provides."""
+
+    def reset(self, info: dict | None = None) -> None: ...
+
+    def predict(self, obs: np.ndarray) -> tuple[np.ndarray, Any]: ...
+
+
+class HoverPolicy:
+    """Constant hover rotor command of the nominal platform (rate mode), a trivial base policy."""
+
+    def __init__(self, platform, action_mode: str = "rate") -> None:
+        if action_mode != "rate":
+            raise ValueError(f"HoverPolicy needs action_mode='rate' (got {action_mode!r})")
+        omega = platform.hover_omega
+        self.action = (2.0 * (omega - platform.omega_min) / (platform.omega_max - platform.omega_min) - 1.0)
+        self.action = self.action.astype(np.float32)
+        self.last_info: dict = {}
+
+    @classmethod
+    def from_env(cls, env: gym.Env) -> HoverPolicy:
+        return cls(env.unwrapped.platform, env.unwrapped.sim_config.action_mode)
+
+    def reset(self, info: dict | None = None) -> None:
+        """Nothing to reset."""
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        return self.action.copy(), None
+
+
+def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
+    """A base policy by name (``"nmpc"``, ``"geometric"``, ``"hover"``) built from ``env``'s model."""
+    if name == "nmpc":
+        from controllers import NMPCPolicy
+
+        return NMPCPolicy.from_env(env)
+    if name == "geometric":
+        from controllers.baselines import GeometricBaseline
+
+        return GeometricBaseline.from_env(env)
+    if name == "hover":
+        return HoverPolicy.from_env(env)
+    raise ValueError(f"base policy must be one of ('nmpc', 'geometric', 'hover') (got {name!r})")
+
+
+def residual_action(base_action: np.ndarray, correction: np.ndarray, scale: float) -> np.ndarray:
+    """``clip(base + scale * correction, -1, 1)`` as float32; exactly ``base`` for a zero correction."""
+    base = np.asarray(base_action, dtype=np.float32)
+    c = np.asarray(correction, dtype=np.float32)
+    return np.clip(base + np.float32(scale) * np.clip(c, -1.0, 1.0), -1.0, 1.0).astype(np.float32)
+
+
+def residual_observation(obs: np.ndarray, base_action: np.ndarray) -> np.ndarray:
+    """The residual agent's observation: ``concat(obs, base_action)`` (float32)."""
+    return np.concatenate([np.asarray(obs, dtype=np.float32), np.asarray(base_action, dtype=np.float32)])
+
+
+class ResidualWrapper(gym.Wrapper):
+    """Env whose action is a correction to ``base``'s action; see the module docstring.
+
+    ``info["base_action"]``, ``info["residual_action"]`` (the applied env action) and
+    ``info["base_compute_time"]`` [s] are added at every step.
+
+    Args:
+        env: the env (rate or acceleration mode, as the base policy expects).
+        base: a :class:`BasePolicy` built for ``env``.
+        scale: the correction's authority in normalised units, > 0.
+    """
+
+    def __init__(self, env: gym.Env, base: BasePolicy, scale: float = 0.03) -> None:
+        super().__init__(env)
+        if not (np.isfinite(scale) and 0 < scale <= 2):
+            raise ValueError(f"scale must be in (0, 2] (got {scale!r})")
+        self.base, self.scale = base, float(scale)
+        k = env.action_space.shape[0]
+        obs_space = env.observation_space
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([obs_space.low, -np.ones(k, np.float32)]).astype(np.float32),
+            np.concatenate([obs_space.high, np.ones(k, np.float32)]).astype(np.float32), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-np.ones(k, np.float32), np.ones(k, np.float32), dtype=np.float32)
+        self._base_action = np.zeros(k, np.float32)
+
+    def _base(self, obs: np.ndarray) -> float:
+        t0 = time.perf_counter()
+        action, _ = self.base.predict(obs)
+        self._base_action = np.asarray(action, dtype=np.float32)
+        return time.perf_counter() - t0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.base.reset(info)
+        info["base_compute_time"] = self._base(obs)
+        info["base_action"] = self._base_action.copy()
+        return residual_observation(obs, self._base_action), info
+
+    def step(self, correction: np.ndarray):
+        action = residual_action(self._base_action, correction, self.scale)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["residual_action"] = action
+        info["base_action"] = self._base_action.copy()
+        if not (terminated or truncated):
+            info["base_compute_time"] = self._base(obs)
+        return residual_observation(obs, self._base_action), reward, terminated, truncated, info

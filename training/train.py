@@ -1,0 +1,147 @@
+"""Train PPO, SAC or a residual agent from a :class:`~training.config.TrainConfig`.
+
+Reads top to bottom like cleanrl's ``ppo_continuous_action.py``: the config, the seeding
+block, ``make_vec_env``, the agent, the callbacks, ``learn``, save. The output directory holds:
+
+========================  ====================================================================
+``config.json``           the full :class:`TrainConfig` (enough to rebuild the run)
+``final_model.zip``       the agent after ``total_timesteps``
+``vecnormalize.pkl``      its observation (and reward) normalisation statistics
+``best_model.zip``        the best agent of the periodic evaluations, with
+``best_vecnormalize.pkl`` the statistics it was evaluated with
+``checkpoints/``          ``model_<steps>_steps.zip`` and ``model_vecnormalize_<steps>_steps.pkl``
+``eval/evaluations.npz``  the periodic evaluations (timesteps, results, ep_lengths): learning curves
+``tb/``                   TensorBoard logs
+========================  ====================================================================
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecNormalize
+
+from .config import TrainConfig
+from .envs import make_vec_env
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+
+
+class TqdmCallback(BaseCallback):
+    """A tqdm progress bar over the training steps (SB3's own needs ``rich``)."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+        self._bar = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self._bar = tqdm(total=self.total, unit="step", desc="train", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        self._bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self._bar.close()
+
+
+class SaveVecNormalizeCallback(BaseCallback):
+    """Saves the training ``VecNormalize`` statistics next to the new best model."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+
+    def _on_step(self) -> bool:
+        venv = self.model.get_vec_normalize_env()
+        if venv is not None:
+            venv.save(str(self.path))
+        return True
+
+
+@dataclass
+class TrainResult:
+    """Paths and numbers of a finished run."""
+
+    out: Path
+    final_model: Path
+    vecnormalize: Path | None
+    best_model: Path | None
+    wall_time: float
+    timesteps: int
+
+
+def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
+    """The SB3 agent for ``cfg`` on ``venv``, seeded, logging to ``<out>/tb``."""
+    cls = ALGORITHMS[cfg.algo]
+    return cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
+               tensorboard_log=str(Path(cfg.out) / "tb"), **cfg.algo_config.sb3_kwargs())
+
+
+def train(cfg: TrainConfig) -> TrainResult:
+    """Run one training job; see the module docstring for what it writes under ``cfg.out``."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg.save(out / "config.json")
+
+    # Seeding: python, numpy, torch; the envs get seed + i (training) and seed + 10_000 (evaluation).
+    torch.set_num_threads(cfg.torch_threads)
+    set_random_seed(cfg.seed)
+
+    venv = make_vec_env(cfg)
+    model = build_agent(cfg, venv)
+
+    n_envs = venv.num_envs
+    callbacks: list[BaseCallback] = []
+    eval_env = None
+    if cfg.eval_freq > 0:
+        eval_env = make_vec_env(cfg, evaluation=True)
+        on_best = SaveVecNormalizeCallback(out / "best_vecnormalize.pkl") if isinstance(venv, VecNormalize) else None
+        callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
+                                      eval_freq=max(cfg.eval_freq // n_envs, 1), log_path=str(out / "eval"),
+                                      best_model_save_path=str(out), deterministic=True,
+                                      callback_on_new_best=on_best, verbose=0))
+    if cfg.checkpoint_freq > 0:
+        callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
+                                            name_prefix="model", save_vecnormalize=True))
+    if cfg.progress_bar:
+        callbacks.append(TqdmCallback(cfg.total_timesteps))
+
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=cfg.total_timesteps, callback=CallbackList(callbacks),
+                tb_log_name=f"{cfg.algo}{'_residual' if cfg.residual.enabled else ''}_s{cfg.seed}")
+    wall = time.perf_counter() - t0
+
+    model.save(out / "final_model.zip")
+    vecnorm_path = None
+    if isinstance(venv, VecNormalize):
+        vecnorm_path = out / "vecnormalize.pkl"
+        venv.save(str(vecnorm_path))
+    venv.close()
+    if eval_env is not None:
+        eval_env.close()
+    best = out / "best_model.zip"
+    return TrainResult(out=out, final_model=out / "final_model.zip", vecnormalize=vecnorm_path,
+                       best_model=best if best.exists() else None, wall_time=wall,
+                       timesteps=int(model.num_timesteps))
+
+
+def learning_curve(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Timesteps and the mean/std evaluation return from ``<run>/eval/evaluations.npz``."""
+    path = Path(run_dir) / "eval" / "evaluations.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"no evaluations at {path}; train with eval_freq > 0")
+    data = np.load(path)
+    results = data["results"]
+    return {"timesteps": data["timesteps"], "mean": results.mean(axis=1), "std": results.std(axis=1)}
