@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The exact commands behind results/ (2-core shared CPU, torch 2.13 CPU, one torch thread).
+# Run dirs were $RUNS/<name>; the PPO Follow-v0 and residual seed-0 best models (with their normalisation),
+# configs and evaluation logs are copied in results/training_runs/. Benchmarks were re-run on a quieter machine.
+# Wall times below were measured with 3 other agents sharing the 2 cores.
+set -euo pipefail
+RUNS=${RUNS:-runs}
+
+# 1. PPO on the thesis follower, hover band 0.3 (1.5M steps, 416 s)
+uavpe train --algo ppo --env UAVPerception/Follow-v0 --timesteps 1500000 --seed 0 \
+    --eval-freq 50000 --eval-episodes 3 --set checkpoint_freq=500000 --out "$RUNS/ppo_follow_s0"
+
+# 2. PPO on the randomized follower under model mismatch, with the body-rate/speed shaping (1.5M steps, 704 s)
+uavpe train --algo ppo --env UAVPerception/FollowRandom-v0 --timesteps 1500000 --seed 0 \
+    --eval-freq 50000 --eval-episodes 5 --set env.constraint_penalty=1.0 --out "$RUNS/ppo_followrandom_s0"
+
+# 3. SAC on the thesis follower, hover band 0.3 (80k steps)
+uavpe train --algo sac --env UAVPerception/Follow-v0 --timesteps 80000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 1 --out "$RUNS/sac_follow_s0"
+
+# 4. Residual SAC on the NMPC, randomized obstacles + mismatch (36k steps, 2 NMPC workers, 1385 s)
+uavpe train --algo sac --residual --base nmpc --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 36000 \
+    --seed 0 --eval-freq 12000 --eval-episodes 2 --out "$RUNS/res_sac_fobsr_s0"
+
+# 5. The same residual run with seed 1 (912 s)
+uavpe train --algo sac --residual --base nmpc --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 36000 \
+    --seed 1 --eval-freq 12000 --eval-episodes 2 --out "$RUNS/res_sac_fobsr_s1"
+
+# Benchmarks (scenario seeds 0..9; the same layouts, perturbations and wind for every policy)
+uavpe benchmark --policy nmpc --policy geometric \
+    --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
+    --policy residual_sac_final="$RUNS/res_sac_fobsr_s0/final_model.zip" \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 --out results/follow_obstacles_random \
+    --run residual_sac_s0="$RUNS/res_sac_fobsr_s0" --run residual_sac_s1="$RUNS/res_sac_fobsr_s1"
+# seed 1's agents on the same scenarios, appended to the same episodes.csv and re-aggregated
+uavpe benchmark --policy residual_sac_s1_best="$RUNS/res_sac_fobsr_s1/best_model.zip" \
+    --policy residual_sac_s1_final="$RUNS/res_sac_fobsr_s1/final_model.zip" \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 --out "$RUNS/bench_s1"
+tail -n +2 "$RUNS/bench_s1/episodes.csv" >> results/follow_obstacles_random/episodes.csv
+uavpe report --episodes results/follow_obstacles_random/episodes.csv --out results/follow_obstacles_random \
+    --title "FollowObstaclesRandom-v0 (1-4 crossing obstacles + model mismatch, wind, noise): NMPC vs residual SAC"
+uavpe benchmark --policy nmpc --policy geometric --policy ppo="$RUNS/ppo_followrandom_s0/best_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:10 --out results/follow_random --run ppo="$RUNS/ppo_followrandom_s0"
+# Follow-v0 is deterministic (no randomization, no mismatch): one seed is the whole scenario.
+uavpe benchmark --policy nmpc --policy geometric --policy hover --policy ppo="$RUNS/ppo_follow_s0/best_model.zip" \
+    --policy sac="$RUNS/sac_follow_s0/best_model.zip" --env UAVPerception/Follow-v0 --seeds 0 \
+    --out results/follow --run ppo="$RUNS/ppo_follow_s0" --run sac="$RUNS/sac_follow_s0"
+uavpe report --episodes results/follow/episodes.csv --out results/follow \
+    --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
+uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random \
+    --title "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs PPO vs geometric"
