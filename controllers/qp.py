@@ -216,6 +216,22 @@ def _submatrix_map(A: sp.csc_matrix, rows: np.ndarray) -> tuple[sp.csc_matrix, n
     return sub, perm
 
 
+INFINITE_BOUND = 1e19  # |l|, |u| at or beyond this mean "no bound" (OSQP's convention is 1e30; both map to inf)
+
+
+def variable_bounds(coef: np.ndarray, lower: np.ndarray, upper: np.ndarray, cols: np.ndarray,
+                    n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds on the variables from single-entry rows l <= coef x_col <= u (flipped where coef < 0)."""
+    lo, hi = lower / coef, upper / coef
+    flip = coef < 0
+    lo[flip], hi[flip] = hi[flip], lo[flip]
+    x_l = np.full(n, -np.inf)
+    x_u = np.full(n, np.inf)
+    x_l[cols] = np.where(lo <= -INFINITE_BOUND, -np.inf, lo)
+    x_u[cols] = np.where(hi >= INFINITE_BOUND, np.inf, hi)
+    return x_l, x_u
+
+
 class StoredQPData:
     """For backends that load the QP at solve time: ``update`` stores the new values in place."""
 
@@ -282,15 +298,8 @@ class PIQPBackend(StoredQPData):
         self._P.data[:] = self._Px
         self._Aeq.data[:] = self._Ax[self._eq_perm]
         self._G.data[:] = self._Ax[self._in_perm]
-        coef = self._Ax[self._b_data_idx]
-        lo = self._l[st.bound] / coef
-        hi = self._u[st.bound] / coef
-        flip = coef < 0
-        lo[flip], hi[flip] = hi[flip], lo[flip]
-        x_l = np.full(self.n, -np.inf)
-        x_u = np.full(self.n, np.inf)
-        x_l[self._b_cols] = np.where(lo <= -1e19, -np.inf, lo)
-        x_u[self._b_cols] = np.where(hi >= 1e19, np.inf, hi)
+        x_l, x_u = variable_bounds(self._Ax[self._b_data_idx], self._l[st.bound], self._u[st.bound], self._b_cols,
+                                   self.n)
         b = self._l[st.equality]
         h_l = np.where(self._l[st.inequality] <= -1e19, -np.inf, self._l[st.inequality])
         h_u = np.where(self._u[st.inequality] >= 1e19, np.inf, self._u[st.inequality])
@@ -416,15 +425,8 @@ class HPIPMBackend:
 
         t0 = time.perf_counter()
         try:
-            coef = self._Ax[self._b_idx]
-            lo = self._l[self._b_rows] / coef
-            hi = self._u[self._b_rows] / coef
-            flip = coef < 0
-            lo[flip], hi[flip] = hi[flip], lo[flip]
-            lbx = np.full(self.n, -np.inf)
-            ubx = np.full(self.n, np.inf)
-            lbx[self._b_cols] = np.where(lo <= -1e19, -np.inf, lo)
-            ubx[self._b_cols] = np.where(hi >= 1e19, np.inf, hi)
+            lbx, ubx = variable_bounds(self._Ax[self._b_idx], self._l[self._b_rows], self._u[self._b_rows],
+                                       self._b_cols, self.n)
             lba = self._l[self._rows]
             uba = self._u[self._rows]
             lba = np.where(lba <= -1e19, -np.inf, lba)

@@ -198,9 +198,6 @@ class BatchVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
-    def get_images(self):
-        raise NotImplementedError("BatchVecEnv does not render; use make_env(..., render_mode='rgb_array')")
-
 
 def _residual_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
     def _init() -> gym.Env:
