@@ -152,12 +152,7 @@ def plot_metric_bars(summary: dict[str, Any], path: str | Path, metrics: Sequenc
         ax.tick_params(axis="y", labelsize=7)
     for ax in list(axes.flat)[len(metrics):]:
         ax.axis("off")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_learning_curves(run_dirs: dict[str, str | Path], path: str | Path,
@@ -184,6 +179,13 @@ def plot_learning_curves(run_dirs: dict[str, str | Path], path: str | Path,
     ax.set_ylabel("evaluation return")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Write a figure as PNG (creating the folder) and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
