@@ -49,3 +49,5 @@ uavpe report --episodes results/follow/episodes.csv --out results/follow \
     --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
 uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random \
     --title "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs PPO vs geometric"
+uavpe benchmark --policy nmpc --policy geometric --env UAVPerception/TrackTrajectoryRandom-v0 --seeds 0:10 \
+    --out results/track_trajectory_random
