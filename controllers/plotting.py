@@ -44,9 +44,7 @@ def trajectory_3d(rec: EpisodeRecord, camera: Camera, path: Path, title: str, ev
     ax.set_zlabel("z [m]")
     ax.set_title(title)
     ax.legend(loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def trajectory_2d(rec: EpisodeRecord, camera: Camera, path: Path, title: str, every: int = 20,
@@ -71,9 +69,7 @@ def trajectory_2d(rec: EpisodeRecord, camera: Camera, path: Path, title: str, ev
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def slacks(rec: EpisodeRecord, path: Path, title: str) -> None:
@@ -88,9 +84,7 @@ def slacks(rec: EpisodeRecord, path: Path, title: str) -> None:
     ax.set_ylabel("slack")
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def distances(rec: EpisodeRecord, path: Path, d_min: float) -> None:
@@ -108,9 +102,7 @@ def distances(rec: EpisodeRecord, path: Path, d_min: float) -> None:
     ax.set_ylabel("distance [m]")
     ax.set_ylim(0, max(6.0, 1.2 * d_min))
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def rotor_rates(rec: EpisodeRecord, path: Path) -> None:
@@ -126,9 +118,7 @@ def rotor_rates(rec: EpisodeRecord, path: Path) -> None:
     axes[1].set_ylabel("Omega_dot [Hz/s]")
     axes[1].set_xlabel("t [s]")
     axes[0].legend(ncol=3, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def state_vs_reference(rec: EpisodeRecord, path: Path) -> None:
@@ -164,9 +154,7 @@ def state_vs_reference(rec: EpisodeRecord, path: Path) -> None:
     axes[0, 0].legend(fontsize=8)
     axes[2, 0].set_xlabel("t [s]")
     axes[2, 1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def write_metrics(out: Path, metrics: dict, title: str) -> None:
@@ -184,3 +172,10 @@ def write_metrics(out: Path, metrics: dict, title: str) -> None:
 
     flat("", metrics)
     (out / "metrics.md").write_text("\n".join(lines) + "\n")
+
+
+def _save(fig, path: Path) -> None:
+    """Write a figure as PNG and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
