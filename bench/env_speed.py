@@ -71,16 +71,14 @@ def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20) -> float:
     w = env.unwrapped._world
     env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
-    args = (w.state, w.action, w.step_index, w.active, w.plant, w.inertia, w.inertia_inv, w.force_matrix,
-            w.torque_matrix, w.wind, w.world, w.path_t, w.path_p, w.path_v, w.path_n, w.sim_config, w.cam,
-            w.preview, w.weights, w.obs, w.metrics, w.obstacle_distances, w.terms, w.reward, w.termination)
-    kernels.step_worlds_serial(1, *args)  # compilation
+    args = w._kernel_args(0, num_worlds)  # the whole batch in one call, on this thread
+    kernels.step_worlds(*args)  # compilation
     state, step_index = w.state.copy(), w.step_index.copy()
     best = np.inf
     for _ in range(repeats):
         w.state[:], w.step_index[:] = state, step_index
         start = time.perf_counter()
-        kernels.step_worlds_serial(1, *args)
+        kernels.step_worlds(*args)
         best = min(best, time.perf_counter() - start)
     env.close()
     return best / num_worlds * 1e6

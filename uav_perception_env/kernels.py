@@ -1,9 +1,12 @@
 """Compiled per-step kernels: plant (eq. 4.6-4.7, RK4 at 200 Hz), camera, metrics, reward.
 
-One pure function, :func:`step_worlds_impl`, advances a batch of worlds by one control
-period; it is compiled twice with numba, serially (one world, no thread start-up) and with
-``prange`` over worlds. The single env and the vector env both call it, so they are equal
-step for step by construction (and by test).
+One pure function, :func:`step_worlds`, advances a batch of worlds by one control period.
+The single env and the vector env both call it, so they are equal step for step by
+construction (and by test). It is compiled serially and releases the GIL: large batches are
+split into shards that :class:`~uav_perception_env.simulator.WorldBatch` steps in a thread pool
+(a numba ``prange`` over the same loop ran no faster than one thread here: every thread
+updates the reference counts of the same shared arrays, and that cache line then bounces
+between the cores; each Python call instead gets its own).
 
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
@@ -24,7 +27,6 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from numba import prange
 from numba.extending import register_jitable
 
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
@@ -315,14 +317,13 @@ def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     return total
 
 
-def step_worlds_impl(num_chunks, state, action, step_index, active, plant, inertia, inertia_inv, force_matrix,
-                     torque_matrix, wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs,
-                     metrics, obstacle_distances, terms, reward, termination):
+def step_worlds_impl(state, action, step_index, active, plant, inertia, inertia_inv, force_matrix, torque_matrix,
+                     wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs, metrics,
+                     obstacle_distances, terms, reward, termination):
     """Advance every active world by one control period and fill the outputs in place.
 
-    Worlds are split into ``num_chunks`` contiguous chunks (one per thread); each chunk
-    works on its own small buffers, so the hot loop creates no views of shared arrays
-    (their reference counts would be contended between threads).
+    The per-world quantities are copied into small local buffers, so the hot loop creates no
+    views of the batch arrays.
     """
     period = config[C_PERIOD]
     substeps = int(config[C_SUBSTEPS])
@@ -332,23 +333,21 @@ def step_worlds_impl(num_chunks, state, action, step_index, active, plant, inert
     num_rotors = action.shape[1]
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
-    for c in prange(num_chunks):
-        x = np.empty(nx)
-        k1 = np.empty(nx)
-        k2 = np.empty(nx)
-        k3 = np.empty(nx)
-        k4 = np.empty(nx)
-        tmp = np.empty(nx)
-        f_ext = np.empty(3)
-        u = np.empty(num_rotors)
-        body = np.empty(9)
-        J = np.empty((3, 3))
-        J_inv = np.empty((3, 3))
-        F = np.empty((3, num_rotors))
-        M = np.empty((3, num_rotors))
-        for b in range(c * num_worlds // num_chunks, (c + 1) * num_worlds // num_chunks):
-            if not active[b]:
-                continue
+    x = np.empty(nx)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    tmp = np.empty(nx)
+    f_ext = np.empty(3)
+    u = np.empty(num_rotors)
+    body = np.empty(9)
+    J = np.empty((3, 3))
+    J_inv = np.empty((3, 3))
+    F = np.empty((3, num_rotors))
+    M = np.empty((3, num_rotors))
+    for b in range(num_worlds):
+        if active[b]:
             for i in range(nx):
                 x[i] = state[b, i]
             for i in range(3):
@@ -413,9 +412,9 @@ def _drop_stale_cache() -> None:
 _COMPILED_SOURCES = ("kernels.py", "dynamics.py", "geometry.py", "camera.py", "motion.py", "state.py")
 _drop_stale_cache()
 # fastmath: only fused multiply-add (contract) and reciprocal-multiply for divisions (arcp); no nnan/ninf
-# (the termination test relies on isfinite), no reassociation. Serial and parallel kernels stay bitwise
-# equal (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no array arguments.
+# (the termination test relies on isfinite), no reassociation, so a world's numbers do not depend on the
+# shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
+# array arguments.
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract", "arcp"}}
-step_worlds_serial = numba.njit(step_worlds_impl, **_OPTIONS)
-step_worlds_parallel = numba.njit(step_worlds_impl, parallel=True, **_OPTIONS)
+step_worlds = numba.njit(step_worlds_impl, **_OPTIONS)
 observe_worlds = numba.njit(observe_worlds_impl, **_OPTIONS)

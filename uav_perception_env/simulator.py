@@ -7,7 +7,9 @@ caller passes (the env's ``np_random``).
 
 from __future__ import annotations
 
+import threading
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numba
@@ -29,7 +31,11 @@ SIMULATION_RATE = 200.0  # Hz, section 5.1
 CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
 PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
 PARALLEL_MIN_WORLDS = 256
-CHUNKS_PER_THREAD = 4
+# Batch arrays the kernel indexes by world (sliced into shards); the others are shared read-only.
+_PER_WORLD = ("state", "action", "step_index", "active", "plant", "inertia", "inertia_inv", "force_matrix",
+              "torque_matrix", "wind", "world", "path_t", "path_p", "path_v", "path_n")
+_SHARED = ("sim_config", "cam", "preview", "weights")
+_OUTPUTS = ("obs", "metrics", "obstacle_distances", "terms", "reward", "termination")
 
 
 @dataclass(frozen=True)
@@ -92,6 +98,24 @@ def _call(kernel, *args) -> None:
         kernel(*args)
 
 
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+_pool_lock = threading.Lock()
+
+
+def _thread_pool() -> ThreadPoolExecutor:
+    """The process-wide pool that steps shards: ``numba.get_num_threads() - 1`` threads (NUMBA_NUM_THREADS),
+    the calling thread being the last one."""
+    global _pool, _pool_size
+    threads = max(numba.get_num_threads() - 1, 1)
+    with _pool_lock:
+        if _pool is None or _pool_size != threads:
+            if _pool is not None:
+                _pool.shutdown(wait=True)
+            _pool, _pool_size = ThreadPoolExecutor(threads, thread_name_prefix="uavpe-step"), threads
+        return _pool
+
+
 class WorldBatch:
     """B worlds: state, per-world parameters and output buffers, stepped in place."""
 
@@ -148,12 +172,9 @@ class WorldBatch:
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
         self._noise_std = self._observation_noise_std()
-        # Below a few hundred worlds, starting threads costs more than it saves.
-        self._parallel = b >= PARALLEL_MIN_WORLDS
-        self._kernel = K.step_worlds_parallel if self._parallel else K.step_worlds_serial
-        # A few chunks per thread, handed out one at a time (``parallel_chunksize(1)``): a thread that shares
-        # its core with another process then does less of the batch instead of holding up the step.
-        self._num_chunks = min(b, CHUNKS_PER_THREAD * numba.get_num_threads()) if self._parallel else 1
+        # Below a few hundred worlds, handing work to threads costs more than it saves.
+        threads = numba.get_num_threads()
+        self._num_shards = min(b, threads) if b >= PARALLEL_MIN_WORLDS else 1
 
     def _observation_noise_std(self) -> np.ndarray | None:
         if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
@@ -212,20 +233,32 @@ class WorldBatch:
         self._add_noise(mask, rngs)
 
     def step(self, rngs) -> None:
-        """Advance the active worlds by one control period using ``self.action``."""
-        if self._parallel:
-            with numba.parallel_chunksize(1):
-                self._step_kernel()
+        """Advance the active worlds by one control period using ``self.action``.
+
+        With several shards (one per thread), each is a contiguous range of worlds stepped by the
+        compiled kernel, which releases the GIL: the first in this thread, the others in the pool.
+        (More shards than threads, for balance on a busy machine, measured slower: 2.3 ms against
+        1.7 ms for 4096 worlds with 4 and 2 shards on 2 cores.)
+        """
+        if self._num_shards == 1 or not K.step_worlds.overloads:  # the first call compiles, in this thread
+            _call(K.step_worlds, *self._kernel_args(0, self.num_worlds))
         else:
-            self._step_kernel()
+            b = self.num_worlds
+            bounds = [(i * b // self._num_shards, (i + 1) * b // self._num_shards) for i in range(self._num_shards)]
+            pool = _thread_pool()
+            futures = [pool.submit(K.step_worlds, *self._kernel_args(lo, hi)) for lo, hi in bounds[1:]]
+            lo, hi = bounds[0]
+            K.step_worlds(*self._kernel_args(lo, hi))
+            for f in futures:
+                f.result()
         self._add_noise(self.active, rngs)
 
-    def _step_kernel(self) -> None:
-        _call(self._kernel, self._num_chunks, self.state, self.action, self.step_index, self.active, self.plant,
-              self.inertia, self.inertia_inv, self.force_matrix, self.torque_matrix, self.wind, self.world,
-              self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config, self.cam, self.preview,
-              self.weights, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
-              self.termination)
+    def _kernel_args(self, lo: int, hi: int) -> tuple:
+        """The kernel's arguments for worlds ``lo:hi`` (views of the batch arrays)."""
+        per_world = [getattr(self, name)[lo:hi] for name in _PER_WORLD]
+        shared = [getattr(self, name) for name in _SHARED]
+        outputs = [getattr(self, name)[lo:hi] for name in _OUTPUTS]
+        return (*per_world, *shared, *outputs)
 
     def _add_noise(self, mask: np.ndarray, rngs) -> None:
         if self._noise_std is None:

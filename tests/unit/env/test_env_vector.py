@@ -113,15 +113,16 @@ def test_terminal_step_at_the_time_limit_matches_time_limit():
     assert counts["terminated"] == counts["truncated"] == 6
 
 
-def test_parallel_kernel_equals_single_envs(monkeypatch):
-    """Large batches run the prange kernel in chunks; it must give the serial kernel's numbers.
+def test_sharded_threaded_step_equals_single_envs(monkeypatch):
+    """Large batches are stepped in shards on a thread pool; every world must keep its single env's numbers.
 
-    The threshold is lowered so that a small batch (5 worlds in uneven chunks) takes that path,
-    while the single envs (1 world) stay on the serial kernel.
+    The threshold is lowered and two threads forced so that a batch of 5 worlds takes that path
+    (shards of 2 and 3 worlds), while the single envs (1 world) step in one call.
     """
     monkeypatch.setattr(simulator, "PARALLEL_MIN_WORLDS", 2)
+    monkeypatch.setattr(simulator.numba, "get_num_threads", lambda: 2)
     vec = make_vec("UAVPerception/Follow-v0", 5)
-    assert vec.unwrapped._world._kernel is kernels.step_worlds_parallel
+    assert vec.unwrapped._world._num_shards == 2
     counts = compare_with_single_envs("UAVPerception/TrackTrajectoryRandom-v0", num_envs=5, num_steps=90)
     assert counts["terminated"] >= 5
 
