@@ -37,6 +37,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--platform", default="quad_x")
     parser.add_argument("--horizon", type=int, default=50)
     parser.add_argument("--qp-backend", default="riccati", choices=["riccati", "piqp", "hpipm", "osqp"])
+    parser.add_argument("--kinematic", default="soft", choices=["soft", "hard"],
+                        help="speed and body-rate limits as soft rows or hard boxes (OCPOptions)")
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
     parser.add_argument("--seed", type=int, default=0)
@@ -48,7 +50,7 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     env = gym.make(args.env_id, platform=args.platform)
     policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend)),
-                                 horizon=args.horizon)
+                                 horizon=args.horizon, kinematic_constraints=args.kinematic)
     ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)
     obs, info = env.reset(seed=args.seed)
     policy.reset(info)
@@ -89,7 +91,8 @@ def main(argv=None) -> dict:
     result["ipopt_over_rti_median"] = result["ipopt"]["median_ms"] / rti["median_ms"]
     rows = [("RTI step (total, from Python)", rti)] + [(f"  {k}", v) for k, v in result["phases"].items()]
     rows.append(("IPOPT (same OCP, same run)", result["ipopt"]))
-    print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} steps={step}")
+    print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} kinematic={args.kinematic} "
+          f"steps={step}")
     print(f"| {'phase':34s} | median | p95 | p99 | max |")
     print("|---|---|---|---|---|")
     for name, s in rows:

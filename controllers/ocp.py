@@ -2,7 +2,8 @@
 
 Decision variables per shooting node i = 0..N-1: the state x_i (n_x) and
 w_i = (u_i, s_i), the rotor input u = gamma_dot (K) and the slacks
-s = (s_tgt_h, s_tgt_v, s_obs_0 = target, s_obs_1..L) (eq. 4.12-4.13, 4.20); node N has x_N only.
+s = (s_tgt_h, s_tgt_v, s_obs_0 = target, s_obs_1..L) (eq. 4.12-4.13, 4.20), plus s_v, s_omega
+for soft speed and body-rate limits (``kinematic_constraints="soft"``); node N has x_N only.
 
 Stage parameters p_i (:class:`ParameterLayout`): target position and velocity, the L obstacle
 positions, the reference p~, v~, a~, the desired target distance and d_min.
@@ -28,6 +29,7 @@ from .weights import NMPCWeights, get_weights
 
 OBSTACLE_FORMS = ("norm", "squared")
 FOV_FORMS = ("linear", "fraction")
+KINEMATIC_FORMS = ("soft", "hard")
 NORM_EPS = 1e-6  # m^2, smoothing of ||d|| at d = 0
 FRACTION_EPS = 1e-4  # m^2, smoothing of x / z at z = 0
 
@@ -45,6 +47,13 @@ class OCPOptions:
         fov_form: ``"linear"`` (eq. 4.19-4.20) or ``"fraction"`` (eq. 4.16-4.18 with a slack).
         integrator_steps: ERK4 steps per interval.
         control_scale: u scale [Hz^2/s] for the regularisation and the QP's variable scaling.
+        kinematic_constraints: the |v_j| <= v_max and |omega_j| <= omega_max limits (section 4.1.3) as
+            ``"soft"`` rows with one slack each for speed and body rate (weight ``NMPCWeights.kinematic``),
+            or ``"hard"`` boxes on x_1..x_N. Hard boxes make the QP infeasible as soon as a disturbance
+            pushes the measured state past a limit (omega_1 is fixed by x_0 to first order, the input
+            being gamma_dot), and the controller then falls back to hover: measured on
+            FollowRandom-v0 seed 0 with rotor-command noise of std 0.01, the hard form lost its QP at
+            step 10 (|omega_y| = 1.18 rad/s) and crashed at step 141.
     """
 
     horizon: int = 50
@@ -55,6 +64,7 @@ class OCPOptions:
     fov_form: str = "linear"
     integrator_steps: int = 1
     control_scale: float = 1e4
+    kinematic_constraints: str = "soft"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int | np.integer) and self.horizon >= 1):
@@ -69,6 +79,9 @@ class OCPOptions:
             raise ConfigError(f"OCPOptions.fov_form must be one of {FOV_FORMS} (got {self.fov_form!r})")
         if not (isinstance(self.integrator_steps, int | np.integer) and self.integrator_steps >= 1):
             raise ConfigError(f"OCPOptions.integrator_steps must be an integer >= 1 (got {self.integrator_steps!r})")
+        if self.kinematic_constraints not in KINEMATIC_FORMS:
+            raise ConfigError(f"OCPOptions.kinematic_constraints must be one of {KINEMATIC_FORMS} "
+                              f"(got {self.kinematic_constraints!r})")
         if not (np.isfinite(self.control_scale) and self.control_scale > 0):
             raise ConfigError(f"OCPOptions.control_scale must be finite and > 0 (got {self.control_scale!r})")
         object.__setattr__(self, "weights", get_weights(self.weights))
@@ -136,7 +149,8 @@ class PerceptionOCP:
         self.weights: NMPCWeights = opts.weights  # type: ignore[assignment]
         self.nx = state_size(platform.num_rotors)
         self.nu = platform.num_rotors
-        self.ns = 3 + opts.num_obstacles
+        self.soft_kinematics = opts.kinematic_constraints == "soft"
+        self.ns = 3 + opts.num_obstacles + (2 if self.soft_kinematics else 0)
         self.nw = self.nu + self.ns
         self.params = ParameterLayout(opts.num_obstacles)
         self.np = self.params.size
@@ -152,17 +166,29 @@ class PerceptionOCP:
     # -- bounds -------------------------------------------------------------------------
     @property
     def state_bound_indices(self) -> np.ndarray:
-        """Indices of x with simple bounds: v, omega (section 4.1.3) and gamma (Omega bounds)."""
-        return np.r_[np.arange(VEL.start, VEL.stop), np.arange(RATE.start, RATE.stop),
-                     np.arange(GAMMA_START, self.nx)]
+        """Indices of x with simple bounds: gamma (Omega bounds), and v, omega with hard kinematic limits."""
+        gamma = np.arange(GAMMA_START, self.nx)
+        if self.soft_kinematics:
+            return gamma
+        return np.r_[np.arange(VEL.start, VEL.stop), np.arange(RATE.start, RATE.stop), gamma]
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on x[state_bound_indices]: |v_j| <= v_max, |omega_j| <= omega_max, Omega in bounds."""
+        """Bounds on x[state_bound_indices]: Omega in bounds (and |v_j| <= v_max, |omega_j| <= omega_max if hard)."""
         pf = self.platform
         k = self.nu
-        lo = np.r_[np.full(3, -pf.max_speed), np.full(3, -pf.max_body_rate), np.full(k, pf.omega_min**2)]
-        hi = np.r_[np.full(3, pf.max_speed), np.full(3, pf.max_body_rate), np.full(k, pf.omega_max**2)]
+        lo, hi = np.full(k, pf.omega_min**2), np.full(k, pf.omega_max**2)
+        if self.soft_kinematics:
+            return lo, hi
+        lo = np.r_[np.full(3, -pf.max_speed), np.full(3, -pf.max_body_rate), lo]
+        hi = np.r_[np.full(3, pf.max_speed), np.full(3, pf.max_body_rate), hi]
         return lo, hi
+
+    @property
+    def slack_names(self) -> tuple[str, ...]:
+        """Names of the slacks s, in order."""
+        names = ("s_tgt_h", "s_tgt_v", "s_obs (target)") + tuple(
+            f"s_obs_{j + 1}" for j in range(self.options.num_obstacles))
+        return names + (("s_speed", "s_body_rate") if self.soft_kinematics else ())
 
     def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Box on w = (u, s): |u| <= 2 Omega_max Omega_dot_max (the state-dependent bound is in h), s >= 0."""
@@ -210,9 +236,10 @@ class PerceptionOCP:
                      wt.target_distance, wt.centering, wt.centering_rate]
 
     def slack_weights(self) -> np.ndarray:
-        """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21)."""
+        """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21), w_kin twice if soft."""
         wt = self.weights
-        return np.r_[wt.fov_horizontal, wt.fov_vertical, np.full(1 + self.options.num_obstacles, wt.obstacle)]
+        kin = np.full(2, wt.kinematic) if self.soft_kinematics else np.zeros(0)
+        return np.r_[wt.fov_horizontal, wt.fov_vertical, np.full(1 + self.options.num_obstacles, wt.obstacle), kin]
 
     def input_weights(self) -> np.ndarray:
         """Diagonal cost on w = (u, s) (Gauss-Newton Hessian of those terms, exact)."""
@@ -225,7 +252,8 @@ class PerceptionOCP:
 
     # -- constraints g <= 0 ---------------------------------------------------------------
     def _constraints(self) -> ca.SX:
-        """Stage constraints h(x, w, p) <= 0: FoV (4), target + obstacles (1 + L), Omega_dot (2K)."""
+        """Stage constraints h(x, w, p) <= 0: FoV (4), target + obstacles (1 + L), Omega_dot (2K), and with
+        soft kinematic limits |v_j| / v_max - 1 <= s_v, |omega_j| / omega_max - 1 <= s_omega (12 rows)."""
         x, p, s, u = self.x, self.p, self.s, self.u
         lay = self.params
         opts = self.options
@@ -254,7 +282,13 @@ class PerceptionOCP:
         # Omega >= 1 Hz inside the sqrt keeps it smooth at any guess.
         omega_dot = u / (2.0 * ca.sqrt(ca.fmax(x[GAMMA_START:], 1.0)))
         rate = ca.vertcat(omega_dot / pf.omega_dot_max - 1.0, omega_dot / pf.omega_dot_min - 1.0)
-        return ca.vertcat(fov, *obs, rate)
+        rows = [fov, *obs, rate]
+        if self.soft_kinematics:
+            s_speed, s_body_rate = s[3 + opts.num_obstacles], s[4 + opts.num_obstacles]
+            # on x_{i+1} = F(x_i, u_i), like the hard boxes: the stage-0 slack absorbs what x_0 makes unavoidable
+            v, w = self.x_next[VEL] / pf.max_speed, self.x_next[RATE] / pf.max_body_rate
+            rows += [v - 1.0 - s_speed, -v - 1.0 - s_speed, w - 1.0 - s_body_rate, -w - 1.0 - s_body_rate]
+        return ca.vertcat(*rows)
 
     @property
     def nh(self) -> int:

@@ -77,7 +77,7 @@ def slacks(rec: EpisodeRecord, path: Path, title: str) -> None:
     s = rec.arrays()["slacks"]
     tt = rec.dt * np.arange(1, len(s) + 1)
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    names = ["s_tgt_h", "s_tgt_v", "s_obs (target)"] + [f"s_obs_{j + 1}" for j in range(s.shape[1] - 3)]
+    names = rec.slack_names or [f"s_{j}" for j in range(s.shape[1] if s.ndim == 2 else 0)]
     for j in range(s.shape[1] if s.ndim == 2 else 0):
         ax.plot(tt, s[:, j], label=names[j])
     ax.set_xlabel("t [s]")

@@ -35,6 +35,7 @@ class EpisodeRecord:
     termination_reason: str = ""
     scenario: Any = None
     dt: float = 0.015
+    slack_names: tuple[str, ...] = ()
 
     def arrays(self) -> dict[str, np.ndarray]:
         keys = ("positions", "quaternions", "velocities", "rotor_rates", "target", "obstacles", "reference", "in_fov",
@@ -77,7 +78,9 @@ def run_episode(env: Any, policy: Any, seed: int | None = 0, max_steps: int | No
     policy.reset(info)
     base = env.unwrapped
     scenario = info["scenario"]
-    rec = EpisodeRecord(scenario=scenario, dt=base.sim_config.control_period)
+    ocp = getattr(policy, "ocp", None)
+    rec = EpisodeRecord(scenario=scenario, dt=base.sim_config.control_period,
+                        slack_names=tuple(getattr(ocp, "slack_names", ())))
     layout = base.observation_layout
     n_half = None
     step = 0

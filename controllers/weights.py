@@ -20,6 +20,9 @@ class NMPCWeights:
         centering_rate: w_tgt-dot on d/dt cos(beta_tgt) (eq. 4.24).
         fov_horizontal, fov_vertical: w_tgt_h, w_tgt_v on the FoV slacks (eq. 4.21).
         obstacle: w_obs on every obstacle slack, the target's included (eq. 4.14).
+        kinematic: weight on the speed and body-rate slacks (soft limits, not in the thesis, which keeps
+            them hard: see ``OCPOptions.kinematic_constraints``); the slacks are fractions of the limit,
+            so 1e5 prices a 1 % excess like a 0.1 m FoV slack.
         control_regularisation: weight on (gamma_dot / u_scale)^2, not in the thesis; a small value
             keeps the QP strictly convex in the rotor inputs whose effect the outputs do not see
             (e.g. u_{N-1}); at 1e-2 it costs 5e-3 at |gamma_dot| = u_scale, far below the other terms.
@@ -35,6 +38,7 @@ class NMPCWeights:
     fov_vertical: float
     obstacle: float
     control_regularisation: float = 1e-2
+    kinematic: float = 1e7
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
