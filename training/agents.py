@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from .config import TrainConfig
 from .envs import HoverActionMap
-from .residual import BasePolicy, make_base_policy, residual_action, residual_observation
+from .residual import BasePolicy, ResidualObservation, make_base_policy, residual_action
 from .train import ALGORITHMS
 
 NAMED_POLICIES = ("nmpc", "geometric", "hover", "random")
@@ -83,19 +83,23 @@ class AgentPolicy:
                 self.obs_rms = pickle.load(f)
             self.obs_rms.training = False
         self.residual = self.config.residual.enabled
-        self.base: BasePolicy | None = make_base_policy(self.config.residual.base, env) if self.residual else None
-        expected = env.observation_space.shape[0] + (env.action_space.shape[0] if self.residual else 0)
+        res = self.config.residual
+        self.base: BasePolicy | None = make_base_policy(res.base, env) if self.residual else None
+        self.compose = ResidualObservation(env, res.disturbance, res.time_constant) if self.residual else None
+        expected = env.observation_space.shape[0] + (self.compose.extra if self.compose is not None else 0)
         if self.model.observation_space.shape != (expected,):
             raise ValueError(f"model {self.model_path} was trained on {self.config.env.env_id} with observations of "
                              f"shape {self.model.observation_space.shape}; this env needs ({expected},)")
         band = self.config.env.hover_band
         self.action_map = HoverActionMap(env.unwrapped.platform, band) if (band and not self.residual) else None
         self.last_info: dict = {}
+        self._first = True
 
     def reset(self, info: dict | None = None) -> None:
         """Start an episode (resets the residual's base policy)."""
         if self.base is not None:
             self.base.reset(info)
+        self._first = True
 
     def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
         """The env action for one raw observation; returns ``(action, None)``."""
@@ -103,7 +107,8 @@ class AgentPolicy:
         base_action = None
         if self.base is not None:
             base_action, _ = self.base.predict(obs)
-            obs = residual_observation(obs, base_action)
+            obs = self.compose(obs, base_action, first=self._first)
+            self._first = False
         x = self.obs_rms.normalize_obs(obs) if self.obs_rms is not None else obs
         action, _ = self.model.predict(x, deterministic=deterministic)
         if base_action is not None:

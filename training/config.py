@@ -148,17 +148,24 @@ class ResidualConfig:
             warm-up corrections do not crash the NMPC. Measured: with uniform random corrections
             at scale 0.1 (+-4.7 Hz) the NMPC crashed or left the arena within 80-160 steps on
             FollowObstaclesRandom-v0 (seeds 0, 1); at 0.03 it flew the whole 300-step check.
+        disturbance: append the :class:`~training.disturbance.DisturbanceObserver` estimate (6 entries)
+            to the agent's observation: the model mismatch the correction is there to cancel.
+        time_constant: that estimate's low-pass time constant [s].
     """
 
     enabled: bool = False
     base: str = "nmpc"
     scale: float = 0.03
+    disturbance: bool = False
+    time_constant: float = 0.25
 
     def __post_init__(self) -> None:
         if self.base not in BASE_POLICIES:
             raise ValueError(f"residual base must be one of {BASE_POLICIES} (got {self.base!r})")
         if not 0 < self.scale <= 2:
             raise ValueError(f"residual scale must be in (0, 2] (got {self.scale!r})")
+        if not (isinstance(self.time_constant, int | float) and self.time_constant > 0):
+            raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
 
 
 @dataclass
@@ -244,9 +251,19 @@ class TrainConfig:
 # SAC's sample efficiency and frequent, short evaluations.
 ENV_OVERRIDES: dict[tuple[str, str], dict[str, Any]] = {
     ("sac", "*"): {"env.n_envs": 4, "sac.gradient_steps": 2},
-    ("sac", "residual"): {"env.n_envs": 2, "env.hover_band": None, "sac.learning_starts": 1_000,
-                          "sac.gradient_steps": 2, "sac.log_std_init": -1.0, "eval_freq": 10_000,
-                          "eval_episodes": 3},
+    # Warm-up with the policy, not uniform actions (train.PolicyWarmupSAC): the first 5k steps fly the NMPC
+    # with a zero correction plus small noise (train.init_sac_actor) while the critic learns, which lets
+    # the correction have 0.1 authority (+-4.7 Hz, ~14 % thrust, enough for the robustness preset's mass
+    # and thrust mismatch). Measured without these: actor updates from step 1 on a critic that knows
+    # nothing drove the correction to saturation within a few hundred steps, and the episodes ended in
+    # crashes (mean length 130-290 of 533 steps over the first 5k). The entropy coefficient starts at 0.01
+    # instead of 1, where the entropy bonus outweighs the normalised reward and the noise grows.
+    # Small nets and one gradient step per env step: a (256, 256) SAC update costs 14 ms on one CPU
+    # thread, a (64, 64) one 5 ms, against ~5 ms for the NMPC's env step.
+    ("sac", "residual"): {"env.n_envs": 2, "env.hover_band": None, "sac.learning_starts": 5_000,
+                          "sac.gradient_steps": 1, "sac.net_arch": (64, 64), "sac.log_std_init": -2.0,
+                          "sac.ent_coef": "auto_0.01", "eval_freq": 10_000, "eval_episodes": 3,
+                          "residual.scale": 0.1, "residual.disturbance": True},
     ("ppo", "residual"): {"env.n_envs": 2, "env.hover_band": None, "ppo.n_steps": 1024, "eval_freq": 10_000,
                           "eval_episodes": 3},
     ("ppo", "UAVPerception/FollowObstacles-v0"): {"ppo.gamma": 0.995},

@@ -204,7 +204,8 @@ def _residual_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
         from .residual import ResidualWrapper, make_base_policy
 
         env = make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps)
-        return ResidualWrapper(env, make_base_policy(cfg.residual.base, env), cfg.residual.scale)
+        res = cfg.residual
+        return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant)
 
     return _init
 

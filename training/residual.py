@@ -11,7 +11,11 @@ and :class:`HoverPolicy` implement)::
 - action: ``a_env = clip(a_base + scale * c, -1, 1)`` for the agent's correction
   ``c in [-1, 1]^K`` (``scale`` documented in :class:`training.config.ResidualConfig`);
   ``c = 0`` gives exactly ``a_base`` (as float32, the env's action dtype).
-- observation: ``concat(obs, a_base)``, so the agent sees what the base policy is about to do.
+- observation: ``concat(obs, a_base)``, so the agent sees what the base policy is about to do,
+  and optionally ``d``, the :class:`~training.disturbance.DisturbanceObserver`'s estimate of what
+  the nominal model does not explain (model mismatch, wind), so that it can see what to correct.
+  :class:`ResidualObservation` builds it, for training (the wrapper) and for evaluation
+  (:class:`training.agents.AgentPolicy`) alike.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
+
+from .disturbance import DISTURBANCE_SIZE, DisturbanceObserver
 
 
 @runtime_checkable
@@ -81,6 +87,42 @@ def residual_observation(obs: np.ndarray, base_action: np.ndarray) -> np.ndarray
     return np.concatenate([np.asarray(obs, dtype=np.float32), np.asarray(base_action, dtype=np.float32)])
 
 
+class ResidualObservation:
+    """The residual agent's observation for one env: ``concat(obs, a_base[, d])`` (float32).
+
+    Args:
+        env: the env the agent acts in (its nominal platform, layout and control period).
+        disturbance: append the 6 disturbance-estimate entries (:mod:`training.disturbance`).
+        time_constant: the estimate's low-pass time constant [s].
+    """
+
+    def __init__(self, env: gym.Env, disturbance: bool = False, time_constant: float = 0.25) -> None:
+        base_env = env.unwrapped
+        self.num_rotors = env.action_space.shape[0]
+        self.observer = (DisturbanceObserver(base_env.platform, base_env.observation_layout,
+                                             base_env.sim_config.control_period, time_constant)
+                         if disturbance else None)
+        self.extra = self.num_rotors + (DISTURBANCE_SIZE if disturbance else 0)
+
+    def space(self, obs_space: gym.spaces.Box) -> gym.spaces.Box:
+        """The agent's observation space for the env's ``obs_space``."""
+        lo = [obs_space.low, -np.ones(self.num_rotors, np.float32)]
+        hi = [obs_space.high, np.ones(self.num_rotors, np.float32)]
+        if self.observer is not None:
+            lo.append(np.full(DISTURBANCE_SIZE, -np.inf, np.float32))
+            hi.append(np.full(DISTURBANCE_SIZE, np.inf, np.float32))
+        return gym.spaces.Box(np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32),
+                              dtype=np.float32)
+
+    def __call__(self, obs: np.ndarray, base_action: np.ndarray, first: bool) -> np.ndarray:
+        """The agent's observation; ``first`` marks an episode's first observation (resets the estimate)."""
+        out = residual_observation(obs, base_action)
+        if self.observer is None:
+            return out
+        d = self.observer.reset(obs) if first else self.observer.update(obs)
+        return np.concatenate([out, d.astype(np.float32)])
+
+
 class ResidualWrapper(gym.Wrapper):
     """Env whose action is a correction to ``base``'s action; see the module docstring.
 
@@ -91,18 +133,19 @@ class ResidualWrapper(gym.Wrapper):
         env: the env (rate or acceleration mode, as the base policy expects).
         base: a :class:`BasePolicy` built for ``env``.
         scale: the correction's authority in normalised units, > 0.
+        disturbance: add the disturbance estimate to the observation (:class:`ResidualObservation`).
+        time_constant: its low-pass time constant [s].
     """
 
-    def __init__(self, env: gym.Env, base: BasePolicy, scale: float = 0.03) -> None:
+    def __init__(self, env: gym.Env, base: BasePolicy, scale: float = 0.03, disturbance: bool = False,
+                 time_constant: float = 0.25) -> None:
         super().__init__(env)
         if not (np.isfinite(scale) and 0 < scale <= 2):
             raise ValueError(f"scale must be in (0, 2] (got {scale!r})")
         self.base, self.scale = base, float(scale)
         k = env.action_space.shape[0]
-        obs_space = env.observation_space
-        self.observation_space = gym.spaces.Box(
-            np.concatenate([obs_space.low, -np.ones(k, np.float32)]).astype(np.float32),
-            np.concatenate([obs_space.high, np.ones(k, np.float32)]).astype(np.float32), dtype=np.float32)
+        self.compose = ResidualObservation(env, disturbance, time_constant)
+        self.observation_space = self.compose.space(env.observation_space)
         self.action_space = gym.spaces.Box(-np.ones(k, np.float32), np.ones(k, np.float32), dtype=np.float32)
         self._base_action = np.zeros(k, np.float32)
 
@@ -117,7 +160,7 @@ class ResidualWrapper(gym.Wrapper):
         self.base.reset(info)
         info["base_compute_time"] = self._base(obs)
         info["base_action"] = self._base_action.copy()
-        return residual_observation(obs, self._base_action), info
+        return self.compose(obs, self._base_action, first=True), info
 
     def step(self, correction: np.ndarray):
         action = residual_action(self._base_action, correction, self.scale)
@@ -126,4 +169,4 @@ class ResidualWrapper(gym.Wrapper):
         info["base_action"] = self._base_action.copy()
         if not (terminated or truncated):
             info["base_compute_time"] = self._base(obs)
-        return residual_observation(obs, self._base_action), reward, terminated, truncated, info
+        return self.compose(obs, self._base_action, first=False), reward, terminated, truncated, info

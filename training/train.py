@@ -82,11 +82,45 @@ class TrainResult:
     timesteps: int
 
 
+class PolicyWarmupSAC(SAC):
+    """SAC whose warm-up steps (before ``learning_starts``) act with the initial policy, not uniformly.
+
+    For a residual agent the initial policy is a zero correction with small noise
+    (:func:`init_sac_actor`), so the warm-up fills the replay buffer with the base policy's flight
+    while the critic learns; uniform corrections would crash it instead. The saved model is a
+    plain SAC model (``SAC.load`` reads it).
+    """
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        return super()._sample_action(0, action_noise, n_envs)
+
+
+def init_sac_actor(model: SAC, log_std_init: float, zero_mean: bool) -> None:
+    """Start SAC's Gaussian at std ``exp(log_std_init)`` everywhere (and at mean 0 if ``zero_mean``).
+
+    SB3's SAC ignores ``log_std_init`` unless gSDE is on: its log-std is a linear layer of the
+    features, randomly initialised, so the first policy explores with std ~ 1 before tanh, which
+    in a residual agent is a +-0.76 correction on every rotor. Zeroing that layer's weights and
+    setting its bias gives the intended noise; zeroing the mean layer makes a residual agent start
+    at exactly the base policy (a zero correction), the usual residual-RL initialisation.
+    """
+    actor = model.policy.actor
+    with torch.no_grad():
+        actor.log_std.weight.zero_()
+        actor.log_std.bias.fill_(log_std_init)
+        if zero_mean:
+            actor.mu.weight.zero_()
+            actor.mu.bias.zero_()
+
+
 def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
     """The SB3 agent for ``cfg`` on ``venv``, seeded, logging to ``<out>/tb``."""
-    cls = ALGORITHMS[cfg.algo]
-    return cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
-               tensorboard_log=str(Path(cfg.out) / "tb"), **cfg.algo_config.sb3_kwargs())
+    cls = PolicyWarmupSAC if (cfg.algo == "sac" and cfg.residual.enabled) else ALGORITHMS[cfg.algo]
+    model = cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
+                tensorboard_log=str(Path(cfg.out) / "tb"), **cfg.algo_config.sb3_kwargs())
+    if isinstance(model, SAC):
+        init_sac_actor(model, cfg.sac.log_std_init, zero_mean=cfg.residual.enabled)
+    return model
 
 
 def train(cfg: TrainConfig) -> TrainResult:

@@ -7,7 +7,7 @@ from training_test_utils import tiny_config
 
 from training.agents import AgentPolicy, make_policy, resolve_model_path
 from training.envs import make_env
-from training.residual import make_base_policy, residual_action, residual_observation
+from training.residual import ResidualObservation, make_base_policy, residual_action
 from training.train import ALGORITHMS, train
 
 CASES = {
@@ -33,11 +33,14 @@ def test_train_save_load_identical_actions(tmp_path, case):
     a = AgentPolicy(result.final_model, env)
     b = make_policy(str(result.final_model), env)
     model = ALGORITHMS[cfg.algo].load(result.final_model, device="cpu")
+    if a.residual:  # the tuned residual agent also sees the disturbance estimate
+        assert model.observation_space.shape[0] == env.observation_space.shape[0] + env.action_space.shape[0] + 6
     ref_base = make_base_policy("geometric", env)
+    ref_compose = ResidualObservation(env, cfg.residual.disturbance, cfg.residual.time_constant)
     obs, info = env.reset(seed=1)
     for p in (a, b, ref_base):
         p.reset(info)
-    for _ in range(30):
+    for step in range(30):
         act_a, _ = a.predict(obs)
         act_b, _ = b.predict(obs)
         np.testing.assert_array_equal(act_a, act_b)
@@ -45,7 +48,7 @@ def test_train_save_load_identical_actions(tmp_path, case):
         # The policy equals a fresh load of the zip applied by hand: normalise, predict, compose.
         if a.residual:
             base_action, _ = ref_base.predict(obs)
-            x = residual_observation(obs, base_action)
+            x = ref_compose(obs, base_action, first=step == 0)
             raw, _ = model.predict(a.obs_rms.normalize_obs(x), deterministic=True)
             expected = residual_action(base_action, raw, cfg.residual.scale)
         else:

@@ -65,3 +65,29 @@ def test_bad_scale_and_base_names():
         ResidualWrapper(env, HoverPolicy.from_env(env), scale=0.0)
     with pytest.raises(ValueError, match="base policy must be one of"):
         make_base_policy("lqr", env)
+
+
+def test_fresh_residual_sac_starts_at_the_base_policy_with_small_noise(tmp_path):
+    """Zero-initialised mean, log-std at log_std_init everywhere, warm-up actions from that policy."""
+    import torch
+    from training_test_utils import tiny_config
+
+    from training.envs import make_vec_env
+    from training.train import PolicyWarmupSAC, build_agent
+
+    cfg = tiny_config("sac", tmp_path, env_id="UAVPerception/FollowRandom-v0", residual=True, base="hover",
+                      env__n_envs=1, sac__learning_starts=50)
+    venv = make_vec_env(cfg, subprocess=False)
+    model = build_agent(cfg, venv)
+    assert isinstance(model, PolicyWarmupSAC)
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(action, 0.0)
+    mean, log_std, _ = model.policy.actor.get_action_dist_params(torch.as_tensor(obs))
+    np.testing.assert_array_equal(mean.detach().numpy(), 0.0)
+    np.testing.assert_allclose(log_std.detach().numpy(), cfg.sac.log_std_init)
+    # Before learning_starts a plain SAC acts uniformly in [-1, 1]; this one samples its policy.
+    model.learn(40)
+    corrections = model.replay_buffer.actions[:40, 0]
+    assert np.max(np.abs(corrections)) < 5 * np.exp(cfg.sac.log_std_init)
+    venv.close()
