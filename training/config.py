@@ -148,9 +148,22 @@ class ResidualConfig:
             warm-up corrections do not crash the NMPC. Measured: with uniform random corrections
             at scale 0.1 (+-4.7 Hz) the NMPC crashed or left the arena within 80-160 steps on
             FollowObstaclesRandom-v0 (seeds 0, 1); at 0.03 it flew the whole 300-step check.
+            Keep it below the rotor's rate change per control period, 2 * Omega_dot_max * T /
+            (Omega_max - Omega_min) = 0.057: a larger correction against a base command that is at its
+            rate limit moves the rotor rate further every step. Even below that, the NMPC does not
+            tolerate a *persistent* correction: a constant +-0.03 on every rotor (+-4 % thrust) on
+            FollowRandom-v0 seeds 0-3 (NMPC distance error 0.7-1.3 m) ended 3 of the 8 episodes early
+            and raised the error to 0.8-6.4 m in the others: the follower weights hold altitude only
+            through the target distance.
         disturbance: append the :class:`~training.disturbance.DisturbanceObserver` estimate (6 entries)
             to the agent's observation: the model mismatch the correction is there to cancel.
         time_constant: that estimate's low-pass time constant [s].
+        correction_penalty: training-only reward shaping ``-w mean(c^2)`` on the correction (0: off).
+        actor_delay: SAC only: env steps during which only the critic learns
+            (:class:`training.train.PolicyWarmupSAC`).
+        actor_lr_scale: SAC only: the actor's learning rate relative to ``SACConfig.learning_rate``.
+        space: ``"rotor"`` (a correction per rotor) or ``"collective"`` (one thrust correction added to
+            every rotor), see :mod:`training.residual`.
     """
 
     enabled: bool = False
@@ -158,6 +171,10 @@ class ResidualConfig:
     scale: float = 0.03
     disturbance: bool = False
     time_constant: float = 0.25
+    correction_penalty: float = 0.0
+    actor_delay: int = 0
+    actor_lr_scale: float = 1.0
+    space: str = "rotor"
 
     def __post_init__(self) -> None:
         if self.base not in BASE_POLICIES:
@@ -166,6 +183,14 @@ class ResidualConfig:
             raise ValueError(f"residual scale must be in (0, 2] (got {self.scale!r})")
         if not (isinstance(self.time_constant, int | float) and self.time_constant > 0):
             raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
+        if not (isinstance(self.correction_penalty, int | float) and self.correction_penalty >= 0):
+            raise ValueError(f"residual correction_penalty must be >= 0 (got {self.correction_penalty!r})")
+        if self.space not in ("rotor", "collective"):
+            raise ValueError(f"residual space must be 'rotor' or 'collective' (got {self.space!r})")
+        if not (isinstance(self.actor_delay, int) and self.actor_delay >= 0):
+            raise ValueError(f"residual actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
+        if not (isinstance(self.actor_lr_scale, int | float) and 0 < self.actor_lr_scale <= 1):
+            raise ValueError(f"residual actor_lr_scale must be in (0, 1] (got {self.actor_lr_scale!r})")
 
 
 @dataclass
@@ -251,19 +276,22 @@ class TrainConfig:
 # SAC's sample efficiency and frequent, short evaluations.
 ENV_OVERRIDES: dict[tuple[str, str], dict[str, Any]] = {
     ("sac", "*"): {"env.n_envs": 4, "sac.gradient_steps": 2},
-    # Warm-up with the policy, not uniform actions (train.PolicyWarmupSAC): the first 5k steps fly the NMPC
-    # with a zero correction plus small noise (train.init_sac_actor) while the critic learns, which lets
-    # the correction have 0.1 authority (+-4.7 Hz, ~14 % thrust, enough for the robustness preset's mass
-    # and thrust mismatch). Measured without these: actor updates from step 1 on a critic that knows
-    # nothing drove the correction to saturation within a few hundred steps, and the episodes ended in
-    # crashes (mean length 130-290 of 533 steps over the first 5k). The entropy coefficient starts at 0.01
-    # instead of 1, where the entropy bonus outweighs the normalised reward and the noise grows.
-    # Small nets and one gradient step per env step: a (256, 256) SAC update costs 14 ms on one CPU
-    # thread, a (64, 64) one 5 ms, against ~5 ms for the NMPC's env step.
+    # The residual agent's SAC (train.PolicyWarmupSAC, train.init_sac_actor):
+    # - warm-up with the policy, not uniform actions: the first 5k steps fly the NMPC with a zero
+    #   correction plus small noise (std e^-2 before tanh) while the critic learns;
+    # - critic-only burn-in to 15k steps, then the actor at 0.1x the learning rate. Measured without
+    #   them (actor updates from step 1, or at the full rate after the warm-up): within 1-5k actor
+    #   updates the correction ran to saturation, where the critic has no data, and the episodes ended
+    #   in crashes (mean length 130-290 of 533 steps);
+    # - the entropy coefficient starts at 0.01 instead of 1, where the bonus outweighs the normalised
+    #   reward and the noise grows;
+    # - small nets, one gradient step per env step: a (256, 256) SAC update costs 14 ms on one CPU
+    #   thread, a (64, 64) one 5 ms, against ~5 ms for the NMPC's env step.
     ("sac", "residual"): {"env.n_envs": 2, "env.hover_band": None, "sac.learning_starts": 5_000,
                           "sac.gradient_steps": 1, "sac.net_arch": (64, 64), "sac.log_std_init": -2.0,
                           "sac.ent_coef": "auto_0.01", "eval_freq": 10_000, "eval_episodes": 3,
-                          "residual.scale": 0.1, "residual.disturbance": True},
+                          "residual.disturbance": True, "residual.actor_delay": 15_000,
+                          "residual.actor_lr_scale": 0.1},
     ("ppo", "residual"): {"env.n_envs": 2, "env.hover_band": None, "ppo.n_steps": 1024, "eval_freq": 10_000,
                           "eval_episodes": 3},
     ("ppo", "UAVPerception/FollowObstacles-v0"): {"ppo.gamma": 0.995},

@@ -199,13 +199,15 @@ class BatchVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
-def _residual_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
+def _residual_env_fn(cfg: TrainConfig, evaluation: bool = False) -> Callable[[], gym.Env]:
     def _init() -> gym.Env:
         from .residual import ResidualWrapper, make_base_policy
 
         env = make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps)
         res = cfg.residual
-        return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant)
+        penalty = 0.0 if evaluation else res.correction_penalty
+        return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant,
+                               penalty, res.space)
 
     return _init
 
@@ -213,7 +215,7 @@ def _residual_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
 def _raw_vec_env(cfg: TrainConfig, n_envs: int, seed: int, subprocess: bool, evaluation: bool) -> VecEnv:
     env_cfg: EnvConfig = cfg.env
     if cfg.residual.enabled:
-        fns = [_residual_env_fn(cfg) for _ in range(n_envs)]
+        fns = [_residual_env_fn(cfg, evaluation) for _ in range(n_envs)]
         venv = SubprocVecEnv(fns, start_method="spawn") if subprocess and n_envs > 1 else DummyVecEnv(fns)
         venv.seed(seed)
         return venv

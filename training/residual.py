@@ -9,8 +9,10 @@ and :class:`HoverPolicy` implement)::
 :class:`ResidualWrapper` turns an env into the residual agent's env:
 
 - action: ``a_env = clip(a_base + scale * c, -1, 1)`` for the agent's correction
-  ``c in [-1, 1]^K`` (``scale`` documented in :class:`training.config.ResidualConfig`);
-  ``c = 0`` gives exactly ``a_base`` (as float32, the env's action dtype).
+  ``c in [-1, 1]^K`` (``space="rotor"``: one entry per rotor) or ``c in [-1, 1]`` added to every
+  rotor (``space="collective"``: a thrust correction, no torque on a symmetric platform);
+  ``scale`` is documented in :class:`training.config.ResidualConfig`. ``c = 0`` gives exactly
+  ``a_base`` (as float32, the env's action dtype).
 - observation: ``concat(obs, a_base)``, so the agent sees what the base policy is about to do,
   and optionally ``d``, the :class:`~training.disturbance.DisturbanceObserver`'s estimate of what
   the nominal model does not explain (model mismatch, wind), so that it can see what to correct.
@@ -75,8 +77,21 @@ def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     raise ValueError(f"base policy must be one of ('nmpc', 'geometric', 'hover') (got {name!r})")
 
 
+CORRECTION_SPACES = ("rotor", "collective")
+
+
+def correction_size(space: str, num_rotors: int) -> int:
+    """Entries of the agent's correction: one per rotor, or one collective entry."""
+    if space not in CORRECTION_SPACES:
+        raise ValueError(f"residual space must be one of {CORRECTION_SPACES} (got {space!r})")
+    return num_rotors if space == "rotor" else 1
+
+
 def residual_action(base_action: np.ndarray, correction: np.ndarray, scale: float) -> np.ndarray:
-    """``clip(base + scale * correction, -1, 1)`` as float32; exactly ``base`` for a zero correction."""
+    """``clip(base + scale * correction, -1, 1)`` as float32; exactly ``base`` for a zero correction.
+
+    A one-entry (collective) correction is added to every rotor.
+    """
     base = np.asarray(base_action, dtype=np.float32)
     c = np.asarray(correction, dtype=np.float32)
     return np.clip(base + np.float32(scale) * np.clip(c, -1.0, 1.0), -1.0, 1.0).astype(np.float32)
@@ -135,18 +150,25 @@ class ResidualWrapper(gym.Wrapper):
         scale: the correction's authority in normalised units, > 0.
         disturbance: add the disturbance estimate to the observation (:class:`ResidualObservation`).
         time_constant: its low-pass time constant [s].
+        correction_penalty: training-only shaping, ``reward -= correction_penalty * mean(c^2)``, so the
+            agent corrects only where it pays (reported as ``info["correction_penalty"]``); 0 keeps the
+            env's reward.
+        space: ``"rotor"`` (K entries) or ``"collective"`` (one entry on every rotor).
     """
 
     def __init__(self, env: gym.Env, base: BasePolicy, scale: float = 0.03, disturbance: bool = False,
-                 time_constant: float = 0.25) -> None:
+                 time_constant: float = 0.25, correction_penalty: float = 0.0, space: str = "rotor") -> None:
         super().__init__(env)
         if not (np.isfinite(scale) and 0 < scale <= 2):
             raise ValueError(f"scale must be in (0, 2] (got {scale!r})")
-        self.base, self.scale = base, float(scale)
+        if not (np.isfinite(correction_penalty) and correction_penalty >= 0):
+            raise ValueError(f"correction_penalty must be finite and >= 0 (got {correction_penalty!r})")
+        self.base, self.scale, self.correction_penalty = base, float(scale), float(correction_penalty)
         k = env.action_space.shape[0]
+        n = correction_size(space, k)
         self.compose = ResidualObservation(env, disturbance, time_constant)
         self.observation_space = self.compose.space(env.observation_space)
-        self.action_space = gym.spaces.Box(-np.ones(k, np.float32), np.ones(k, np.float32), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-np.ones(n, np.float32), np.ones(n, np.float32), dtype=np.float32)
         self._base_action = np.zeros(k, np.float32)
 
     def _base(self, obs: np.ndarray) -> float:
@@ -166,6 +188,10 @@ class ResidualWrapper(gym.Wrapper):
         action = residual_action(self._base_action, correction, self.scale)
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["residual_action"] = action
+        if self.correction_penalty > 0:
+            c = np.clip(np.asarray(correction, dtype=np.float64), -1.0, 1.0)
+            info["correction_penalty"] = penalty = self.correction_penalty * float(np.mean(c * c))
+            reward = float(reward) - penalty
         info["base_action"] = self._base_action.copy()
         if not (terminated or truncated):
             info["base_compute_time"] = self._base(obs)

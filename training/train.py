@@ -83,16 +83,31 @@ class TrainResult:
 
 
 class PolicyWarmupSAC(SAC):
-    """SAC whose warm-up steps (before ``learning_starts``) act with the initial policy, not uniformly.
+    """SAC for a residual agent: policy warm-up, a critic-only burn-in, a slower actor.
 
-    For a residual agent the initial policy is a zero correction with small noise
-    (:func:`init_sac_actor`), so the warm-up fills the replay buffer with the base policy's flight
-    while the critic learns; uniform corrections would crash it instead. The saved model is a
-    plain SAC model (``SAC.load`` reads it).
+    - Warm-up steps (before ``learning_starts``) act with the initial policy, not uniformly: a zero
+      correction with small noise (:func:`init_sac_actor`), so the replay buffer fills with the base
+      policy's flight; uniform corrections would crash it.
+    - For the first ``actor_delay`` env steps only the critic learns (the actor's learning rate is
+      0), so the actor first follows a critic that has seen some data.
+    - The actor then learns at ``actor_lr_scale`` times the learning rate: the critic only knows
+      corrections near the ones flown, and a fast actor runs past them.
+
+    The saved model is a plain SAC model (``SAC.load`` reads it).
     """
+
+    def __init__(self, *args, actor_delay: int = 0, actor_lr_scale: float = 1.0, **kwargs) -> None:
+        self.actor_delay, self.actor_lr_scale = int(actor_delay), float(actor_lr_scale)
+        super().__init__(*args, **kwargs)
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
         return super()._sample_action(0, action_noise, n_envs)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        scale = 0.0 if self.num_timesteps < self.actor_delay else self.actor_lr_scale
+        for group in self.actor.optimizer.param_groups:
+            group["lr"] *= scale
 
 
 def init_sac_actor(model: SAC, log_std_init: float, zero_mean: bool) -> None:
@@ -115,9 +130,13 @@ def init_sac_actor(model: SAC, log_std_init: float, zero_mean: bool) -> None:
 
 def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
     """The SB3 agent for ``cfg`` on ``venv``, seeded, logging to ``<out>/tb``."""
-    cls = PolicyWarmupSAC if (cfg.algo == "sac" and cfg.residual.enabled) else ALGORITHMS[cfg.algo]
+    kwargs = cfg.algo_config.sb3_kwargs()
+    cls = ALGORITHMS[cfg.algo]
+    if cfg.algo == "sac" and cfg.residual.enabled:
+        cls = PolicyWarmupSAC
+        kwargs.update(actor_delay=cfg.residual.actor_delay, actor_lr_scale=cfg.residual.actor_lr_scale)
     model = cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
-                tensorboard_log=str(Path(cfg.out) / "tb"), **cfg.algo_config.sb3_kwargs())
+                tensorboard_log=str(Path(cfg.out) / "tb"), **kwargs)
     if isinstance(model, SAC):
         init_sac_actor(model, cfg.sac.log_std_init, zero_mean=cfg.residual.enabled)
     return model

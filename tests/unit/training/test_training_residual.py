@@ -91,3 +91,54 @@ def test_fresh_residual_sac_starts_at_the_base_policy_with_small_noise(tmp_path)
     corrections = model.replay_buffer.actions[:40, 0]
     assert np.max(np.abs(corrections)) < 5 * np.exp(cfg.sac.log_std_init)
     venv.close()
+
+
+def test_actor_waits_for_the_critic_then_learns_slower(tmp_path):
+    """PolicyWarmupSAC: during actor_delay only the critic moves; afterwards the actor lr is scaled."""
+    import torch
+    from training_test_utils import tiny_config
+
+    from training.envs import make_vec_env
+    from training.train import build_agent
+
+    cfg = tiny_config("sac", tmp_path, env_id="UAVPerception/FollowRandom-v0", residual=True, base="hover",
+                      env__n_envs=1, sac__learning_starts=20, residual__actor_delay=120,
+                      residual__actor_lr_scale=0.1, sac__batch_size=16)
+    venv = make_vec_env(cfg, subprocess=False)
+    model = build_agent(cfg, venv)
+
+    def flat(module):
+        return torch.cat([p.detach().flatten().clone() for p in module.parameters()])
+
+    actor0, critic0 = flat(model.actor), flat(model.critic)
+    model.learn(100)
+    assert torch.equal(flat(model.actor), actor0)
+    assert not torch.equal(flat(model.critic), critic0)
+    model.learn(60, reset_num_timesteps=False)
+    assert not torch.equal(flat(model.actor), actor0)
+    lrs = [g["lr"] for g in model.actor.optimizer.param_groups] + [g["lr"] for g in model.critic.optimizer.param_groups]
+    np.testing.assert_allclose(lrs[0], 0.1 * lrs[-1])
+    venv.close()
+
+
+def test_collective_correction_adds_the_same_command_to_every_rotor():
+    env = make_env("UAVPerception/Follow-v0")
+    wrapped = ResidualWrapper(env, HoverPolicy.from_env(env), scale=0.05, space="collective")
+    assert wrapped.action_space.shape == (1,)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(np.array([0.5], np.float32))
+    np.testing.assert_allclose(info["residual_action"] - info["base_action"], 0.025, atol=1e-6)
+    with pytest.raises(ValueError, match="space"):
+        ResidualWrapper(env, HoverPolicy.from_env(env), space="wrench")
+
+
+def test_correction_penalty_is_subtracted_and_reported():
+    rewards = []
+    for penalty in (0.0, 2.0):
+        env = make_env("UAVPerception/Follow-v0")
+        wrapped = ResidualWrapper(env, HoverPolicy.from_env(env), scale=0.03, correction_penalty=penalty)
+        wrapped.reset(seed=0)
+        _, reward, _, _, info = wrapped.step(np.array([1.0, -1.0, 0.5, 0.0], np.float32))
+        rewards.append(reward)
+    assert info["correction_penalty"] == pytest.approx(2.0 * (1 + 1 + 0.25) / 4)
+    assert rewards[0] - rewards[1] == pytest.approx(info["correction_penalty"])
