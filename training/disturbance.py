@@ -12,7 +12,8 @@ trapezoidal rule makes the difference vanish for a plant that equals the model. 
 three entries are a world-frame acceleration [m/s^2] (e.g. -1.5 m/s^2 on z for a 15 % heavier
 vehicle), the last three a body angular acceleration [rad/s^2]. A first-order low-pass with
 time constant ``tau`` tames the differentiated observation noise: for the robustness
-preset's 0.02 m/s velocity noise and tau = 0.25 s the estimate's noise is about 0.3 m/s^2.
+preset's 0.02 m/s velocity noise and tau = 0.25 s the estimate's noise is 0.08 m/s^2 (std,
+measured while hovering; ``tests/unit/training/test_training_disturbance.py``).
 """
 
 from __future__ import annotations

@@ -46,9 +46,9 @@ def test_estimate_sees_a_constant_wind_force():
 
 
 def test_estimate_noise_under_observation_noise_is_small():
-    """The robustness preset's 0.02 m/s velocity noise: the filtered estimate stays within ~0.3 m/s^2."""
+    """The robustness preset's 0.02 m/s velocity noise: the filtered estimate's std is ~0.08 m/s^2."""
     _, d = hover_estimates({"velocity_noise": 0.02, "position_noise": 0.01}, steps=400)
-    assert np.std(d[100:, :3]) < 0.5
+    assert 0.02 < np.std(d[100:, :3]) < 0.15
 
 
 def test_wrapper_appends_the_estimate_and_zero_correction_is_the_base_action():
