@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The exact commands behind results/ (2-core shared CPU, torch 2.13 CPU, one torch thread).
-# Run dirs were $RUNS/<name>; the PPO Follow-v0 and residual seed-0 best models (with their normalisation),
+# Run dirs were $RUNS/<name>; the PPO Follow-v0, residual seed-0 and FollowRandom residual models (with their normalisation),
 # configs and evaluation logs are copied in results/training_runs/. Benchmarks were re-run on a quieter machine.
 # Wall times below were measured with 3 other agents sharing the 2 cores.
 set -euo pipefail
@@ -26,7 +26,18 @@ uavpe train --algo sac --residual --base nmpc --env UAVPerception/FollowObstacle
 uavpe train --algo sac --residual --base nmpc --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 36000 \
     --seed 1 --eval-freq 12000 --eval-episodes 2 --out "$RUNS/res_sac_fobsr_s1"
 
-# Benchmarks (scenario seeds 0..9; the same layouts, perturbations and wind for every policy)
+# 6. Residual SAC on the NMPC under mismatch, this session's recipe (ENV_OVERRIDES[("sac", "residual")]: disturbance
+#    estimate in the observation, zero-initialised actor, policy warm-up 5k, critic-only to 15k, actor at 0.1x lr),
+#    one in-process env each, both runs side by side on the 2 cores (250k steps in 59 min each)
+uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timesteps 400000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.scale=0.03 \
+    --set residual.correction_penalty=0.0 --set checkpoint_freq=25000 --out "$RUNS/resA_s0"   # stopped at 250k
+# 7. The same with the training-only correction penalty 1.0 mean(c^2)
+uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timesteps 400000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.scale=0.03 \
+    --set residual.correction_penalty=1.0 --set checkpoint_freq=25000 --out "$RUNS/resB_s0"   # stopped at 250k
+
+# Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
     --policy residual_sac_final="$RUNS/res_sac_fobsr_s0/final_model.zip" \
@@ -40,14 +51,17 @@ tail -n +2 "$RUNS/bench_s1/episodes.csv" >> results/follow_obstacles_random/epis
 uavpe report --episodes results/follow_obstacles_random/episodes.csv --out results/follow_obstacles_random \
     --title "FollowObstaclesRandom-v0 (1-4 crossing obstacles + model mismatch, wind, noise): NMPC vs residual SAC"
 uavpe benchmark --policy nmpc --policy geometric --policy ppo="$RUNS/ppo_followrandom_s0/best_model.zip" \
-    --env UAVPerception/FollowRandom-v0 --seeds 0:10 --out results/follow_random --run ppo="$RUNS/ppo_followrandom_s0"
+    --policy residual_last="$RUNS/resA_s0/checkpoints/model_250000_steps.zip" \
+    --policy residual_penalty_best="$RUNS/resB_s0/best_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out results/follow_random \
+    --run ppo="$RUNS/ppo_followrandom_s0" --run residual="$RUNS/resA_s0" --run residual_penalty="$RUNS/resB_s0"
 # Follow-v0 is deterministic (no randomization, no mismatch): one seed is the whole scenario.
 uavpe benchmark --policy nmpc --policy geometric --policy hover --policy ppo="$RUNS/ppo_follow_s0/best_model.zip" \
     --policy sac="$RUNS/sac_follow_s0/best_model.zip" --env UAVPerception/Follow-v0 --seeds 0 \
     --out results/follow --run ppo="$RUNS/ppo_follow_s0" --run sac="$RUNS/sac_follow_s0"
 uavpe report --episodes results/follow/episodes.csv --out results/follow \
     --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
-uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random \
-    --title "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs PPO vs geometric"
+uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random --title \
+    "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC, PPO, geometric; scenario seeds 0-19"
 uavpe benchmark --policy nmpc --policy geometric --env UAVPerception/TrackTrajectoryRandom-v0 --seeds 0:10 \
     --out results/track_trajectory_random
