@@ -254,7 +254,9 @@ class WorldBatch:
         self._add_noise(self.active, rngs)
 
     def _kernel_args(self, lo: int, hi: int) -> tuple:
-        """The kernel's arguments for worlds ``lo:hi`` (views of the batch arrays)."""
+        """The kernel's arguments for worlds ``lo:hi`` (views of the batch arrays; the arrays for all)."""
+        if lo == 0 and hi == self.num_worlds:  # the single env's path: no slicing per step
+            return tuple(getattr(self, name) for name in _PER_WORLD + _SHARED + _OUTPUTS)
         per_world = [getattr(self, name)[lo:hi] for name in _PER_WORLD]
         shared = [getattr(self, name) for name in _SHARED]
         outputs = [getattr(self, name)[lo:hi] for name in _OUTPUTS]
