@@ -32,6 +32,7 @@ from typing import Any
 
 ALGOS = ("ppo", "sac")
 BASE_POLICIES = ("nmpc", "geometric", "hover")
+CORRECTION_SPACES = ("rotor", "collective")
 
 
 def _positive(name: str, value: float) -> None:
@@ -185,8 +186,8 @@ class ResidualConfig:
             raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
         if not (isinstance(self.correction_penalty, int | float) and self.correction_penalty >= 0):
             raise ValueError(f"residual correction_penalty must be >= 0 (got {self.correction_penalty!r})")
-        if self.space not in ("rotor", "collective"):
-            raise ValueError(f"residual space must be 'rotor' or 'collective' (got {self.space!r})")
+        if self.space not in CORRECTION_SPACES:
+            raise ValueError(f"residual space must be one of {CORRECTION_SPACES} (got {self.space!r})")
         if not (isinstance(self.actor_delay, int) and self.actor_delay >= 0):
             raise ValueError(f"residual actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
         if not (isinstance(self.actor_lr_scale, int | float) and 0 < self.actor_lr_scale <= 1):

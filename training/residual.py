@@ -28,6 +28,7 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
+from .config import CORRECTION_SPACES
 from .disturbance import DISTURBANCE_SIZE, DisturbanceObserver
 
 
@@ -75,9 +76,6 @@ def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     if name == "hover":
         return HoverPolicy.from_env(env)
     raise ValueError(f"base policy must be one of ('nmpc', 'geometric', 'hover') (got {name!r})")
-
-
-CORRECTION_SPACES = ("rotor", "collective")
 
 
 def correction_size(space: str, num_rotors: int) -> int:
