@@ -69,7 +69,7 @@ def main(argv=None) -> dict:
                     phases[k].append(li["times"][k] * 1e3)
             qp_iters.append(li["qp_iterations"])
         if not first and step % args.ipopt_every == 0:
-            x0 = policy._state_from(policy.layout.unpack(np.asarray(obs, dtype=float)))
+            x0 = policy.layout.own_state(obs)
             res = ipopt.solve(x0, li["parameters"], guess[0], guess[1])
             ipopt_ms.append(res.solve_time * 1e3)
             ipopt_ok.append(res.success)

@@ -25,7 +25,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
-from uav_perception_env.state import GAMMA_START, state_size
+from uav_perception_env.state import GAMMA_START
 
 from .ocp import OCPOptions, PerceptionOCP
 from .prediction import PREDICTIONS, horizon_parameters, unpack
@@ -141,7 +141,7 @@ class NMPCPolicy:
             self.reset({"scenario": self.scenario})
         t_start = time.perf_counter()
         fields = unpack(self.layout, observation)
-        x0 = self._state_from(fields)
+        x0 = self.layout.own_state(observation)
         cfg = self.config
         ps = horizon_parameters(fields, self.ocp.params, cfg.ocp.horizon, cfg.ocp.dt,
                                 d_target=self.scenario.d_target, d_min=self.scenario.d_min,
@@ -210,16 +210,6 @@ class NMPCPolicy:
         return action, None
 
     # -- helpers -------------------------------------------------------------------------
-    def _state_from(self, fields: dict[str, np.ndarray]) -> np.ndarray:
-        x = np.zeros(state_size(self.platform.num_rotors))
-        x[0:3] = fields["position"]
-        q = np.asarray(fields["quaternion"], dtype=float)
-        x[3:7] = q / max(np.linalg.norm(q), 1e-12)
-        x[7:10] = fields["velocity"]
-        x[10:13] = fields["body_rates"]
-        x[GAMMA_START:] = np.asarray(fields["rotor_rates"], dtype=float) ** 2
-        return x
-
     def _hover_input(self, x0: np.ndarray) -> np.ndarray:
         """gamma_dot driving gamma to the hover value within the Omega_dot bounds."""
         pf = self.platform

@@ -45,20 +45,13 @@ class DisturbanceObserver:
             raise ValueError(f"disturbance time_constant must be > 0 s (got {time_constant!r})")
         self.platform, self.layout, self.period = platform, layout, float(period)
         self.alpha = self.period / (time_constant + self.period)
-        sl = layout.slices
-        self._own = (sl["position"], sl["quaternion"], sl["velocity"], sl["body_rates"], sl["rotor_rates"])
         self._zero_u = np.zeros(platform.num_rotors)
         self.estimate = np.zeros(DISTURBANCE_SIZE)
         self._rates = np.zeros(DISTURBANCE_SIZE)
         self._accel = np.zeros(DISTURBANCE_SIZE)
 
-    def _state(self, obs: np.ndarray) -> np.ndarray:
-        pos, quat, vel, rates, rotors = (np.asarray(obs[s], dtype=np.float64) for s in self._own)
-        quat = quat / np.linalg.norm(quat)
-        return np.concatenate([pos, quat, vel, rates, rotors * rotors])
-
     def _measure(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        x = self._state(obs)
+        x = self.layout.own_state(obs)
         return x[7:13], rhs_numpy(self.platform, x, self._zero_u)[7:13]
 
     def reset(self, obs: np.ndarray) -> np.ndarray:

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .state import GAMMA_START, state_size
+
 
 @dataclass(frozen=True)
 class ObservationLayout:
@@ -76,6 +78,22 @@ class ObservationLayout:
 
     def offset(self, name: str) -> int:
         return self.slices[name].start
+
+    def own_state(self, obs: np.ndarray) -> np.ndarray:
+        """The plant state x = (p, q, v, omega, gamma) the observation carries (float64, n_x).
+
+        The quaternion is renormalised and gamma_k = Omega_k^2 (eq. 4.7's rotor state).
+        """
+        obs = np.asarray(obs, dtype=np.float64)
+        sl = self.slices
+        x = np.empty(state_size(self.num_rotors))
+        x[0:3] = obs[sl["position"]]
+        q = obs[sl["quaternion"]]
+        x[3:7] = q / max(float(np.linalg.norm(q)), 1e-12)
+        x[7:10] = obs[sl["velocity"]]
+        x[10:13] = obs[sl["body_rates"]]
+        x[GAMMA_START:] = obs[sl["rotor_rates"]] ** 2
+        return x
 
     def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Split an observation (or a batch, leading axes kept) into named arrays."""

@@ -261,3 +261,14 @@ def test_observation_layout_names_every_entry_once(env_id):
         covered[sl] += 1
     assert np.all(covered == 1)
     assert layout.size == sum(layout.fields.values())
+
+
+def test_own_state_from_the_observation_is_the_plant_state():
+    """ObservationLayout.own_state recovers x = (p, q, v, omega, Omega^2) from a noise-free observation."""
+    vec = gym.make_vec("UAVPerception/TrackTrajectory-v0", num_envs=1, vectorization_mode="vector_entry_point")
+    obs, _ = vec.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        obs, *_ = vec.step(rng.uniform(-0.3, 0.3, (1, 4)).astype(np.float32))
+    x = vec.unwrapped.observation_layout.own_state(obs[0])
+    np.testing.assert_allclose(x, vec.unwrapped.states[0], rtol=1e-6, atol=1e-6)  # obs is float32
