@@ -65,20 +65,18 @@ def time_vector(num_envs: int, action: np.ndarray, seconds: float) -> float:
 
 def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20) -> float:
     """Serial kernel cost [us per world-step], best of ``repeats`` (a steadier signal than wall-clock rates)."""
-    from uav_perception_env import kernels
 
     env = gym.make_vec(ENV_ID, num_envs=num_worlds, vectorization_mode="vector_entry_point")
     w = env.unwrapped._world
     env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
-    args = w._kernel_args(0, num_worlds)  # the whole batch in one call, on this thread
-    kernels.step_worlds(*args)  # compilation
+    w._step_shard(0, w.num_blocks)  # the whole batch in this thread; compilation
     state, step_index = w.state.copy(), w.step_index.copy()
     best = np.inf
     for _ in range(repeats):
         w.state[:], w.step_index[:] = state, step_index
         start = time.perf_counter()
-        kernels.step_worlds(*args)
+        w._step_shard(0, w.num_blocks)
         best = min(best, time.perf_counter() - start)
     env.close()
     return best / num_worlds * 1e6

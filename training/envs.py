@@ -143,7 +143,7 @@ class BatchVecEnv(VecEnv):
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
         world.observe(self._all, self._rngs)
-        return world.obs.astype(np.float32)
+        return world.obs.copy()
 
     def seed(self, seed: int | None = None):
         """Seed world i with ``seed + i`` at the next ``reset()``."""
@@ -160,12 +160,12 @@ class BatchVecEnv(VecEnv):
         world.action[:] = self._actions
         world.active[:] = True
         world.step(self._rngs)
-        obs = world.obs.astype(np.float32)
+        obs = world.obs.copy()
         rewards = world.reward.astype(np.float32)
         if self.constraint_penalty > 0:
             m = world.metrics
-            excess = (np.maximum(m[:, K.M_BODY_RATE] / self.platform.max_body_rate - 1.0, 0.0)
-                      + np.maximum(m[:, K.M_SPEED] / self.platform.max_speed - 1.0, 0.0))
+            excess = (np.maximum(m[K.M_BODY_RATE] / self.platform.max_body_rate - 1.0, 0.0)
+                      + np.maximum(m[K.M_SPEED] / self.platform.max_speed - 1.0, 0.0))
             rewards -= (self.constraint_penalty * np.nan_to_num(excess, nan=0.0, posinf=0.0)).astype(np.float32)
         terminated = world.termination != 0
         limit = world.max_steps if self.max_episode_steps is None else np.minimum(world.max_steps,
@@ -180,7 +180,7 @@ class BatchVecEnv(VecEnv):
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
                 world.reset_world(b, self._rngs[b])
             world.observe(dones, self._rngs)
-            obs[done_idx] = world.obs[done_idx].astype(np.float32)
+            obs[done_idx] = world.obs[done_idx]
         return obs, rewards, dones, infos
 
     def close(self) -> None:

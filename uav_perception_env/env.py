@@ -128,7 +128,7 @@ class UAVPerceptionEnv(gym.Env):
             self._record()
         if self.render_mode == "human":
             self.render()
-        return world.obs[0].astype(np.float32), info
+        return world.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._needs_reset:
@@ -150,7 +150,7 @@ class UAVPerceptionEnv(gym.Env):
             self._record()
         if self.render_mode == "human":
             self.render()
-        return world.obs[0].astype(np.float32), float(world.reward[0]), terminated, truncated, info
+        return world.obs[0].copy(), float(world.reward[0]), terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:

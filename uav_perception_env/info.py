@@ -19,7 +19,7 @@ a benchmark should count."""
 
 def world_info(world: WorldBatch, b: int) -> dict[str, Any]:
     """Metrics of world ``b`` (the benchmark's quantities), as Python scalars and arrays."""
-    m = world.metrics[b]
+    m = world.metrics[:, b]
     scenario = world.episode_scenarios[b]
     n_obs = len(scenario.obstacles)
     distances = world.obstacle_distances[b, :n_obs].copy()
@@ -45,7 +45,7 @@ def world_info(world: WorldBatch, b: int) -> dict[str, Any]:
             "rotor_rate": int(m[K.M_RATE_SAT]),
             "rotor_acceleration": int(m[K.M_ACCEL_SAT]),
         },
-        "reward_terms": dict(zip(REWARD_TERMS, world.terms[b].tolist(), strict=True)),
+        "reward_terms": dict(zip(REWARD_TERMS, world.terms[:, b].tolist(), strict=True)),
         "termination_reason": K.TERMINATION_REASONS[code],
     }
     if scenario.reference is not None:
@@ -56,11 +56,11 @@ def world_info(world: WorldBatch, b: int) -> dict[str, Any]:
 def batch_info(world: WorldBatch) -> dict[str, Any]:
     """Metrics of every world as arrays with a leading batch axis (vector env).
 
-    The metric and reward-term rows are transposed into fresh blocks once per call, so every
+    The kernel keeps one row per metric and reward term; they are copied once per call, so every
     entry is a contiguous row of a new array (not a view of the kernel's buffers).
     """
-    m = world.metrics.T.copy()  # (METRICS_SIZE, B)
-    terms = world.terms.T.copy()  # (REWARD_SIZE, B)
+    m = world.metrics.copy()  # (METRICS_SIZE, B)
+    terms = world.terms.copy()  # (REWARD_SIZE, B)
     d_min = world.world[:, K.W_D_MIN] * (1.0 - VIOLATION_TOLERANCE)
     target_distance = m[K.M_TARGET_DIST]
     obstacle_violation = target_distance < d_min

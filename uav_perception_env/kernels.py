@@ -1,12 +1,15 @@
-"""Compiled per-step kernels: plant (eq. 4.6-4.7, RK4 at 200 Hz), camera, metrics, reward.
+"""Compiled per-step kernels: rotor inputs, metrics, camera, reward (the plant's RK4 is generated,
+see :mod:`~uav_perception_env.lane_integrator`).
 
-One pure function, :func:`step_worlds`, advances a batch of worlds by one control period.
-The single env and the vector env both call it, so they are equal step for step by
-construction (and by test). It is compiled serially and releases the GIL: large batches are
-split into shards that :class:`~uav_perception_env.simulator.WorldBatch` steps in a thread pool
-(a numba ``prange`` over the same loop ran no faster than one thread here: every thread
-updates the reference counts of the same shared arrays, and that cache line then bounces
-between the cores; each Python call instead gets its own).
+A control period of the worlds ``lo:hi`` is three compiled calls, made by
+:class:`~uav_perception_env.simulator.WorldBatch`: :func:`prepare_worlds` (rotor limits, the
+integrator's blocks), the lane integrator (eq. 4.6-4.7, RK4 at 200 Hz, SIMD across worlds) and
+:func:`finish_worlds` (state read back, observation, metrics, termination, reward). The single env
+and the vector env make the same calls, so they are equal step for step by construction (and by
+test). The kernels are compiled serially and release the GIL: large batches are split into shards
+stepped in a thread pool (a numba ``prange`` ran no faster than one thread here: every thread
+updates the reference counts of the same shared arrays, and that cache line then bounces between
+the cores; each Python call instead gets its own).
 
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
@@ -17,6 +20,9 @@ Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 - paths: ``path_t`` (B, NB, M), ``path_p``/``path_v`` (B, NB, M, 3), ``path_n`` (B, NB)
   knot counts, 0 for an absent body.
 - ``config`` (CONFIG_SIZE,): rotor bounds, periods, FoV, limits, action mode.
+- outputs: ``obs`` (B, n_obs) float32; ``metrics`` (METRICS_SIZE, B) and ``terms`` (REWARD_SIZE, B),
+  one row per quantity (the vector env's info arrays); ``obstacle_distances`` (B, L_max);
+  ``reward`` and ``termination`` (B,).
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
-from .dynamics import multirotor_rhs
+from .lane_integrator import LANES, block_rows
 from .motion import path_state
 from .state import GAMMA_START
 
@@ -72,40 +78,6 @@ def _wind(wind, b, t, axis):
         f += wind[b, 1 + j, axis] * math.sin(2.0 * math.pi * wind[b, 1 + NUM_GUSTS + j, axis] * t
                                              + wind[b, 1 + 2 * NUM_GUSTS + j, axis])
     return f
-
-
-@register_jitable(inline="always")
-def _integrate(x, u, t0, dt, substeps, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, wind, b,
-               windy, k1, k2, k3, k4, tmp, f_ext):
-    """RK4 substeps with u held (zero-order hold over the control period), q renormalised.
-
-    The wind force is sampled at the start of each 200 Hz substep and held over it.
-    """
-    nx = x.shape[0]
-    f_ext[0] = 0.0
-    f_ext[1] = 0.0
-    f_ext[2] = 0.0
-    for s in range(substeps):
-        if windy:
-            t = t0 + s * dt
-            f_ext[0] = _wind(wind, b, t, 0)
-            f_ext[1] = _wind(wind, b, t, 1)
-            f_ext[2] = _wind(wind, b, t, 2)
-        multirotor_rhs(k1, x, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
-        for i in range(nx):
-            tmp[i] = x[i] + 0.5 * dt * k1[i]
-        multirotor_rhs(k2, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
-        for i in range(nx):
-            tmp[i] = x[i] + 0.5 * dt * k2[i]
-        multirotor_rhs(k3, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
-        for i in range(nx):
-            tmp[i] = x[i] + dt * k3[i]
-        multirotor_rhs(k4, tmp, u, mass, gravity, inertia, inertia_inv, force_matrix, torque_matrix, f_ext)
-        for i in range(nx):
-            x[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-        for i in range(3, 7):
-            x[i] = x[i] / n
 
 
 @register_jitable(inline="always")
@@ -167,10 +139,10 @@ def _rotor_input(b, x, action, config, u, metrics):
         u[k] = uk
         od = uk / (2.0 * omega) / od_max
         effort += od * od
-    metrics[b, M_CLIPPED] = clipped
-    metrics[b, M_RATE_SAT] = rate_sat
-    metrics[b, M_ACCEL_SAT] = accel_sat
-    metrics[b, M_EFFORT] = effort / num_rotors
+    metrics[M_CLIPPED, b] = clipped
+    metrics[M_RATE_SAT, b] = rate_sat
+    metrics[M_ACCEL_SAT, b] = accel_sat
+    metrics[M_EFFORT, b] = effort / num_rotors
 
 
 @register_jitable(inline="always")
@@ -205,15 +177,15 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
     o[b, i0 + 8] = cz
     tan_h = config[C_TAN_H]
     tan_v = config[C_TAN_V]
-    metrics[b, M_IN_FOV] = 1.0 if in_field_of_view(cx, cy, cz, tan_h, tan_v) else 0.0
-    metrics[b, M_COS_BETA] = cos_beta_numeric(cx, cy, cz)
+    metrics[M_IN_FOV, b] = 1.0 if in_field_of_view(cx, cy, cz, tan_h, tan_v) else 0.0
+    metrics[M_COS_BETA, b] = cos_beta_numeric(cx, cy, cz)
     r_hm, r_hp, r_vm, r_vp = fov_linear_residuals(cx, cy, cz, tan_h, tan_v)
-    metrics[b, M_FOV_H] = max(r_hm, r_hp)
-    metrics[b, M_FOV_V] = max(r_vm, r_vp)
+    metrics[M_FOV_H, b] = max(r_hm, r_hp)
+    metrics[M_FOV_V, b] = max(r_vm, r_vp)
     dx = body[0] - x[0]
     dy = body[1] - x[1]
     dz = body[2] - x[2]
-    metrics[b, M_TARGET_DIST] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    metrics[M_TARGET_DIST, b] = math.sqrt(dx * dx + dy * dy + dz * dz)
     # obstacles
     i1 = i0 + 9
     i_vel = i1 + 3 * max_obs
@@ -240,7 +212,7 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
                 o[b, i1 + 3 * l + i] = 0.0
                 o[b, i_vel + 3 * l + i] = 0.0
             o[b, i_mask + l] = 0.0
-    metrics[b, M_MIN_OBS_DIST] = d_min_obs
+    metrics[M_MIN_OBS_DIST, b] = d_min_obs
     # reference ahead: evaluated once at t (tracking error, velocity, and a preview time of 0)
     i_ref = i_mask + max_obs
     j_ref = 1 + max_obs
@@ -252,7 +224,7 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
         rx = body[0] - x[0]
         ry = body[1] - x[1]
         rz = body[2] - x[2]
-        metrics[b, M_TRACK_ERR] = math.sqrt(rx * rx + ry * ry + rz * rz)
+        metrics[M_TRACK_ERR, b] = math.sqrt(rx * rx + ry * ry + rz * rz)
         for i in range(3):
             o[b, i_rv + i] = body[3 + i]
         o[b, i_rv + 3] = 1.0
@@ -266,25 +238,28 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
                 for i in range(3):
                     o[b, i_ref + 3 * j + i] = body[i] - x[i]
     else:
-        metrics[b, M_TRACK_ERR] = np.nan
+        metrics[M_TRACK_ERR, b] = np.nan
         for j in range(3 * n_prev + 4):
             o[b, i_ref + j] = 0.0
     o[b, i_rv + 4] = t
     # kinematic limits (state constraints of section 4.1.3)
-    metrics[b, M_SPEED] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-    metrics[b, M_BODY_RATE] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
+    metrics[M_SPEED, b] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    metrics[M_BODY_RATE, b] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
     r22 = 1.0 - 2.0 * (x[4] * x[4] + x[5] * x[5])
-    metrics[b, M_COS_TILT] = max(-1.0, min(1.0, r22))  # cos(tilt); the crash test compares cosines
+    metrics[M_COS_TILT, b] = max(-1.0, min(1.0, r22))  # cos(tilt); the crash test compares cosines
 
 
 @register_jitable(inline="always")
 def _termination(b, x, metrics, world, config):
+    # x * 0 is NaN for an inf or NaN entry and +-0 otherwise: one test instead of a branch per entry
+    nonfinite = 0.0
     for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return TERM_NONFINITE
-    if metrics[b, M_TARGET_DIST] < world[b, W_COLLISION] or metrics[b, M_MIN_OBS_DIST] < world[b, W_COLLISION]:
+        nonfinite += x[i] * 0.0
+    if nonfinite != 0.0:
+        return TERM_NONFINITE
+    if metrics[M_TARGET_DIST, b] < world[b, W_COLLISION] or metrics[M_MIN_OBS_DIST, b] < world[b, W_COLLISION]:
         return TERM_COLLISION
-    if metrics[b, M_COS_TILT] < config[C_COS_MAX_TILT]:
+    if metrics[M_COS_TILT, b] < config[C_COS_MAX_TILT]:
         return TERM_CRASH
     for i in range(3):
         if x[i] < world[b, W_ARENA_LO + i] or x[i] > world[b, W_ARENA_HI + i]:
@@ -293,75 +268,93 @@ def _termination(b, x, metrics, world, config):
 
 
 @register_jitable(inline="always")
+def _finite_or_zero(v):
+    return v if v * 0.0 == 0.0 else 0.0
+
+
+@register_jitable(inline="always")
 def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
-    track = metrics[b, M_TRACK_ERR]
-    terms[b, R_TRACK] = -weights[R_TRACK] * track if world[b, W_HAS_REF] > 0.5 else 0.0
-    terms[b, R_TGT_DIST] = -weights[R_TGT_DIST] * abs(metrics[b, M_TARGET_DIST] - world[b, W_D_TARGET])
-    terms[b, R_IN_VIEW] = weights[R_IN_VIEW] * metrics[b, M_IN_FOV]
-    terms[b, R_CENTER] = -weights[R_CENTER] * (1.0 - metrics[b, M_COS_BETA])
+    """The reward terms of world b (stored in ``terms``, a non-finite one as 0) and their sum."""
+    target_distance = metrics[M_TARGET_DIST, b]
+    track = -weights[R_TRACK] * metrics[M_TRACK_ERR, b] if world[b, W_HAS_REF] > 0.5 else 0.0
+    tgt = -weights[R_TGT_DIST] * abs(target_distance - world[b, W_D_TARGET])
+    view = weights[R_IN_VIEW] * metrics[M_IN_FOV, b]
+    center = -weights[R_CENTER] * (1.0 - metrics[M_COS_BETA, b])
     d_min = world[b, W_D_MIN]
-    prox = max(0.0, d_min - metrics[b, M_TARGET_DIST]) / d_min
+    prox = max(0.0, d_min - target_distance)
     for l in range(obstacle_distances.shape[1]):
-        d = obstacle_distances[b, l]
-        if d < d_min:
-            prox += (d_min - d) / d_min
-    terms[b, R_OBSTACLE] = -weights[R_OBSTACLE] * prox
-    terms[b, R_EFFORT] = -weights[R_EFFORT] * metrics[b, M_EFFORT]
-    terms[b, R_ALIVE] = 0.0 if terminated else weights[R_ALIVE]
-    terms[b, R_TERMINATION] = -weights[R_TERMINATION] if terminated else 0.0
-    total = 0.0
-    for r in range(REWARD_SIZE):
-        if not math.isfinite(terms[b, r]):
-            terms[b, r] = 0.0
-        total += terms[b, r]
-    return total
+        prox += max(0.0, d_min - obstacle_distances[b, l])
+    obstacle = -weights[R_OBSTACLE] * prox / d_min
+    effort = -weights[R_EFFORT] * metrics[M_EFFORT, b]
+    alive = 0.0 if terminated else weights[R_ALIVE]
+    termination = -weights[R_TERMINATION] if terminated else 0.0
+    track, tgt, view, center = _finite_or_zero(track), _finite_or_zero(tgt), _finite_or_zero(view), \
+        _finite_or_zero(center)
+    obstacle, effort = _finite_or_zero(obstacle), _finite_or_zero(effort)
+    terms[R_TRACK, b] = track
+    terms[R_TGT_DIST, b] = tgt
+    terms[R_IN_VIEW, b] = view
+    terms[R_CENTER, b] = center
+    terms[R_OBSTACLE, b] = obstacle
+    terms[R_EFFORT, b] = effort
+    terms[R_ALIVE, b] = alive
+    terms[R_TERMINATION, b] = termination
+    return track + tgt + view + center + obstacle + effort + alive + termination
 
 
-def step_worlds_impl(state, action, step_index, active, plant, inertia, inertia_inv, force_matrix, torque_matrix,
-                     wind, world, path_t, path_p, path_v, path_n, config, cam, preview, weights, obs, metrics,
-                     obstacle_distances, terms, reward, termination):
-    """Advance every active world by one control period and fill the outputs in place.
+def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, config, metrics, lanes, fext, x, u):
+    """First part of a step: the rotor input of every active world (limits applied and counted), and
+    the blocks of :mod:`~uav_perception_env.lane_integrator` filled with its state, input and wind,
+    for the worlds ``lo:hi`` of the batch arrays.
 
-    The per-world quantities are copied into small local buffers, so the hot loop creates no
-    views of the batch arrays.
+    World ``b`` is column ``b % LANES`` of block ``b // LANES``; an inactive world gets its state and
+    a zero input, so that its column holds finite numbers (its result is not read back). The wind
+    columns are written for windy worlds only; the simulator zeroes a world's column at reset. ``x`` (n_x)
+    and ``u`` (K) are the caller's scratch buffers (the kernels allocate nothing, see ``_OPTIONS``).
     """
     period = config[C_PERIOD]
     substeps = int(config[C_SUBSTEPS])
     dt = period / substeps
-    num_worlds = state.shape[0]
     nx = state.shape[1]
     num_rotors = action.shape[1]
+    size = block_rows(num_rotors)
+    for b in range(lo, hi):
+        block = b // LANES
+        j = b - block * LANES
+        base = block * size * LANES + j
+        for i in range(nx):
+            x[i] = state[b, i]
+            lanes[base + i * LANES] = x[i]
+        if active[b]:
+            _rotor_input(b, x, action, config, u, metrics)
+        else:
+            for k in range(num_rotors):
+                u[k] = 0.0
+        for k in range(num_rotors):
+            lanes[base + (nx + k) * LANES] = u[k]
+        if active[b] and plant[b, P_HAS_WIND] > 0.5:  # a windless world's column stays 0 (set at reset)
+            t0 = step_index[b] * period
+            for s in range(substeps):
+                w = (block * substeps + s) * 3 * LANES + j
+                for axis in range(3):
+                    fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
+
+
+def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
+                       weights, lanes, obs, metrics, obstacle_distances, terms, reward, termination, x, body):
+    """Last part of a step: the integrated state read back, then observation, metrics, termination
+    and reward of every active world among ``lo:hi``; ``x`` (n_x) and ``body`` (9) are scratch."""
+    period = config[C_PERIOD]
+    nx = state.shape[1]
+    size = block_rows(nx - GAMMA_START)
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
-    x = np.empty(nx)
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    tmp = np.empty(nx)
-    f_ext = np.empty(3)
-    u = np.empty(num_rotors)
-    body = np.empty(9)
-    J = np.empty((3, 3))
-    J_inv = np.empty((3, 3))
-    F = np.empty((3, num_rotors))
-    M = np.empty((3, num_rotors))
-    for b in range(num_worlds):
+    for b in range(lo, hi):
         if active[b]:
+            block = b // LANES
+            base = block * size * LANES + b - block * LANES
             for i in range(nx):
-                x[i] = state[b, i]
-            for i in range(3):
-                for j in range(3):
-                    J[i, j] = inertia[b, i, j]
-                    J_inv[i, j] = inertia_inv[b, i, j]
-                for k in range(num_rotors):
-                    F[i, k] = force_matrix[b, i, k]
-                    M[i, k] = torque_matrix[b, i, k]
-            _rotor_input(b, x, action, config, u, metrics)
-            t0 = step_index[b] * period
-            _integrate(x, u, t0, dt, substeps, plant[b, P_MASS], plant[b, P_GRAVITY], J, J_inv, F, M, wind, b,
-                       plant[b, P_HAS_WIND] > 0.5, k1, k2, k3, k4, tmp, f_ext)
-            for i in range(nx):
+                x[i] = lanes[base + i * LANES]
                 state[b, i] = x[i]
             step_index[b] += 1
             t1 = step_index[b] * period
@@ -373,11 +366,9 @@ def step_worlds_impl(state, action, step_index, active, plant, inertia, inertia_
 
 
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                        obs, metrics, obstacle_distances):
+                        obs, metrics, obstacle_distances, x, body):
     """Fill observation and metrics of the active worlds without stepping (used at reset)."""
     period = config[C_PERIOD]
-    x = np.empty(state.shape[1])
-    body = np.empty(9)
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
     for b in range(state.shape[0]):
@@ -395,7 +386,7 @@ def _drop_stale_cache() -> None:
     when a callee (dynamics, motion, camera, geometry) does; a digest of all of them guards that.
     """
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha256(b"".join((here / name).read_bytes() for name in _COMPILED_SOURCES)).hexdigest()
+    digest = SOURCES_DIGEST
     cache_dir = here / "__pycache__"
     stamp = cache_dir / "kernels.sources.sha256"
     try:
@@ -409,12 +400,20 @@ def _drop_stale_cache() -> None:
         pass
 
 
-_COMPILED_SOURCES = ("kernels.py", "dynamics.py", "geometry.py", "camera.py", "motion.py", "state.py")
+_COMPILED_SOURCES = ("kernels.py", "lane_integrator.py", "geometry.py", "camera.py", "motion.py", "state.py")
+SOURCES_DIGEST = hashlib.sha256(b"".join((Path(__file__).resolve().parent / name).read_bytes()
+                                         for name in _COMPILED_SOURCES)).hexdigest()
+"""Digest of every source compiled into the kernels (their cache, and the generated modules, key on it)."""
 _drop_stale_cache()
 # fastmath: only fused multiply-add (contract) and reciprocal-multiply for divisions (arcp); no nnan/ninf
 # (the termination test relies on isfinite), no reassociation, so a world's numbers do not depend on the
 # shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
 # array arguments.
-_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract", "arcp"}}
-step_worlds = numba.njit(step_worlds_impl, **_OPTIONS)
+# _nrt=False: no numba runtime, so no reference counting. With it, passing the batch arrays into the
+# inlined helpers left atomic incref/decref pairs in the loop over worlds: measured 47 % of
+# finish_worlds' time (perf), which took 1.03 ms for 4096 worlds against 0.46 ms without. The price is
+# that the kernels may not allocate: the callers pass the scratch buffers.
+_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract", "arcp"}, "_nrt": False}
+prepare_worlds = numba.njit(prepare_worlds_impl, **_OPTIONS)
+finish_worlds = numba.njit(finish_worlds_impl, **_OPTIONS)
 observe_worlds = numba.njit(observe_worlds_impl, **_OPTIONS)

@@ -19,6 +19,7 @@ from numba.core.errors import NumbaIRAssumptionWarning
 from . import kernels as K
 from .camera import Camera
 from .errors import ConfigError, require
+from .lane_integrator import LANES, LaneLayout, lane_integrator
 from .observation import ObservationLayout
 from .platform import Platform
 from .realism import NUM_GUSTS, Realism
@@ -31,11 +32,6 @@ SIMULATION_RATE = 200.0  # Hz, section 5.1
 CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
 PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
 PARALLEL_MIN_WORLDS = 256
-# Batch arrays the kernel indexes by world (sliced into shards); the others are shared read-only.
-_PER_WORLD = ("state", "action", "step_index", "active", "plant", "inertia", "inertia_inv", "force_matrix",
-              "torque_matrix", "wind", "world", "path_t", "path_p", "path_v", "path_n")
-_SHARED = ("sim_config", "cam", "preview", "weights")
-_OUTPUTS = ("obs", "metrics", "obstacle_distances", "terms", "reward", "termination")
 
 
 @dataclass(frozen=True)
@@ -162,19 +158,42 @@ class WorldBatch:
         self.weights = config.reward_weights.as_array()
         self.action = np.zeros((b, k))
         self.active = np.ones(b, dtype=np.bool_)
-        self.obs = np.zeros((b, self.layout.size))
-        self.metrics = np.zeros((b, K.METRICS_SIZE))
+        self.obs = np.zeros((b, self.layout.size), dtype=np.float32)  # the envs' observation dtype
+        self.metrics = np.zeros((K.METRICS_SIZE, b))  # one row per metric: the info arrays are its rows
         self.obstacle_distances = np.full((b, max(max_obs, 1)), np.inf)[:, :max_obs]
-        self.terms = np.zeros((b, K.REWARD_SIZE))
+        self.terms = np.zeros((K.REWARD_SIZE, b))
         self.reward = np.zeros(b)
         self.termination = np.zeros(b, dtype=np.int64)
+        # The integrator's blocks (lane_integrator): padding columns past the last world hold the
+        # nominal platform at hover, so that every column the SIMD loop touches is finite.
+        self.lane_layout = LaneLayout(k)
+        self.num_blocks = -(-b // LANES)
+        self.lanes = np.zeros(self.num_blocks * self.lane_layout.size * LANES)
+        self.fext = np.zeros(self.num_blocks * config.substeps * 3 * LANES)
+        self._lanes3 = self.lanes.reshape(self.num_blocks, self.lane_layout.size, LANES)
+        self._fext4 = self.fext.reshape(self.num_blocks, config.substeps, 3, LANES)
+        self._step_blocks = lane_integrator(k).step_blocks
+        self._last_scenario: tuple | None = None
+        self._last_plant: tuple | None = None
+        lay, pad = self.lane_layout, slice(b % LANES or LANES, LANES)
+        self._lanes3[-1, :lay.nx, pad] = hover_state(platform, np.zeros(3), 0.0)[:, None]
+        self._lanes3[-1, lay.mass:, pad] = self._plant_rows(platform)[-1][:, None]
         self.episode_scenarios: list[Scenario] = [scenario] * b
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
         self._noise_std = self._observation_noise_std()
         # Below a few hundred worlds, handing work to threads costs more than it saves.
         threads = numba.get_num_threads()
-        self._num_shards = min(b, threads) if b >= PARALLEL_MIN_WORLDS else 1
+        self._num_shards = min(self.num_blocks, threads) if b >= PARALLEL_MIN_WORLDS else 1
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_step_blocks"]  # a function of a generated module: looked up again on unpickling
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._step_blocks = lane_integrator(self.platform.num_rotors).step_blocks
 
     def _observation_noise_std(self) -> np.ndarray | None:
         if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
@@ -187,80 +206,115 @@ class WorldBatch:
             std[sl[name]] = self.realism.velocity_noise
         return std
 
-    def _set_path(self, b: int, j: int, path) -> None:
-        if path is None:
-            self.path_n[b, j] = 0
-            return
-        n = path.num_knots
-        self.path_t[b, j, :n] = path.times
-        self.path_p[b, j, :n] = path.positions
-        self.path_v[b, j, :n] = path.velocities
-        self.path_n[b, j] = n
-
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
-        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start."""
+        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start.
+
+        The rows a scenario and a plant give are built once per object and copied, so that a
+        vector env's autoresets of unrandomized worlds cost a few array copies each.
+        """
         scenario = self.scenario.sample(rng)
         plant = self.realism.sample_platform(self.platform, rng)
         self.episode_scenarios[b] = scenario
         self.episode_platforms[b] = plant
-        self.wind[b] = self.realism.sample_wind(rng)
-        x = hover_state(self.platform, np.asarray(scenario.start_position), scenario.initial_yaw())
-        self.state[b] = x
+        wind = self.realism.sample_wind(rng)
+        self.wind[b] = wind
+        x0, max_steps, world_row, path_t, path_p, path_v, path_n = self._scenario_rows(scenario)
+        plant_row, inertia, inertia_inv, force, torque, lane_parameters = self._plant_rows(plant)
+        self.state[b] = x0
         self.step_index[b] = 0
-        self.max_steps[b] = int(round(scenario.duration / self.config.control_period))
-        self.plant[b, K.P_MASS], self.plant[b, K.P_GRAVITY] = plant.mass, plant.gravity
-        self.plant[b, K.P_HAS_WIND] = float(np.any(self.wind[b] != 0.0))
-        self.inertia[b], self.inertia_inv[b] = plant.inertia, plant.inertia_inv
-        self.force_matrix[b], self.torque_matrix[b] = plant.force_matrix, plant.torque_matrix
-        w = self.world[b]
+        self.max_steps[b] = max_steps
+        self.plant[b, :K.P_HAS_WIND] = plant_row
+        self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0
+        self.inertia[b], self.inertia_inv[b] = inertia, inertia_inv
+        self.force_matrix[b], self.torque_matrix[b] = force, torque
+        block, j = divmod(b, LANES)
+        lay = self.lane_layout
+        self._lanes3[block, :lay.nx, j] = x0
+        self._lanes3[block, lay.u:lay.mass, j] = 0.0
+        self._lanes3[block, lay.mass:, j] = lane_parameters
+        self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
+        self.world[b] = world_row
+        self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b] = path_t, path_p, path_v, path_n
+        self.metrics[:, b] = 0.0
+        self.terms[:, b] = 0.0
+        self.termination[b] = K.TERM_NONE
+
+    def _scenario_rows(self, scenario: Scenario) -> tuple:
+        """Start state, step count, world row and path rows of ``scenario`` (memoised on the last one)."""
+        if self._last_scenario is not None and self._last_scenario[0] is scenario:
+            return self._last_scenario[1]
+        x0 = hover_state(self.platform, np.asarray(scenario.start_position), scenario.initial_yaw())
+        w = np.zeros(K.WORLD_SIZE)
         w[K.W_D_MIN], w[K.W_D_TARGET], w[K.W_COLLISION] = scenario.d_min, scenario.d_target, scenario.collision_distance
         w[K.W_ARENA_LO:K.W_ARENA_LO + 3] = scenario.arena_low
         w[K.W_ARENA_HI:K.W_ARENA_HI + 3] = scenario.arena_high
         w[K.W_HAS_REF] = 0.0 if scenario.reference is None else 1.0
-        self._set_path(b, 0, scenario.target)
-        for l in range(self.max_obstacles):
-            self._set_path(b, 1 + l, scenario.obstacles[l] if l < len(scenario.obstacles) else None)
-        self._set_path(b, 1 + self.max_obstacles, scenario.reference)
-        self.metrics[b] = 0.0
-        self.terms[b] = 0.0
-        self.termination[b] = K.TERM_NONE
+        paths = [scenario.target, *(scenario.obstacles[l] if l < len(scenario.obstacles) else None
+                                    for l in range(self.max_obstacles)), scenario.reference]
+        path_t, path_p = np.zeros_like(self.path_t[0]), np.zeros_like(self.path_p[0])
+        path_v, path_n = np.zeros_like(self.path_v[0]), np.zeros_like(self.path_n[0])
+        for j, path in enumerate(paths):
+            if path is not None:
+                n = path.num_knots
+                path_t[j, :n], path_p[j, :n], path_v[j, :n], path_n[j] = path.times, path.positions, path.velocities, n
+        rows = (x0, int(round(scenario.duration / self.config.control_period)), w, path_t, path_p, path_v, path_n)
+        self._last_scenario = (scenario, rows)
+        return rows
+
+    def _plant_rows(self, plant: Platform) -> tuple:
+        """The plant's kernel rows and its parameter column of the lane integrator (memoised on the last one)."""
+        if self._last_plant is not None and self._last_plant[0] is plant:
+            return self._last_plant[1]
+        lane_parameters = np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia),
+                                          np.ravel(plant.inertia_inv), np.ravel(plant.force_matrix),
+                                          np.ravel(plant.torque_matrix)])
+        rows = (np.array([plant.mass, plant.gravity]), plant.inertia, plant.inertia_inv, plant.force_matrix,
+                plant.torque_matrix, lane_parameters)
+        self._last_plant = (plant, rows)
+        return rows
 
     def observe(self, mask: np.ndarray, rngs) -> None:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
         _call(K.observe_worlds, self.state, self.step_index, mask, self.world, self.path_t, self.path_p,
               self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
-              self.obstacle_distances)
+              self.obstacle_distances, np.empty(self.state.shape[1]), np.empty(9))
         self._add_noise(mask, rngs)
 
     def step(self, rngs) -> None:
         """Advance the active worlds by one control period using ``self.action``.
 
-        With several shards (one per thread), each is a contiguous range of worlds stepped by the
-        compiled kernel, which releases the GIL: the first in this thread, the others in the pool.
-        (More shards than threads, for balance on a busy machine, measured slower: 2.3 ms against
-        1.7 ms for 4096 worlds with 4 and 2 shards on 2 cores.)
+        Per block of the lane integrator: the rotor inputs into the block (``kernels.prepare_worlds``),
+        the SIMD RK4 (``lane_integrator``), and the state read back with observation, metrics and
+        reward (``kernels.finish_worlds``), all in one compiled call per shard that releases the
+        GIL. With several shards (one per thread, whole blocks each) the first runs in this thread,
+        the others in the pool. (More shards than threads, for balance
+        on a busy machine, measured slower: 2.3 ms against 1.7 ms for 4096 worlds with 4 and 2
+        shards on 2 cores.)
         """
-        if self._num_shards == 1 or not K.step_worlds.overloads:  # the first call compiles, in this thread
-            _call(K.step_worlds, *self._kernel_args(0, self.num_worlds))
+        first_call = not self._step_blocks.overloads
+        if self._num_shards == 1 or first_call:  # the first call compiles, in this thread
+            self._step_shard(0, self.num_blocks)
         else:
-            b = self.num_worlds
-            bounds = [(i * b // self._num_shards, (i + 1) * b // self._num_shards) for i in range(self._num_shards)]
+            n = self.num_blocks
+            bounds = [(i * n // self._num_shards, (i + 1) * n // self._num_shards) for i in range(self._num_shards)]
             pool = _thread_pool()
-            futures = [pool.submit(K.step_worlds, *self._kernel_args(lo, hi)) for lo, hi in bounds[1:]]
-            lo, hi = bounds[0]
-            K.step_worlds(*self._kernel_args(lo, hi))
+            futures = [pool.submit(self._step_shard, lo, hi) for lo, hi in bounds[1:]]
+            self._step_shard(*bounds[0])
             for f in futures:
                 f.result()
         self._add_noise(self.active, rngs)
 
-    def _kernel_args(self, lo: int, hi: int) -> tuple:
-        """The kernel's arguments for worlds ``lo:hi`` (views of the batch arrays; the arrays for all)."""
-        if lo == 0 and hi == self.num_worlds:  # the single env's path: no slicing per step
-            return tuple(getattr(self, name) for name in _PER_WORLD + _SHARED + _OUTPUTS)
-        per_world = [getattr(self, name)[lo:hi] for name in _PER_WORLD]
-        shared = [getattr(self, name) for name in _SHARED]
-        outputs = [getattr(self, name)[lo:hi] for name in _OUTPUTS]
-        return (*per_world, *shared, *outputs)
+    def _step_shard(self, block_lo: int, block_hi: int) -> None:
+        """Step the worlds of blocks ``block_lo:block_hi`` in one compiled call (``step_blocks``).
+
+        The kernels get the whole batch arrays and the range: slices would cost a view per array
+        per step, and the scratch buffers are this call's own (one call per thread).
+        """
+        x, u, body = np.empty(self.state.shape[1]), np.empty(self.action.shape[1]), np.empty(9)
+        _call(self._step_blocks, block_lo, block_hi, self.state, self.action, self.step_index, self.active,
+              self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
+              self.cam, self.preview, self.weights, self.lanes, self.fext, self.obs, self.metrics,
+              self.obstacle_distances, self.terms, self.reward, self.termination, x, u, body)
 
     def _add_noise(self, mask: np.ndarray, rngs) -> None:
         if self._noise_std is None:

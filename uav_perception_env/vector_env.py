@@ -74,16 +74,16 @@ class UAVPerceptionVectorEnv(VectorEnv):
             world.reset_world(b, self._rngs[b])
         world.observe(self._all, self._rngs)
         self._autoreset[:] = False
-        return world.obs.astype(np.float32), batch_info(world)
+        return world.obs.copy(), batch_info(world)
 
     def step(self, actions: np.ndarray):
         world = self._world
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, self.platform.num_rotors):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.platform.num_rotors}) (got {a.shape})")
-        if not np.isfinite(a).all():
+        shape = np.shape(actions)
+        if shape != (self.num_envs, self.platform.num_rotors):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.platform.num_rotors}) (got {shape})")
+        world.action[:] = actions  # cast to float64 in place; a rejected action is never stepped
+        if not np.isfinite(world.action).all():
             raise ValueError("actions must be finite (got NaN or inf)")
-        world.action[:] = a
         resetting = self._autoreset
         np.logical_not(resetting, out=world.active)
         world.step(self._rngs)
@@ -100,7 +100,7 @@ class UAVPerceptionVectorEnv(VectorEnv):
             truncated |= world.step_index >= self.max_episode_steps
         self._autoreset = terminated | truncated
         world.active[:] = True
-        return (world.obs.astype(np.float32), world.reward.copy(), terminated, truncated, batch_info(world))
+        return (world.obs.copy(), world.reward.copy(), terminated, truncated, batch_info(world))
 
     @property
     def states(self) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 
 import uav_perception_env
 from uav_perception_env import UAVPerceptionVectorEnv, get_scenario, kernels, simulator, static
+from uav_perception_env.lane_integrator import LANES
 
 ENV_IDS = sorted(uav_perception_env.ENV_IDS)
 
@@ -116,15 +117,17 @@ def test_terminal_step_at_the_time_limit_matches_time_limit():
 def test_sharded_threaded_step_equals_single_envs(monkeypatch):
     """Large batches are stepped in shards on a thread pool; every world must keep its single env's numbers.
 
-    The threshold is lowered and two threads forced so that a batch of 5 worlds takes that path
-    (shards of 2 and 3 worlds), while the single envs (1 world) step in one call.
+    The threshold is lowered and two threads forced so that a batch of 2 LANES + 3 worlds (3 blocks
+    of the lane integrator, the last one partly padding) takes that path: shards of 1 and 2 blocks,
+    while the single envs (1 world) step in one call.
     """
     monkeypatch.setattr(simulator, "PARALLEL_MIN_WORLDS", 2)
     monkeypatch.setattr(simulator.numba, "get_num_threads", lambda: 2)
-    vec = make_vec("UAVPerception/Follow-v0", 5)
+    num_envs = 2 * LANES + 3
+    vec = make_vec("UAVPerception/Follow-v0", num_envs)
     assert vec.unwrapped._world._num_shards == 2
-    counts = compare_with_single_envs("UAVPerception/TrackTrajectoryRandom-v0", num_envs=5, num_steps=90)
-    assert counts["terminated"] >= 5
+    counts = compare_with_single_envs("UAVPerception/TrackTrajectoryRandom-v0", num_envs=num_envs, num_steps=90)
+    assert counts["terminated"] >= num_envs
 
 
 def test_vector_reset_without_seed_continues_each_generator():

@@ -81,7 +81,7 @@ def test_constraint_penalty_only_lowers_rewards_beyond_the_bounds():
         _, r1, _, _ = shaped.step(roll)
         if d0.any():
             break
-        excess = np.maximum(plain._world.metrics[:, K.M_BODY_RATE] / plain.platform.max_body_rate - 1.0, 0.0)
+        excess = np.maximum(plain._world.metrics[K.M_BODY_RATE] / plain.platform.max_body_rate - 1.0, 0.0)
         np.testing.assert_allclose(r0 - r1, 2.0 * excess, rtol=1e-4, atol=1e-5)
         exceeded += int(np.all(excess > 0))
     assert exceeded > 0

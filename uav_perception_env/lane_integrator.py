@@ -1,0 +1,251 @@
+"""The plant's RK4 substep (eq. 4.6-4.7) over blocks of worlds, generated from :func:`multirotor_rhs`.
+
+A scalar kernel integrates one world at a time and leaves the CPU's vector units idle. Here the
+same model is traced once with CasADi SX symbols (as the NMPC does, ``controllers.model``): one
+RK4 substep with the input held, then the quaternion renormalisation. The expression graph is
+emitted as straight-line numba source over ``LANES`` worlds side by side, which LLVM compiles to
+SIMD code (measured: 62 ns per world and control period of 3 substeps for the quad on AVX-512,
+against 360 ns for the scalar RK4).
+
+Block layout (one block = ``LANES`` worlds, C order, flat ``float64`` buffers):
+
+- ``lanes`` (num_blocks, ``LaneLayout.size``, LANES): per world a column of the state x (n_x rows),
+  the input gamma_dot u (K), then the parameters mass, gravity, J and J^-1 (row-major, 9 each),
+  F_c and M_c (row-major, 3K each).
+- ``fext`` (num_blocks, substeps, 3, LANES): the world-frame external force of each substep.
+
+The state rows are updated in place, ``substeps`` times. The source depends only on K; it is
+written to a content-addressed file next to numba's cache, so numba's ``cache=True`` applies and
+a new model gives a new file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import sys
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+from numba.extending import register_jitable
+
+from .dynamics import multirotor_rhs
+from .state import GAMMA_START, state_size
+
+LANES = 16
+"""Worlds per block: the compiled loop runs 2 AVX-512 vectors of 8 doubles per operation (8 lanes,
+one vector, measured 3.5x slower: LLVM then keeps the loop scalar)."""
+
+NUMBA_OPTIONS = "cache=True, nogil=True, error_model='numpy', fastmath={'contract', 'arcp'}"
+
+_BINARY = {ca.OP_ADD: "{} + {}", ca.OP_SUB: "{} - {}", ca.OP_MUL: "{} * {}", ca.OP_DIV: "{} / {}"}
+_UNARY = {ca.OP_NEG: "-{}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {}", ca.OP_SQRT: "math.sqrt({})",
+          ca.OP_INV: "1.0 / {}", ca.OP_ASSIGN: "{}"}
+
+
+@register_jitable
+def block_rows(num_rotors):
+    """Rows of one block: x (13 + K), u (K), mass, gravity, J, J^-1 (9 each), F_c, M_c (3K each)."""
+    return GAMMA_START + num_rotors + num_rotors + 2 + 18 + 6 * num_rotors
+
+
+@dataclass(frozen=True)
+class LaneLayout:
+    """Row offsets of one block of ``lanes`` for K rotors (see the module docstring): the state
+    takes rows ``0:nx``, every other field is the first row of its part, ``size`` the block's rows."""
+
+    num_rotors: int
+    nx: int = field(init=False)
+    u: int = field(init=False)
+    mass: int = field(init=False)
+    gravity: int = field(init=False)
+    inertia: int = field(init=False)
+    inertia_inv: int = field(init=False)
+    force_matrix: int = field(init=False)
+    torque_matrix: int = field(init=False)
+    size: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        k = self.num_rotors
+        sizes = {"nx": state_size(k), "u": k, "mass": 1, "gravity": 1, "inertia": 9, "inertia_inv": 9,
+                 "force_matrix": 3 * k, "torque_matrix": 3 * k}
+        row = 0
+        for name, rows in sizes.items():
+            object.__setattr__(self, name, row if name != "nx" else rows)
+            row += rows
+        object.__setattr__(self, "size", block_rows(k))
+        if row != self.size:
+            raise AssertionError(f"lane layout of {row} rows against block_rows = {self.size}")
+
+
+def substep_function(num_rotors: int) -> ca.Function:
+    """``F(x, u, mass, gravity, J, J_inv, F_c, M_c, f_ext, dt) -> x_next``: one RK4 substep of
+    :func:`multirotor_rhs` with u held, then q / ||q|| (the simulator's integration, section 5.1)."""
+    k, nx = num_rotors, state_size(num_rotors)
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", k)
+    mass, gravity = ca.SX.sym("mass"), ca.SX.sym("gravity")
+    inertia, inertia_inv = ca.SX.sym("J", 9), ca.SX.sym("J_inv", 9)
+    force, torque = ca.SX.sym("F_c", 3 * k), ca.SX.sym("M_c", 3 * k)
+    f_ext, dt = ca.SX.sym("f_ext", 3), ca.SX.sym("dt")
+
+    def matrix(sym, cols):
+        return np.array([[sym[cols * i + j] for j in range(cols)] for i in range(3)], dtype=object)
+
+    args = ([u[i] for i in range(k)], mass, gravity, matrix(inertia, 3), matrix(inertia_inv, 3), matrix(force, k),
+            matrix(torque, k), [f_ext[i] for i in range(3)])
+
+    def rhs(state):
+        out = [None] * nx
+        multirotor_rhs(out, state, *args)
+        return out
+
+    x0 = [x[i] for i in range(nx)]
+    k1 = rhs(x0)
+    k2 = rhs([x0[i] + 0.5 * dt * k1[i] for i in range(nx)])
+    k3 = rhs([x0[i] + 0.5 * dt * k2[i] for i in range(nx)])
+    k4 = rhs([x0[i] + dt * k3[i] for i in range(nx)])
+    x1 = [x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(nx)]
+    norm = ca.sqrt(x1[3] * x1[3] + x1[4] * x1[4] + x1[5] * x1[5] + x1[6] * x1[6])
+    x1 = x1[:3] + [x1[i] / norm for i in range(3, 7)] + x1[7:]
+    return ca.Function("substep", [x, u, mass, gravity, inertia, inertia_inv, force, torque, f_ext, dt],
+                       [ca.vertcat(*x1)])
+
+
+def generate_source(num_rotors: int) -> str:
+    """numba source of ``integrate_lanes(lanes, fext, dt, substeps, num_blocks)`` for K rotors:
+    ``substeps`` RK4 substeps of length ``dt`` for the first ``num_blocks`` blocks of the buffers.
+
+    The block index runs from 0, so numba can prove every index non-negative and drops its
+    wraparound test (with a loop from a variable start, the loop ran 3.6x slower: it was no longer
+    vectorised).
+
+    Every CasADi instruction becomes one scalar statement inside a loop over the ``LANES`` worlds
+    of a block; the loads of a lane all precede its stores, so the state is updated in place.
+    """
+    f = substep_function(num_rotors)
+    layout = LaneLayout(num_rotors)
+    offsets = [0, layout.u, layout.mass, layout.gravity, layout.inertia, layout.inertia_inv, layout.force_matrix,
+               layout.torque_matrix]
+    i_fext, i_dt = len(offsets), len(offsets) + 1
+    body: list[str] = []
+    stores: list[str] = []
+    for n in range(f.n_instructions()):
+        op, a, o = f.instruction_id(n), f.instruction_input(n), f.instruction_output(n)
+        if op == ca.OP_INPUT:
+            if a[0] == i_dt:
+                value = "dt"
+            elif a[0] == i_fext:
+                value = f"fext[wind + {a[1] * LANES} + j]"
+            else:
+                value = f"lanes[base + {(offsets[a[0]] + a[1]) * LANES} + j]"
+            body.append(f"w{o[0]} = {value}")
+        elif op == ca.OP_OUTPUT:  # copied now (work slots are reused), stored after every load
+            body.append(f"out{o[1]} = w{a[0]}")
+            stores.append(f"lanes[base + {o[1] * LANES} + j] = out{o[1]}")
+        elif op == ca.OP_CONST:
+            body.append(f"w{o[0]} = {float(f.instruction_constant(n))!r}")
+        elif op in _BINARY:
+            body.append(f"w{o[0]} = " + _BINARY[op].format(f"w{a[0]}", f"w{a[1]}"))
+        elif op in _UNARY:
+            body.append(f"w{o[0]} = " + _UNARY[op].format(f"w{a[0]}"))
+        else:  # the model uses + - * / and sqrt only
+            raise NotImplementedError(f"CasADi operation {op} has no translation in lane_integrator")
+    indent = " " * 16
+    lines = [
+        f'"""Generated by uav_perception_env.lane_integrator for K = {num_rotors}, LANES = {LANES}. Do not edit."""',
+        "import math",
+        "",
+        "import numba",
+        "",
+        "",
+        f"@numba.njit({NUMBA_OPTIONS})",
+        "def integrate_lanes(lanes, fext, dt, substeps, num_blocks):",
+        "    for block in range(num_blocks):",
+        f"        base = block * {layout.size * LANES}",
+        "        for s in range(substeps):",
+        f"            wind = (block * substeps + s) * {3 * LANES}",
+        f"            for j in range({LANES}):",
+        *(indent + line for line in body + stores),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def generate_step_source(num_rotors: int, kernels_digest: str) -> str:
+    """:func:`generate_source` plus ``step_blocks``, one compiled call that steps a range of blocks:
+    per block, ``kernels.prepare_worlds``, ``integrate_lanes`` and ``kernels.finish_worlds``.
+
+    One call per shard instead of three (each a GIL hand-over between the shard threads), and a
+    block's columns stay in the L1 cache from the rotor inputs to the reward. ``kernels_digest``
+    (the digest of the kernels' sources) is part of the text, so that a changed kernel is a new
+    file and numba's cache of this one, which holds the kernels' code, is never stale.
+    """
+    rows = LaneLayout(num_rotors).size * LANES
+    driver = f'''
+
+from uav_perception_env.kernels import C_PERIOD, C_SUBSTEPS, finish_worlds, prepare_worlds  # noqa: E402
+
+KERNELS_DIGEST = "{kernels_digest}"
+
+
+@numba.njit({NUMBA_OPTIONS}, _nrt=False)
+def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wind, world, path_t, path_p, path_v,
+                path_n, config, cam, preview, weights, lanes, fext, obs, metrics, obstacle_distances, terms, reward,
+                termination, x, u, body):
+    substeps = int(config[C_SUBSTEPS])
+    dt = config[C_PERIOD] / substeps
+    wind_rows = substeps * {3 * LANES}
+    for block in range(block_lo, block_hi):
+        lo = block * {LANES}
+        hi = min(lo + {LANES}, state.shape[0])
+        prepare_worlds(lo, hi, state, action, step_index, active, plant, wind, config, metrics, lanes, fext, x, u)
+        integrate_lanes(lanes[block * {rows}:(block + 1) * {rows}], fext[block * wind_rows:(block + 1) * wind_rows],
+                        dt, substeps, 1)
+        finish_worlds(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
+                      weights, lanes, obs, metrics, obstacle_distances, terms, reward, termination, x, body)
+'''
+    return generate_source(num_rotors) + driver
+
+
+_compiled: dict[int, object] = {}
+_lock = threading.Lock()
+
+
+def _source_dir() -> Path:
+    here = Path(__file__).resolve().parent / "__pycache__"
+    try:
+        here.mkdir(exist_ok=True)
+        probe = here / ".write-test"
+        probe.touch()
+        probe.unlink()
+        return here
+    except OSError:  # read-only install
+        fallback = Path(tempfile.gettempdir()) / "uav_perception_env"
+        fallback.mkdir(exist_ok=True)
+        return fallback
+
+
+def lane_integrator(num_rotors: int):
+    """The generated module for K rotors (imported once per process): ``integrate_lanes`` and
+    ``step_blocks``."""
+    from . import kernels
+
+    with _lock:
+        if num_rotors not in _compiled:
+            source = generate_step_source(num_rotors, kernels.SOURCES_DIGEST)
+            digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+            name = f"lane_integrator_k{num_rotors}_{digest}"
+            path = _source_dir() / f"{name}.py"
+            if not path.exists() or path.read_text() != source:
+                tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
+                tmp.write_text(source)
+                tmp.replace(path)
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # numba's cache re-imports the module by name when it loads
+            spec.loader.exec_module(module)
+            _compiled[num_rotors] = module
+        return _compiled[num_rotors]
