@@ -15,7 +15,6 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 from __future__ import annotations
 
 import pickle
-import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -24,8 +23,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from .config import TrainConfig
 from .envs import HoverActionMap
-from .residual import BasePolicy, ResidualObservation, make_base_policy, residual_action
-from .train import ALGORITHMS
+from .residual import BasePolicy, CorrectionShield, ResidualObservation, make_base_policy, residual_action
+from .train import ALGORITHMS, vecnormalize_path
 
 NAMED_POLICIES = ("nmpc", "geometric", "hover", "random")
 
@@ -52,16 +51,6 @@ def _run_dir(model_path: Path) -> Path:
     raise ValueError(f"no config.json next to {model_path} or in its parent; was it saved by training.train?")
 
 
-def _vecnormalize_path(model_path: Path) -> Path:
-    name = model_path.stem
-    if name == "best_model":
-        return model_path.parent / "best_vecnormalize.pkl"
-    match = re.fullmatch(r"(.*)_(\d+)_steps", name)
-    if match:
-        return model_path.parent / f"{match.group(1)}_vecnormalize_{match.group(2)}_steps.pkl"
-    return model_path.parent / "vecnormalize.pkl"
-
-
 class AgentPolicy:
     """A saved agent acting on raw env observations (``reset(info)``, ``predict(obs)``).
 
@@ -75,7 +64,7 @@ class AgentPolicy:
         self.config = TrainConfig.load(_run_dir(self.model_path) / "config.json")
         self.model = ALGORITHMS[self.config.algo].load(self.model_path, device="cpu")
         self.obs_rms: VecNormalize | None = None
-        vn_path = _vecnormalize_path(self.model_path)
+        vn_path = vecnormalize_path(self.model_path)
         if self.config.env.normalize_obs:
             if not vn_path.exists():
                 raise ValueError(f"the run normalised observations but {vn_path} is missing")
@@ -86,6 +75,7 @@ class AgentPolicy:
         res = self.config.residual
         self.base: BasePolicy | None = make_base_policy(res.base, env) if self.residual else None
         self.compose = ResidualObservation(env, res.disturbance, res.time_constant) if self.residual else None
+        self.shield = CorrectionShield(env, res.shield_margin) if (self.residual and res.shield_margin > 0) else None
         expected = env.observation_space.shape[0] + (self.compose.extra if self.compose is not None else 0)
         if self.model.observation_space.shape != (expected,):
             raise ValueError(f"model {self.model_path} was trained on {self.config.env.env_id} with observations of "
@@ -105,6 +95,7 @@ class AgentPolicy:
         """The env action for one raw observation; returns ``(action, None)``."""
         obs = np.asarray(obs, dtype=np.float32)
         base_action = None
+        gain = 1.0 if self.shield is None else self.shield.gain(obs)
         if self.base is not None:
             base_action, _ = self.base.predict(obs)
             obs = self.compose(obs, base_action, first=self._first)
@@ -112,8 +103,8 @@ class AgentPolicy:
         x = self.obs_rms.normalize_obs(obs) if self.obs_rms is not None else obs
         action, _ = self.model.predict(x, deterministic=deterministic)
         if base_action is not None:
-            self.last_info = {"correction": action}
-            return residual_action(base_action, action, self.config.residual.scale), None
+            self.last_info = {"correction": action, "shield_gain": gain}
+            return residual_action(base_action, gain * action, self.config.residual.scale), None
         if self.action_map is not None:
             action = self.action_map(action)
         return np.asarray(action, dtype=np.float32), None

@@ -87,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-hover-band", action="store_true", help="act on the raw rotor commands (pure RL)")
     t.add_argument("--residual-scale", type=float, default=None, help="residual correction scale")
     t.add_argument("--max-episode-steps", type=int, default=None, help="shorter episodes for training")
+    t.add_argument("--init-model", default=None, metavar="ZIP",
+                   help="start from this saved model and its normalisation statistics (fine-tuning)")
     t.add_argument("--set", action="append", metavar="FIELD=VALUE",
                    help="override any config field, e.g. --set sac.batch_size=128 (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -162,6 +164,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides["residual__scale"] = args.residual_scale
     if args.max_episode_steps is not None:
         overrides["env__max_episode_steps"] = args.max_episode_steps
+    if args.init_model is not None:
+        overrides["init_model"] = args.init_model
     cfg = default_config(algo, args.env, residual=args.residual, base=args.base, **overrides)
     cfg.env.env_kwargs.update(_env_kwargs(args))
     from .envs import env_spec_kwargs

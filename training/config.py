@@ -160,6 +160,14 @@ class ResidualConfig:
             to the agent's observation: the model mismatch the correction is there to cancel.
         time_constant: that estimate's low-pass time constant [s].
         correction_penalty: training-only reward shaping ``-w mean(c^2)`` on the correction (0: off).
+        shield_margin: fade the correction out within this distance above d_min and over the last
+            20 % of the body-rate bound (:class:`training.residual.CorrectionShield`), in training
+            and evaluation; 0: off.
+        violation_penalty: training-only reward shaping ``-w n`` per step, ``n`` the number of obstacle,
+            speed and body-rate constraints violated (0: off). The env's obstacle term is graded
+            (5 (d_min - d) / d_min: 0.1 at 1 % inside d_min) and smaller than the view reward (0.5), so
+            an agent that gains view by flying just inside d_min is paid for it; this makes any
+            violation cost as much as the whole step's view reward or more.
         actor_delay: SAC only: env steps during which only the critic learns
             (:class:`training.train.PolicyWarmupSAC`).
         actor_lr_scale: SAC only: the actor's learning rate relative to ``SACConfig.learning_rate``.
@@ -173,6 +181,8 @@ class ResidualConfig:
     disturbance: bool = False
     time_constant: float = 0.25
     correction_penalty: float = 0.0
+    violation_penalty: float = 0.0
+    shield_margin: float = 0.0
     actor_delay: int = 0
     actor_lr_scale: float = 1.0
     space: str = "rotor"
@@ -186,6 +196,10 @@ class ResidualConfig:
             raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
         if not (isinstance(self.correction_penalty, int | float) and self.correction_penalty >= 0):
             raise ValueError(f"residual correction_penalty must be >= 0 (got {self.correction_penalty!r})")
+        if not (isinstance(self.violation_penalty, int | float) and self.violation_penalty >= 0):
+            raise ValueError(f"residual violation_penalty must be >= 0 (got {self.violation_penalty!r})")
+        if not (isinstance(self.shield_margin, int | float) and self.shield_margin >= 0):
+            raise ValueError(f"residual shield_margin must be >= 0 m (got {self.shield_margin!r})")
         if self.space not in CORRECTION_SPACES:
             raise ValueError(f"residual space must be one of {CORRECTION_SPACES} (got {self.space!r})")
         if not (isinstance(self.actor_delay, int) and self.actor_delay >= 0):
@@ -211,6 +225,9 @@ class TrainConfig:
         progress_bar: show a tqdm progress bar.
         torch_threads: ``torch.set_num_threads`` (1 suits small MLPs on a shared CPU).
         device: torch device.
+        init_model: a saved model ``.zip`` of the same algorithm and spaces to start from (its
+            weights and normalisation statistics, :func:`training.train.init_from_saved`); ``None``
+            starts from scratch.
     """
 
     algo: str = "ppo"
@@ -227,6 +244,7 @@ class TrainConfig:
     progress_bar: bool = True
     torch_threads: int = 1
     device: str = "cpu"
+    init_model: str | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:

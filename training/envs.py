@@ -205,9 +205,10 @@ def _residual_env_fn(cfg: TrainConfig, evaluation: bool = False) -> Callable[[],
 
         env = make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps)
         res = cfg.residual
-        penalty = 0.0 if evaluation else res.correction_penalty
+        shaping = {} if evaluation else {"correction_penalty": res.correction_penalty,
+                                         "violation_penalty": res.violation_penalty}
         return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant,
-                               penalty, res.space)
+                               space=res.space, shield_margin=res.shield_margin, **shaping)
 
     return _init
 

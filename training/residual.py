@@ -31,6 +31,10 @@ import numpy as np
 from .config import CORRECTION_SPACES
 from .disturbance import DISTURBANCE_SIZE, DisturbanceObserver
 
+PENALISED_VIOLATIONS = ("obstacle", "speed", "body_rate")
+"""The constraints ``violation_penalty`` counts: those the benchmark's violation fraction counts
+(the field of view is rewarded by the env already)."""
+
 
 @runtime_checkable
 class BasePolicy(Protocol):
@@ -95,6 +99,47 @@ def residual_action(base_action: np.ndarray, correction: np.ndarray, scale: floa
     return np.clip(base + np.float32(scale) * np.clip(c, -1.0, 1.0), -1.0, 1.0).astype(np.float32)
 
 
+SHIELD_RATE_FRACTION = 0.2
+"""The shield fades the correction out over the last 20 % of the body-rate bound."""
+
+
+class CorrectionShield:
+    """Fades the correction out near the constraints, so the base policy alone acts there.
+
+    ``gain(obs) = clip((d - d_min) / margin, 0, 1) * clip((omega_max - |omega|_inf) / (0.2 omega_max), 0, 1)``
+    with ``d`` the distance to the closest body (the target or a present obstacle) in the raw
+    observation: at ``d_min`` and at the body-rate bound the env action is the base action. The
+    NMPC keeps these constraints itself (soft, with large weights); a learned correction near
+    them has no such guarantee.
+
+    Args:
+        env: the env (its layout, scenario d_min and platform bound).
+        margin: the distance band above d_min over which the correction fades in [m], > 0.
+    """
+
+    def __init__(self, env: gym.Env, margin: float) -> None:
+        if not (np.isfinite(margin) and margin > 0):
+            raise ValueError(f"shield margin must be > 0 m (got {margin!r})")
+        base_env = env.unwrapped
+        self.margin = float(margin)
+        self.d_min = float(base_env.scenario.d_min)
+        self.max_rate = float(base_env.platform.max_body_rate)
+        sl = base_env.observation_layout.slices
+        self._target, self._obstacles = sl["target_rel_position"], sl["obstacle_rel_positions"]
+        self._mask, self._rates = sl["obstacle_mask"], sl["body_rates"]
+
+    def gain(self, obs: np.ndarray) -> float:
+        """The correction's factor in [0, 1] for one raw env observation."""
+        d = float(np.linalg.norm(obs[self._target]))
+        present = obs[self._mask] > 0.5
+        if present.any():
+            d = min(d, float(np.linalg.norm(obs[self._obstacles].reshape(-1, 3)[present], axis=1).min()))
+        g_distance = np.clip((d - self.d_min) / self.margin, 0.0, 1.0)
+        rate = float(np.abs(obs[self._rates]).max())
+        g_rate = np.clip((self.max_rate - rate) / (SHIELD_RATE_FRACTION * self.max_rate), 0.0, 1.0)
+        return float(g_distance * g_rate)
+
+
 def residual_observation(obs: np.ndarray, base_action: np.ndarray) -> np.ndarray:
     """The residual agent's observation: ``concat(obs, base_action)`` (float32)."""
     return np.concatenate([np.asarray(obs, dtype=np.float32), np.asarray(base_action, dtype=np.float32)])
@@ -152,16 +197,28 @@ class ResidualWrapper(gym.Wrapper):
             agent corrects only where it pays (reported as ``info["correction_penalty"]``); 0 keeps the
             env's reward.
         space: ``"rotor"`` (K entries) or ``"collective"`` (one entry on every rotor).
+        shield_margin: fade the correction out near d_min and the body-rate bound
+            (:class:`CorrectionShield`, in training and evaluation alike; the applied factor is
+            ``info["shield_gain"]``); 0 turns the shield off.
+        violation_penalty: training-only shaping, ``reward -= violation_penalty * n``, with ``n`` the
+            number of the obstacle, speed and body-rate constraints violated at this step
+            (``info["constraint_violations"]``, the benchmark's definition; reported as
+            ``info["violation_penalty"]``); 0 keeps the env's reward.
     """
 
     def __init__(self, env: gym.Env, base: BasePolicy, scale: float = 0.03, disturbance: bool = False,
-                 time_constant: float = 0.25, correction_penalty: float = 0.0, space: str = "rotor") -> None:
+                 time_constant: float = 0.25, correction_penalty: float = 0.0, space: str = "rotor",
+                 violation_penalty: float = 0.0, shield_margin: float = 0.0) -> None:
         super().__init__(env)
         if not (np.isfinite(scale) and 0 < scale <= 2):
             raise ValueError(f"scale must be in (0, 2] (got {scale!r})")
-        if not (np.isfinite(correction_penalty) and correction_penalty >= 0):
-            raise ValueError(f"correction_penalty must be finite and >= 0 (got {correction_penalty!r})")
+        for name, value in (("correction_penalty", correction_penalty), ("violation_penalty", violation_penalty)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0 (got {value!r})")
         self.base, self.scale, self.correction_penalty = base, float(scale), float(correction_penalty)
+        self.violation_penalty = float(violation_penalty)
+        self.shield = CorrectionShield(env, shield_margin) if shield_margin > 0 else None
+        self._obs = None
         k = env.action_space.shape[0]
         n = correction_size(space, k)
         self.compose = ResidualObservation(env, disturbance, time_constant)
@@ -180,15 +237,24 @@ class ResidualWrapper(gym.Wrapper):
         self.base.reset(info)
         info["base_compute_time"] = self._base(obs)
         info["base_action"] = self._base_action.copy()
+        self._obs = obs
         return self.compose(obs, self._base_action, first=True), info
 
     def step(self, correction: np.ndarray):
-        action = residual_action(self._base_action, correction, self.scale)
+        gain = 1.0 if self.shield is None else self.shield.gain(self._obs)
+        action = residual_action(self._base_action, gain * np.asarray(correction, dtype=np.float32), self.scale)
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._obs = obs
         info["residual_action"] = action
+        if self.shield is not None:
+            info["shield_gain"] = gain
         if self.correction_penalty > 0:
             c = np.clip(np.asarray(correction, dtype=np.float64), -1.0, 1.0)
             info["correction_penalty"] = penalty = self.correction_penalty * float(np.mean(c * c))
+            reward = float(reward) - penalty
+        if self.violation_penalty > 0:
+            violated = sum(bool(info["constraint_violations"][name]) for name in PENALISED_VIOLATIONS)
+            info["violation_penalty"] = penalty = self.violation_penalty * violated
             reward = float(reward) - penalty
         info["base_action"] = self._base_action.copy()
         if not (terminated or truncated):

@@ -17,6 +17,8 @@ block, ``make_vec_env``, the agent, the callbacks, ``learn``, save. The output d
 
 from __future__ import annotations
 
+import pickle
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,6 +130,46 @@ def init_sac_actor(model: SAC, log_std_init: float, zero_mean: bool) -> None:
             actor.mu.bias.zero_()
 
 
+def vecnormalize_path(model_path: Path) -> Path:
+    """The normalisation statistics saved with ``model_path`` (best, checkpoint or final model)."""
+    name = model_path.stem
+    if name == "best_model":
+        return model_path.parent / "best_vecnormalize.pkl"
+    match = re.fullmatch(r"(.*)_(\d+)_steps", name)
+    if match:
+        return model_path.parent / f"{match.group(1)}_vecnormalize_{match.group(2)}_steps.pkl"
+    return model_path.parent / "vecnormalize.pkl"
+
+
+def init_from_saved(model: BaseAlgorithm, venv, path: str | Path) -> None:
+    """Start ``model`` from a saved agent of the same algorithm: its network weights, SAC's entropy
+    coefficient, and the normalisation statistics saved with it (fine-tuning, e.g. with new shaping).
+
+    The optimiser states and the replay buffer start fresh; for a residual SAC the warm-up and
+    the critic-only burn-in (:class:`PolicyWarmupSAC`) then let the critic learn the new reward
+    under the loaded policy before the actor moves.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"init_model must be a saved model .zip (no file at {path})")
+    saved = type(model).load(path, device=model.device)
+    for name in ("observation_space", "action_space"):
+        if getattr(saved, name).shape != getattr(model, name).shape:
+            raise ValueError(f"init_model {path} has {name} of shape {getattr(saved, name).shape}; this run needs "
+                             f"{getattr(model, name).shape}")
+    model.policy.load_state_dict(saved.policy.state_dict())
+    if isinstance(model, SAC) and model.ent_coef_optimizer is not None and saved.ent_coef_optimizer is not None:
+        with torch.no_grad():
+            model.log_ent_coef.copy_(saved.log_ent_coef)
+    if isinstance(venv, VecNormalize):
+        vn_path = vecnormalize_path(path)
+        if not vn_path.exists():
+            raise ValueError(f"this run normalises observations but {vn_path} (saved with {path.name}) is missing")
+        with vn_path.open("rb") as f:
+            stats = pickle.load(f)
+        venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
+
+
 def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
     """The SB3 agent for ``cfg`` on ``venv``, seeded, logging to ``<out>/tb``."""
     kwargs = cfg.algo_config.sb3_kwargs()
@@ -137,7 +179,9 @@ def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
         kwargs.update(actor_delay=cfg.residual.actor_delay, actor_lr_scale=cfg.residual.actor_lr_scale)
     model = cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
                 tensorboard_log=str(Path(cfg.out) / "tb"), **kwargs)
-    if isinstance(model, SAC):
+    if cfg.init_model is not None:
+        init_from_saved(model, venv, cfg.init_model)
+    elif isinstance(model, SAC):
         init_sac_actor(model, cfg.sac.log_std_init, zero_mean=cfg.residual.enabled)
     return model
 

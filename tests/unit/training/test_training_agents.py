@@ -82,3 +82,39 @@ def test_model_paths_resolve_and_fail_clearly(tmp_path):
         AgentPolicy(result.final_model, make_env("UAVPerception/FollowObstacles-v0"))
     with pytest.raises(ValueError, match="policy must be one of"):
         make_policy("not-a-policy", make_env("UAVPerception/Follow-v0"))
+
+
+def test_fine_tuning_starts_from_the_saved_agent_and_its_statistics(tmp_path):
+    """init_model: the new run's agent before any update equals the saved one (weights, entropy
+    coefficient, observation statistics); a mismatched model is refused with the reason."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.envs import make_vec_env
+    from training.train import build_agent, init_from_saved, vecnormalize_path
+
+    first = train(tiny_config("sac", tmp_path / "first", eval_freq=0, checkpoint_freq=0))
+    saved = ALGORITHMS["sac"].load(first.final_model, device="cpu")
+    cfg = tiny_config("sac", tmp_path / "second", init_model=str(first.final_model))
+    venv = make_vec_env(cfg, subprocess=False)
+    model = build_agent(cfg, venv)
+    for p, q in zip(model.policy.parameters(), saved.policy.parameters(), strict=True):
+        assert torch.equal(p, q)
+    assert torch.equal(model.log_ent_coef, saved.log_ent_coef)
+    with vecnormalize_path(first.final_model).open("rb") as f:
+        import pickle
+
+        stats = pickle.load(f)
+    assert isinstance(venv, VecNormalize)
+    np.testing.assert_array_equal(venv.obs_rms.mean, stats.obs_rms.mean)
+    np.testing.assert_array_equal(venv.obs_rms.var, stats.obs_rms.var)
+    venv.close()
+
+    other = train(tiny_config("sac", tmp_path / "other", env_id="UAVPerception/FollowObstacles-v0", eval_freq=0,
+                              checkpoint_freq=0))
+    venv = make_vec_env(cfg, subprocess=False)
+    fresh = build_agent(cfg.replace(init_model=None), venv)
+    with pytest.raises(ValueError, match="observation_space"):
+        init_from_saved(fresh, venv, other.final_model)
+    with pytest.raises(ValueError, match="no file"):
+        init_from_saved(fresh, venv, tmp_path / "missing.zip")
+    venv.close()

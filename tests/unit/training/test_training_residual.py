@@ -142,3 +142,77 @@ def test_correction_penalty_is_subtracted_and_reported():
         rewards.append(reward)
     assert info["correction_penalty"] == pytest.approx(2.0 * (1 + 1 + 0.25) / 4)
     assert rewards[0] - rewards[1] == pytest.approx(info["correction_penalty"])
+
+
+def test_violation_penalty_counts_the_violated_constraints():
+    """A target parked 0.4 m ahead (inside d_min = 0.5, outside the 0.25 m collision distance): the
+    obstacle constraint is violated at every step and costs exactly the penalty; evaluation envs
+    (penalty 0) keep the env's reward."""
+    from dataclasses import replace
+
+    from uav_perception_env import get_scenario, static
+
+    scenario = replace(get_scenario("follow"), target=static([0.4, 0.0, 1.0]))
+    rewards, infos = [], []
+    for penalty in (0.0, 3.0):
+        env = make_env("UAVPerception/Follow-v0", {"scenario": scenario})
+        wrapped = ResidualWrapper(env, HoverPolicy.from_env(env), scale=0.03, violation_penalty=penalty)
+        wrapped.reset(seed=0)
+        _, reward, terminated, _, info = wrapped.step(np.zeros(4, np.float32))
+        assert not terminated
+        rewards.append(reward)
+        infos.append(info)
+    assert infos[1]["constraint_violations"]["obstacle"]
+    violated = sum(infos[1]["constraint_violations"][k] for k in ("obstacle", "speed", "body_rate"))
+    assert infos[1]["violation_penalty"] == pytest.approx(3.0 * violated)
+    assert rewards[0] - rewards[1] == pytest.approx(3.0 * violated)
+    assert "violation_penalty" not in infos[0]
+    with pytest.raises(ValueError, match="violation_penalty"):
+        ResidualWrapper(env, HoverPolicy.from_env(env), violation_penalty=-1.0)
+
+
+def test_shield_fades_the_correction_out_at_d_min_and_the_body_rate_bound():
+    from training.residual import CorrectionShield
+
+    env = make_env("UAVPerception/FollowObstacles-v0")
+    layout = env.unwrapped.observation_layout
+    sl = layout.slices
+    shield = CorrectionShield(env, margin=0.5)
+    d_min, rate_max = shield.d_min, shield.max_rate
+    obs, _ = env.reset(seed=0)
+    obs = obs.copy()
+    obs[sl["obstacle_mask"]] = 0.0
+    for d, expected in ((d_min + 1.0, 1.0), (d_min + 0.25, 0.5), (d_min, 0.0), (0.5 * d_min, 0.0)):
+        obs[sl["target_rel_position"]] = [d, 0.0, 0.0]
+        assert shield.gain(obs) == pytest.approx(expected, abs=1e-6)
+    obs[sl["target_rel_position"]] = [d_min + 1.0, 0.0, 0.0]
+    obs[sl["obstacle_mask"]][0] = 1.0  # a present obstacle closer than the target counts
+    obs[sl["obstacle_rel_positions"]][:3] = [0.0, d_min + 0.25, 0.0]
+    assert shield.gain(obs) == pytest.approx(0.5, abs=1e-6)
+    obs[sl["obstacle_mask"]][0] = 0.0
+    obs[sl["body_rates"]] = [0.0, -0.9 * rate_max, 0.0]  # half-way into the last 20 % of the bound
+    assert shield.gain(obs) == pytest.approx(0.5, abs=1e-6)
+    obs[sl["body_rates"]] = [rate_max, 0.0, 0.0]
+    assert shield.gain(obs) == 0.0
+    with pytest.raises(ValueError, match="margin"):
+        CorrectionShield(env, 0.0)
+
+
+def test_shielded_wrapper_applies_the_gain_to_the_correction():
+    from dataclasses import replace
+
+    from uav_perception_env import get_scenario, static
+
+    scenario = replace(get_scenario("follow"), target=static([0.4, 0.0, 1.0]))  # inside d_min: gain 0
+    env = make_env("UAVPerception/Follow-v0", {"scenario": scenario})
+    wrapped = ResidualWrapper(env, HoverPolicy.from_env(env), scale=0.03, shield_margin=0.25)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(np.ones(4, np.float32))
+    assert info["shield_gain"] == 0.0
+    np.testing.assert_array_equal(info["residual_action"], info["base_action"])
+    far = make_env("UAVPerception/Follow-v0")  # target 4 m away: full correction
+    wrapped = ResidualWrapper(far, HoverPolicy.from_env(far), scale=0.03, shield_margin=0.25)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(np.ones(4, np.float32))
+    assert info["shield_gain"] == 1.0
+    np.testing.assert_allclose(info["residual_action"] - info["base_action"], 0.03, atol=1e-6)
