@@ -37,6 +37,31 @@ uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timestep
     --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.scale=0.03 \
     --set residual.correction_penalty=1.0 --set checkpoint_freq=25000 --out "$RUNS/resB_s0"   # stopped at 250k
 
+# 8. Fine-tuning item 6's 250k checkpoint with the violation penalty (2 per violated obstacle/speed/body-rate bound and
+#    step; training only), 100k steps (41 min, one core)
+uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timesteps 100000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set checkpoint_freq=25000 --init-model "$RUNS/resA_s0/checkpoints/model_250000_steps.zip" --out "$RUNS/resC_ft_s0"
+# 8b. The same agents with the correction shield at evaluation only (config copy, shield_margin 0.25 m)
+mkdir -p "$RUNS/resC_ft_s0_shield" && cp -r "$RUNS/resC_ft_s0"/{checkpoints,best_model.zip,best_vecnormalize.pkl} \
+    "$RUNS/resC_ft_s0_shield/"
+python -c "import json,sys; c=json.load(open(sys.argv[1])); c['residual']['shield_margin']=0.25; \
+json.dump(c, open(sys.argv[2], 'w'), indent=2, sort_keys=True)" "$RUNS/resC_ft_s0/config.json" \
+    "$RUNS/resC_ft_s0_shield/config.json"
+# 9. Training with the shield on: 60k steps from item 8's 75k checkpoint (13 min), then 100k more (seed 1 for the new
+#    exploration and scenario order)
+uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timesteps 60000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=20000 \
+    --init-model "$RUNS/resC_ft_s0/checkpoints/model_75000_steps.zip" --out "$RUNS/resD_shield_s0"
+uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timesteps 100000 --seed 1 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 \
+    --init-model "$RUNS/resD_shield_s0/final_model.zip" --out "$RUNS/resE_shield_s1"
+# 10. Residual SAC with the shield on the trajectory-tracking task under mismatch, from the NMPC (zero correction)
+uavpe train --algo sac --residual --env UAVPerception/TrackTrajectoryRandom-v0 --timesteps 150000 --seed 0 \
+    --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_tt_s0"
 # Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
@@ -53,8 +78,23 @@ uavpe report --episodes results/follow_obstacles_random/episodes.csv --out resul
 uavpe benchmark --policy nmpc --policy geometric --policy ppo="$RUNS/ppo_followrandom_s0/best_model.zip" \
     --policy residual_last="$RUNS/resA_s0/checkpoints/model_250000_steps.zip" \
     --policy residual_penalty_best="$RUNS/resB_s0/best_model.zip" \
+    --policy residual_vp_best="$RUNS/resC_ft_s0/best_model.zip" --policy residual_vp_final="$RUNS/resC_ft_s0/final_model.zip" \
+    --policy residual_vp_shield_best="$RUNS/resC_ft_s0_shield/best_model.zip" \
     --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out results/follow_random \
-    --run ppo="$RUNS/ppo_followrandom_s0" --run residual="$RUNS/resA_s0" --run residual_penalty="$RUNS/resB_s0"
+    --run ppo="$RUNS/ppo_followrandom_s0" --run residual="$RUNS/resA_s0" --run residual_penalty="$RUNS/resB_s0" \
+    --run residual_vp="$RUNS/resC_ft_s0"
+# the shield-trained runs on the same seeds, appended to the same episodes.csv and re-aggregated (below)
+uavpe benchmark --policy residual_shield_trained_best="$RUNS/resD_shield_s0/best_model.zip" \
+    --policy residual_shield_trained_final="$RUNS/resD_shield_s0/final_model.zip" \
+    --policy residual_shield_cont_best="$RUNS/resE_shield_s1/best_model.zip" \
+    --policy residual_shield_cont_final="$RUNS/resE_shield_s1/final_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out "$RUNS/bench_shield_trained"
+tail -n +2 "$RUNS/bench_shield_trained/episodes.csv" >> results/follow_random/episodes.csv
+uavpe benchmark --policy nmpc --policy geometric --policy residual_shield_best="$RUNS/res_tt_s0/best_model.zip" \
+    --policy residual_shield_final="$RUNS/res_tt_s0/final_model.zip" --env UAVPerception/TrackTrajectoryRandom-v0 \
+    --seeds 0:20 --out results/track_trajectory_random --run residual_shield="$RUNS/res_tt_s0"
+uavpe report --episodes results/track_trajectory_random/episodes.csv --out results/track_trajectory_random --title \
+    "TrackTrajectoryRandom-v0 (randomized tracking + model mismatch, wind, noise): NMPC vs residual SAC with the shield, geometric; scenario seeds 0-19"
 # Follow-v0 is deterministic (no randomization, no mismatch): one seed is the whole scenario.
 uavpe benchmark --policy nmpc --policy geometric --policy hover --policy ppo="$RUNS/ppo_follow_s0/best_model.zip" \
     --policy sac="$RUNS/sac_follow_s0/best_model.zip" --env UAVPerception/Follow-v0 --seeds 0 \
@@ -62,6 +102,4 @@ uavpe benchmark --policy nmpc --policy geometric --policy hover --policy ppo="$R
 uavpe report --episodes results/follow/episodes.csv --out results/follow \
     --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
 uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random --title \
-    "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC, PPO, geometric; scenario seeds 0-19"
-uavpe benchmark --policy nmpc --policy geometric --env UAVPerception/TrackTrajectoryRandom-v0 --seeds 0:10 \
-    --out results/track_trajectory_random
+    "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC (with and without the correction shield), PPO, geometric; scenario seeds 0-19"
