@@ -194,12 +194,10 @@ class ResidualConfig:
             raise ValueError(f"residual scale must be in (0, 2] (got {self.scale!r})")
         if not (isinstance(self.time_constant, int | float) and self.time_constant > 0):
             raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
-        if not (isinstance(self.correction_penalty, int | float) and self.correction_penalty >= 0):
-            raise ValueError(f"residual correction_penalty must be >= 0 (got {self.correction_penalty!r})")
-        if not (isinstance(self.violation_penalty, int | float) and self.violation_penalty >= 0):
-            raise ValueError(f"residual violation_penalty must be >= 0 (got {self.violation_penalty!r})")
-        if not (isinstance(self.shield_margin, int | float) and self.shield_margin >= 0):
-            raise ValueError(f"residual shield_margin must be >= 0 m (got {self.shield_margin!r})")
+        for name in ("correction_penalty", "violation_penalty", "shield_margin"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and value >= 0):
+                raise ValueError(f"residual {name} must be >= 0 (got {value!r})")
         if self.space not in CORRECTION_SPACES:
             raise ValueError(f"residual space must be one of {CORRECTION_SPACES} (got {self.space!r})")
         if not (isinstance(self.actor_delay, int) and self.actor_delay >= 0):

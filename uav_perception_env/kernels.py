@@ -14,8 +14,9 @@ the cores; each Python call instead gets its own).
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
 - ``state`` (B, n_x), see :mod:`uav_perception_env.state`.
-- ``plant`` (B, PLANT_SIZE): mass, gravity; ``inertia``/``inertia_inv`` (B, 3, 3);
-  ``force_matrix``/``torque_matrix`` (B, 3, K); ``wind`` (B, 10, 3).
+- ``plant`` (B, PLANT_SIZE): whether the world has wind; ``wind`` (B, 10, 3). The plant's
+  parameters (mass, gravity, J, J^-1, F_c, M_c) live in the integrator's blocks
+  (:class:`~uav_perception_env.lane_integrator.LaneLayout`), written at reset.
 - ``world`` (B, WORLD_SIZE): d_min, d_target, collision distance, arena box, has_reference.
 - paths: ``path_t`` (B, NB, M), ``path_p``/``path_v`` (B, NB, M, 3), ``path_n`` (B, NB)
   knot counts, 0 for an absent body.
@@ -41,8 +42,8 @@ from .motion import path_state
 from .state import GAMMA_START
 
 # plant columns
-P_MASS, P_GRAVITY, P_HAS_WIND = 0, 1, 2
-PLANT_SIZE = 3
+P_HAS_WIND = 0
+PLANT_SIZE = 1
 # world columns
 W_D_MIN, W_D_TARGET, W_COLLISION, W_ARENA_LO, W_ARENA_HI, W_HAS_REF = 0, 1, 2, 3, 6, 9
 WORLD_SIZE = 10

@@ -133,10 +133,6 @@ class WorldBatch:
         self.state = np.zeros((b, nx))
         self.step_index = np.zeros(b, dtype=np.int64)
         self.plant = np.zeros((b, K.PLANT_SIZE))
-        self.inertia = np.zeros((b, 3, 3))
-        self.inertia_inv = np.zeros((b, 3, 3))
-        self.force_matrix = np.zeros((b, 3, k))
-        self.torque_matrix = np.zeros((b, 3, k))
         self.wind = np.zeros((b, 1 + 3 * NUM_GUSTS, 3))
         self.world = np.zeros((b, K.WORLD_SIZE))
         self.path_t = np.zeros((b, nb, knots))
@@ -177,7 +173,7 @@ class WorldBatch:
         self._last_plant: tuple | None = None
         lay, pad = self.lane_layout, slice(b % LANES or LANES, LANES)
         self._lanes3[-1, :lay.nx, pad] = hover_state(platform, np.zeros(3), 0.0)[:, None]
-        self._lanes3[-1, lay.mass:, pad] = self._plant_rows(platform)[-1][:, None]
+        self._lanes3[-1, lay.mass:, pad] = self._plant_column(platform)[:, None]
         self.episode_scenarios: list[Scenario] = [scenario] * b
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
@@ -219,14 +215,11 @@ class WorldBatch:
         wind = self.realism.sample_wind(rng)
         self.wind[b] = wind
         x0, max_steps, world_row, path_t, path_p, path_v, path_n = self._scenario_rows(scenario)
-        plant_row, inertia, inertia_inv, force, torque, lane_parameters = self._plant_rows(plant)
+        lane_parameters = self._plant_column(plant)
         self.state[b] = x0
         self.step_index[b] = 0
         self.max_steps[b] = max_steps
-        self.plant[b, :K.P_HAS_WIND] = plant_row
         self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0
-        self.inertia[b], self.inertia_inv[b] = inertia, inertia_inv
-        self.force_matrix[b], self.torque_matrix[b] = force, torque
         block, j = divmod(b, LANES)
         lay = self.lane_layout
         self._lanes3[block, :lay.nx, j] = x0
@@ -261,17 +254,14 @@ class WorldBatch:
         self._last_scenario = (scenario, rows)
         return rows
 
-    def _plant_rows(self, plant: Platform) -> tuple:
-        """The plant's kernel rows and its parameter column of the lane integrator (memoised on the last one)."""
+    def _plant_column(self, plant: Platform) -> np.ndarray:
+        """The plant's parameter column of the lane integrator (memoised on the last plant)."""
         if self._last_plant is not None and self._last_plant[0] is plant:
             return self._last_plant[1]
-        lane_parameters = np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia),
-                                          np.ravel(plant.inertia_inv), np.ravel(plant.force_matrix),
-                                          np.ravel(plant.torque_matrix)])
-        rows = (np.array([plant.mass, plant.gravity]), plant.inertia, plant.inertia_inv, plant.force_matrix,
-                plant.torque_matrix, lane_parameters)
-        self._last_plant = (plant, rows)
-        return rows
+        column = np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia), np.ravel(plant.inertia_inv),
+                                 np.ravel(plant.force_matrix), np.ravel(plant.torque_matrix)])
+        self._last_plant = (plant, column)
+        return column
 
     def observe(self, mask: np.ndarray, rngs) -> None:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
@@ -287,9 +277,8 @@ class WorldBatch:
         the SIMD RK4 (``lane_integrator``), and the state read back with observation, metrics and
         reward (``kernels.finish_worlds``), all in one compiled call per shard that releases the
         GIL. With several shards (one per thread, whole blocks each) the first runs in this thread,
-        the others in the pool. (More shards than threads, for balance
-        on a busy machine, measured slower: 2.3 ms against 1.7 ms for 4096 worlds with 4 and 2
-        shards on 2 cores.)
+        the others in the pool. (More shards than threads, for balance on a busy machine, measured
+        slower: 2.3 ms against 1.7 ms for 4096 worlds with 4 and 2 shards on 2 cores.)
         """
         first_call = not self._step_blocks.overloads
         if self._num_shards == 1 or first_call:  # the first call compiles, in this thread
