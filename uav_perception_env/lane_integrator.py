@@ -14,9 +14,10 @@ Block layout (one block = ``LANES`` worlds, C order, flat ``float64`` buffers):
   F_c and M_c (row-major, 3K each).
 - ``fext`` (num_blocks, substeps, 3, LANES): the world-frame external force of each substep.
 
-The state rows are updated in place, ``substeps`` times. The source depends only on K; it is
-written to a content-addressed file next to numba's cache, so numba's ``cache=True`` applies and
-a new model gives a new file.
+The state rows are updated in place, ``substeps`` times. The generated module also holds
+``step_blocks`` (:func:`generate_step_source`), the simulator's one compiled call per shard. Its
+source depends on K and on the kernels' sources; it is written to a content-addressed file next
+to numba's cache, so numba's ``cache=True`` applies and a changed model or kernel gives a new file.
 """
 
 from __future__ import annotations
