@@ -62,6 +62,11 @@ uavpe train --algo sac --residual --env UAVPerception/FollowRandom-v0 --timestep
 uavpe train --algo sac --residual --env UAVPerception/TrackTrajectoryRandom-v0 --timesteps 150000 --seed 0 \
     --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
     --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_tt_s0"
+# 11. An on-policy residual: PPO with the shield, the violation penalty and the disturbance estimate, 2 worker
+#     processes; stopped at 275k steps (27 min) for time, its best evaluation (250k) benchmarked
+uavpe train --algo ppo --residual --env UAVPerception/FollowRandom-v0 --timesteps 500000 --seed 0 \
+    --eval-freq 25000 --eval-episodes 3 --set residual.shield_margin=0.25 --set residual.disturbance=true \
+    --set residual.violation_penalty=2.0 --set checkpoint_freq=50000 --out "$RUNS/ppo_res_shield_s0"
 # Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
@@ -88,6 +93,7 @@ uavpe benchmark --policy residual_shield_trained_best="$RUNS/resD_shield_s0/best
     --policy residual_shield_trained_final="$RUNS/resD_shield_s0/final_model.zip" \
     --policy residual_shield_cont_best="$RUNS/resE_shield_s1/best_model.zip" \
     --policy residual_shield_cont_final="$RUNS/resE_shield_s1/final_model.zip" \
+    --policy residual_ppo_shield_best="$RUNS/ppo_res_shield_s0/best_model.zip" \
     --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out "$RUNS/bench_shield_trained"
 tail -n +2 "$RUNS/bench_shield_trained/episodes.csv" >> results/follow_random/episodes.csv
 uavpe benchmark --policy nmpc --policy geometric --policy residual_shield_best="$RUNS/res_tt_s0/best_model.zip" \
@@ -102,4 +108,4 @@ uavpe benchmark --policy nmpc --policy geometric --policy hover --policy ppo="$R
 uavpe report --episodes results/follow/episodes.csv --out results/follow \
     --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
 uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random --title \
-    "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC (with and without the correction shield), PPO, geometric; scenario seeds 0-19"
+    "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC/PPO (with and without the correction shield), PPO, geometric; scenario seeds 0-19"
