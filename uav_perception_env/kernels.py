@@ -1,15 +1,14 @@
 """Compiled per-step kernels: rotor inputs, metrics, camera, reward (the plant's RK4 is generated,
 see :mod:`~uav_perception_env.lane_integrator`).
 
-A control period of the worlds ``lo:hi`` is three compiled calls, made by
-:class:`~uav_perception_env.simulator.WorldBatch`: :func:`prepare_worlds` (rotor limits, the
-integrator's blocks), the lane integrator (eq. 4.6-4.7, RK4 at 200 Hz, SIMD across worlds) and
-:func:`finish_worlds` (state read back, observation, metrics, termination, reward). The single env
+For each block of worlds, the generated ``step_blocks`` calls :func:`prepare_worlds` (rotor limits,
+the integrator's block filled), the lane integrator (eq. 4.6-4.7, RK4 at 200 Hz, SIMD across worlds)
+and :func:`finish_worlds` (state read back, observation, metrics, termination, reward):
+:class:`~uav_perception_env.simulator.WorldBatch` makes one compiled call per shard. The single env
 and the vector env make the same calls, so they are equal step for step by construction (and by
-test). The kernels are compiled serially and release the GIL: large batches are split into shards
-stepped in a thread pool (a numba ``prange`` ran no faster than one thread here: every thread
-updates the reference counts of the same shared arrays, and that cache line then bounces between
-the cores; each Python call instead gets its own).
+test). The kernels are compiled serially, without numba's reference counting (``_OPTIONS``), and
+release the GIL: large batches are split into shards stepped in a thread pool (a numba ``prange``
+over the shards measured slower than the pool).
 
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
@@ -79,6 +78,14 @@ def _wind(wind, b, t, axis):
         f += wind[b, 1 + j, axis] * math.sin(2.0 * math.pi * wind[b, 1 + NUM_GUSTS + j, axis] * t
                                              + wind[b, 1 + 2 * NUM_GUSTS + j, axis])
     return f
+
+
+@register_jitable(inline="always")
+def _lane_column(b, size):
+    """Block of world b in the integrator's buffer, its lane, and the index of its first row."""
+    block = b // LANES
+    j = b - block * LANES
+    return block, j, block * size * LANES + j
 
 
 @register_jitable(inline="always")
@@ -320,9 +327,7 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
     num_rotors = action.shape[1]
     size = block_rows(num_rotors)
     for b in range(lo, hi):
-        block = b // LANES
-        j = b - block * LANES
-        base = block * size * LANES + j
+        block, j, base = _lane_column(b, size)
         for i in range(nx):
             x[i] = state[b, i]
             lanes[base + i * LANES] = x[i]
@@ -352,8 +357,7 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
     cam_offset = (cam[4], cam[5], cam[6])
     for b in range(lo, hi):
         if active[b]:
-            block = b // LANES
-            base = block * size * LANES + b - block * LANES
+            _, _, base = _lane_column(b, size)
             for i in range(nx):
                 x[i] = lanes[base + i * LANES]
                 state[b, i] = x[i]
