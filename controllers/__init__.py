@@ -4,7 +4,8 @@
 configuration. The modules: :mod:`.model` (CasADi model from the simulator's dynamics),
 :mod:`.ocp` (output, weights, constraints), :mod:`.linearization`, :mod:`.qp_structure`,
 :mod:`.qp` and :mod:`.riccati` (QP backends), :mod:`.rti` (RTI/SQP), :mod:`.ipopt` (IPOPT reference),
-:mod:`.prediction`, :mod:`.policy`.
+:mod:`.prediction`, :mod:`.policy`, :mod:`.disturbance` (the model-error estimate of the offset-free
+option, ``NMPCConfig(disturbance_observer=True)``, and of the residual agent's observation).
 """
 
 from .ocp import OCPOptions, PerceptionOCP

@@ -53,7 +53,7 @@ class IpoptOCPSolver:
         P = ca.MX.sym("P", npar, n + 1)
         x0 = ca.MX.sym("x0", nx)
         obj = ca.sum2(stage_cost.map(n)(X[:, :n], W, P[:, :n])) + term_cost(X[:, n], P[:, n])
-        dyn = fns["F"].map(n)(X[:, :n], W) - X[:, 1:]
+        dyn = fns["F"].map(n)(X[:, :n], W, P[:, :n]) - X[:, 1:]
         h = fns["h"].map(n)(X[:, :n], W, P[:, :n])
         g = ca.vertcat(X[:, 0] - x0, ca.vec(dyn), ca.vec(h))
         self._ng_eq = nx + nx * n

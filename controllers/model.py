@@ -14,16 +14,38 @@ import numpy as np
 
 from uav_perception_env.dynamics import multirotor_rhs
 from uav_perception_env.platform import Platform
-from uav_perception_env.state import state_size
+from uav_perception_env.state import RATE, state_size
+
+MODEL_ERROR_SIZE = 7
+"""Entries of the model's error terms: thrust factor error theta (1), world acceleration d_v (3), body angular
+acceleration d_w (3); see :func:`continuous_dynamics`."""
+THRUST_ERROR = 0
 
 
-def continuous_dynamics(platform: Platform, x: ca.SX, u: ca.SX) -> ca.SX:
-    """x_dot = F(x, u) (eq. 4.6-4.7) for SX vectors ``x`` (n_x) and ``u`` (K), nominal (no wind)."""
+def continuous_dynamics(platform: Platform, x: ca.SX, u: ca.SX, model_error: ca.SX | None = None) -> ca.SX:
+    """x_dot = F(x, u) (eq. 4.6-4.7) for SX vectors ``x`` (n_x) and ``u`` (K).
+
+    ``model_error`` = (theta, d_v, d_w) (``MODEL_ERROR_SIZE`` entries; ``None``: zero, the nominal
+    model of the thesis) is the offset-free NMPC's model of the mismatch
+    (:class:`~controllers.disturbance.ModelErrorObserver`): the rotor force F_c gamma is scaled by
+    1 + theta (mass and thrust-coefficient error), d_v is a world-frame acceleration added through
+    the plant's external-force input (f_ext = m d_v, the input the env drives with wind), and d_w a
+    body angular acceleration added to omega_dot.
+    """
     nx = state_size(platform.num_rotors)
     out: list = [None] * nx
+    force_matrix = np.asarray(platform.force_matrix)
+    if model_error is None:
+        force, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    else:
+        force_matrix = ca.SX(force_matrix) * (1.0 + model_error[THRUST_ERROR])
+        force = tuple(platform.mass * model_error[1 + i] for i in range(3))
+        angular = tuple(model_error[4 + i] for i in range(3))
     multirotor_rhs(out, [x[i] for i in range(nx)], [u[k] for k in range(platform.num_rotors)], platform.mass,
                    platform.gravity, np.asarray(platform.inertia), np.asarray(platform.inertia_inv),
-                   np.asarray(platform.force_matrix), np.asarray(platform.torque_matrix), (0.0, 0.0, 0.0))
+                   force_matrix, np.asarray(platform.torque_matrix), force)
+    for i in range(3):
+        out[RATE.start + i] = out[RATE.start + i] + angular[i]
     return ca.vertcat(*[ca.SX(o) if not isinstance(o, ca.SX) else o for o in out])
 
 
@@ -34,8 +56,11 @@ def dynamics_function(platform: Platform) -> ca.Function:
     return ca.Function("f", [x, u], [continuous_dynamics(platform, x, u)], ["x", "u"], ["xdot"])
 
 
-def erk4(platform: Platform, x: ca.SX, u: ca.SX, dt: float, steps: int = 1) -> ca.SX:
+def erk4(platform: Platform, x: ca.SX, u: ca.SX, dt: float, steps: int = 1,
+         model_error: ca.SX | None = None) -> ca.SX:
     """ERK4 discretisation x_{i+1} = F_d(x_i, u_i) with u held over ``dt`` (eq. 3.15).
+
+    ``model_error``: the error terms of :func:`continuous_dynamics`, held over the interval.
 
     No quaternion renormalisation inside the prediction (it would add a non-smooth-looking
     division); the RTI re-embeds the measured, unit quaternion at every step.
@@ -43,10 +68,10 @@ def erk4(platform: Platform, x: ca.SX, u: ca.SX, dt: float, steps: int = 1) -> c
     h = dt / steps
     xk = x
     for _ in range(steps):
-        k1 = continuous_dynamics(platform, xk, u)
-        k2 = continuous_dynamics(platform, xk + 0.5 * h * k1, u)
-        k3 = continuous_dynamics(platform, xk + 0.5 * h * k2, u)
-        k4 = continuous_dynamics(platform, xk + h * k3, u)
+        k1 = continuous_dynamics(platform, xk, u, model_error)
+        k2 = continuous_dynamics(platform, xk + 0.5 * h * k1, u, model_error)
+        k3 = continuous_dynamics(platform, xk + 0.5 * h * k2, u, model_error)
+        k4 = continuous_dynamics(platform, xk + h * k3, u, model_error)
         xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return xk
 

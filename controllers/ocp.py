@@ -24,7 +24,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.platform import Platform
 from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL, state_size
 
-from .model import continuous_dynamics, erk4
+from .model import MODEL_ERROR_SIZE, continuous_dynamics, erk4
 from .weights import NMPCWeights, get_weights
 
 OBSTACLE_FORMS = ("norm", "squared")
@@ -54,6 +54,10 @@ class OCPOptions:
             being gamma_dot), and the controller then falls back to hover: measured on
             FollowRandom-v0 seed 0 with rotor-command noise of std 0.01, the hard form lost its QP at
             step 10 (|omega_y| = 1.18 rad/s) and crashed at step 141.
+        model_error: put the error terms (theta, d_v, d_w) of the stage parameters
+            (``ParameterLayout.model_error``) into the prediction model (offset-free NMPC,
+            :func:`~controllers.model.continuous_dynamics`); ``False`` is the thesis's nominal model
+            (the parameters are then unread).
     """
 
     horizon: int = 50
@@ -65,6 +69,7 @@ class OCPOptions:
     integrator_steps: int = 1
     control_scale: float = 1e4
     kinematic_constraints: str = "soft"
+    model_error: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int | np.integer) and self.horizon >= 1):
@@ -129,8 +134,14 @@ class ParameterLayout:
         return 16 + 3 * self.num_obstacles
 
     @property
+    def model_error(self) -> slice:
+        """The model's error terms (theta, d_v, d_w), :func:`~controllers.model.continuous_dynamics`; 0: nominal."""
+        o = 17 + 3 * self.num_obstacles
+        return slice(o, o + MODEL_ERROR_SIZE)
+
+    @property
     def size(self) -> int:
-        return 17 + 3 * self.num_obstacles
+        return 17 + 3 * self.num_obstacles + MODEL_ERROR_SIZE
 
 
 def smooth_norm(d: ca.SX) -> ca.SX:
@@ -159,7 +170,8 @@ class PerceptionOCP:
         self.p = ca.SX.sym("p", self.np)
         self.u = self.w[: self.nu]
         self.s = self.w[self.nu:]
-        self.x_next = erk4(platform, self.x, self.u, opts.dt, opts.integrator_steps)
+        self.x_next = erk4(platform, self.x, self.u, opts.dt, opts.integrator_steps,
+                           model_error=self.p[self.params.model_error] if opts.model_error else None)
         self.residual = self._residual()
         self.constraints = self._constraints()
 
@@ -300,10 +312,10 @@ class PerceptionOCP:
 
     # -- CasADi functions ---------------------------------------------------------------
     def stage_functions(self) -> dict[str, ca.Function]:
-        """Value functions: dynamics F(x, w), residual r(x, p), constraints h(x, w, p)."""
+        """Value functions: dynamics F(x, w, p), residual r(x, p), constraints h(x, w, p)."""
         x, w, p = self.x, self.w, self.p
         return {
-            "F": ca.Function("F", [x, w], [self.x_next]),
+            "F": ca.Function("F", [x, w, p], [self.x_next]),
             "r": ca.Function("r", [x, p], [self.residual]),
             "h": ca.Function("h", [x, w, p], [self.constraints]),
         }

@@ -27,6 +27,7 @@ from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
 from uav_perception_env.state import GAMMA_START
 
+from .disturbance import ModelErrorObserver
 from .ocp import OCPOptions, PerceptionOCP
 from .prediction import PREDICTIONS, horizon_parameters, unpack
 from .qp import QPStatus
@@ -57,6 +58,13 @@ class NMPCConfig:
         reinitialise_after: consecutive failed steps after which the guess restarts.
         action_mode: the env's action mode, ``"rate"`` or ``"acceleration"``.
         control_period: the env's control period [s] (the action is held that long).
+        disturbance_observer: offset-free NMPC: estimate what the nominal model does not explain
+            (:class:`~controllers.disturbance.ModelErrorObserver`: a thrust factor for mass and thrust
+            mismatch, a world acceleration for wind, an angular acceleration) at every step and put
+            it in the prediction model (``OCPOptions.model_error``, switched on with it), held over the
+            horizon. ``False`` (default) is the thesis's NMPC.
+        disturbance_time_constant: that estimate's low-pass time constant [s] (0.5: smooth under the
+            robustness preset's velocity noise; see docs/nmpc.md for the measured comparison).
     """
 
     ocp: OCPOptions = field(default_factory=OCPOptions)
@@ -67,6 +75,8 @@ class NMPCConfig:
     reinitialise_after: int = 5
     action_mode: str = "rate"
     control_period: float = 0.015
+    disturbance_observer: bool = False
+    disturbance_time_constant: float = 0.5
 
     def __post_init__(self) -> None:
         if self.prediction not in PREDICTIONS:
@@ -79,6 +89,9 @@ class NMPCConfig:
             raise ConfigError(f"NMPCConfig.action_mode must be one of {ACTION_MODES} (got {self.action_mode!r})")
         if not (np.isfinite(self.control_period) and self.control_period > 0):
             raise ConfigError(f"NMPCConfig.control_period must be finite and > 0 s (got {self.control_period!r})")
+        if not (np.isfinite(self.disturbance_time_constant) and self.disturbance_time_constant > 0):
+            raise ConfigError("NMPCConfig.disturbance_time_constant must be finite and > 0 s "
+                              f"(got {self.disturbance_time_constant!r})")
 
 
 class NMPCPolicy:
@@ -96,11 +109,16 @@ class NMPCPolicy:
         if layout.num_rotors != platform.num_rotors:
             raise ConfigError(f"observation layout has {layout.num_rotors} rotors, platform {platform.name!r} "
                               f"has {platform.num_rotors}")
+        if self.config.disturbance_observer and not self.config.ocp.model_error:
+            self.config = replace(self.config, ocp=replace(self.config.ocp, model_error=True))
         self.default_scenario = scenario
         self.preview_times = tuple(preview_times)
         self.ocp = PerceptionOCP(platform, camera, self.config.ocp)
         self.solver = RTISolver(self.ocp, self.config.rti)
         self.scenario = scenario
+        self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
+                                            self.config.disturbance_time_constant)
+                         if self.config.disturbance_observer else None)
         self.last_info: dict[str, Any] = {}
         self.reset()
 
@@ -143,10 +161,13 @@ class NMPCPolicy:
         fields = unpack(self.layout, observation)
         x0 = self.layout.own_state(observation)
         cfg = self.config
+        model_error = None
+        if self.observer is not None:
+            model_error = self.observer.update(observation) if self._started else self.observer.reset(observation)
         ps = horizon_parameters(fields, self.ocp.params, cfg.ocp.horizon, cfg.ocp.dt,
                                 d_target=self.scenario.d_target, d_min=self.scenario.d_min,
                                 prediction=cfg.prediction, scenario=self.scenario,
-                                preview_times=self.preview_times)
+                                preview_times=self.preview_times, model_error=model_error)
         solver = self.solver
         solver.set_parameters(ps)
         if not self._started:
@@ -206,6 +227,7 @@ class NMPCPolicy:
             "slacks": slacks,
             "control": u0,
             "parameters": ps,
+            "model_error": model_error,
         }
         return action, None
 

@@ -23,9 +23,13 @@ PARKED_DISTANCE = 1e3  # m, where an absent obstacle slot is placed
 
 def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, horizon: int, dt: float, *,
                        d_target: float, d_min: float, prediction: str = "constant_velocity",
-                       scenario: Scenario | None = None, preview_times: tuple[float, ...] = (0.0, 0.25, 0.5)
-                       ) -> np.ndarray:
-    """Parameters p_0..p_N, shape (N + 1, n_p), from an unpacked observation ``fields``."""
+                       scenario: Scenario | None = None, preview_times: tuple[float, ...] = (0.0, 0.25, 0.5),
+                       model_error: np.ndarray | None = None) -> np.ndarray:
+    """Parameters p_0..p_N, shape (N + 1, n_p), from an unpacked observation ``fields``.
+
+    ``model_error``: the model's error terms (:class:`~controllers.disturbance.ModelErrorObserver`), held over
+    the horizon; ``None`` leaves them zero (the nominal model).
+    """
     if prediction not in PREDICTIONS:
         raise ConfigError(f"prediction must be one of {PREDICTIONS} (got {prediction!r})")
     if prediction == "known" and scenario is None:
@@ -72,6 +76,8 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
         ps[:, layout.reference_position] = own[None, :]
     ps[:, layout.target_distance] = d_target
     ps[:, layout.d_min] = d_min
+    if model_error is not None:
+        ps[:, layout.model_error] = np.asarray(model_error, dtype=float)[None, :]
     return ps
 
 

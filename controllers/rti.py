@@ -125,7 +125,7 @@ class RTISolver:
         self.ws[:] = 0.0 if ws is None else ws
         self.xs[0] = x0
         for i in range(self.N):
-            self.xs[i + 1] = np.asarray(self._F(self.xs[i], self.ws[i])).ravel()
+            self.xs[i + 1] = np.asarray(self._F(self.xs[i], self.ws[i], self.ps[i])).ravel()
         self._y = None
         self._prepared = False
 
@@ -141,7 +141,7 @@ class RTISolver:
         """Shift the guess one interval (u_{N-1} repeated, x_N propagated) and the duals."""
         self.xs[:-1] = self.xs[1:]
         self.ws[:-1] = self.ws[1:]
-        x_last = np.asarray(self._F(self.xs[-2], self.ws[-1])).ravel()
+        x_last = np.asarray(self._F(self.xs[-2], self.ws[-1], self.ps[-2])).ravel()
         self.xs[-1] = x_last if np.all(np.isfinite(x_last)) else self.xs[-2]
         if self._y is not None:
             self._y = self.qp.shift_duals(self._y)

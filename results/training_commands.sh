@@ -67,6 +67,19 @@ uavpe train --algo sac --residual --env UAVPerception/TrackTrajectoryRandom-v0 -
 uavpe train --algo ppo --residual --env UAVPerception/FollowRandom-v0 --timesteps 500000 --seed 0 \
     --eval-freq 25000 --eval-episodes 3 --set residual.shield_margin=0.25 --set residual.disturbance=true \
     --set residual.violation_penalty=2.0 --set checkpoint_freq=50000 --out "$RUNS/ppo_res_shield_s0"
+# 12. Residual SAC with the shield on the offset-free NMPC (--base nmpc_offset_free: NMPCConfig(disturbance_observer=True)),
+#     from the base (zero correction), 100k steps each (24 min each, the two side by side on the 2 cores)
+uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/FollowRandom-v0 --timesteps 100000 \
+    --seed 0 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_of_fr_s0"
+uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/TrackTrajectoryRandom-v0 \
+    --timesteps 100000 --seed 0 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 \
+    --set residual.violation_penalty=2.0 --set residual.shield_margin=0.25 --set checkpoint_freq=25000 \
+    --out "$RUNS/res_of_tt_s0"
+# 13. The FollowRandom run of item 12 with training seed 1
+uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/FollowRandom-v0 --timesteps 100000 \
+    --seed 1 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_of_fr_s1"
 # Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
@@ -109,3 +122,20 @@ uavpe report --episodes results/follow/episodes.csv --out results/follow \
     --title "Follow-v0 (thesis follower, section 5.2.1; deterministic: one episode per policy)"
 uavpe report --episodes results/follow_random/episodes.csv --out results/follow_random --title \
     "FollowRandom-v0 (randomized follower + model mismatch, wind, noise): NMPC vs residual SAC/PPO (with and without the correction shield), PPO, geometric; scenario seeds 0-19"
+# The offset-free NMPC and the residual agents on it (results/offset_free/; the thesis NMPC re-run in the same benchmark).
+# Run here in parts on the same seeds and merged with uavpe report (the episodes are deterministic; compute_ms is not)
+uavpe benchmark --policy nmpc --policy nmpc_offset_free \
+    --policy residual_shield_trained_best=results/training_runs/res_sac_fr_shield_s0/best_model.zip \
+    --policy residual_of_best="$RUNS/res_of_fr_s0/best_model.zip" --policy residual_of_final="$RUNS/res_of_fr_s0/final_model.zip" \
+    --policy residual_of_s1_best="$RUNS/res_of_fr_s1/best_model.zip" \
+    --policy residual_of_s1_final="$RUNS/res_of_fr_s1/final_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out results/offset_free/follow_random \
+    --run residual_of_s0="$RUNS/res_of_fr_s0" --run residual_of_s1="$RUNS/res_of_fr_s1"
+uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy residual_of_best="$RUNS/res_of_tt_s0/best_model.zip" \
+    --policy residual_of_final="$RUNS/res_of_tt_s0/final_model.zip" --env UAVPerception/TrackTrajectoryRandom-v0 \
+    --seeds 0:20 --out results/offset_free/track_trajectory_random
+uavpe benchmark --policy nmpc --policy nmpc_offset_free --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 \
+    --out results/offset_free/follow_obstacles_random
+# (the summaries' titles: uavpe report --episodes results/offset_free/<env>/episodes.csv --out results/offset_free/<env> --title ...)
+# Why the correction belongs in the model, not on the action: a disturbance-observer feedforward on the NMPC's action
+python bench/action_feedforward.py

@@ -5,7 +5,9 @@ observation like the NMPC does: it applies the saved ``VecNormalize`` statistics
 band (pure RL) or the residual composition with its base policy (residual RL), and returns
 the env action. :func:`make_policy` builds any benchmark policy from a spec string:
 
-- ``"nmpc"``: :class:`controllers.NMPCPolicy`
+- ``"nmpc"``: :class:`controllers.NMPCPolicy` (the thesis's NMPC)
+- ``"nmpc_offset_free"``: the same NMPC with the disturbance estimate in its model
+  (``NMPCConfig.disturbance_observer``)
 - ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)
@@ -21,12 +23,12 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecNormalize
 
-from .config import TrainConfig
+from .config import BASE_POLICIES, TrainConfig
 from .envs import HoverActionMap
 from .residual import BasePolicy, CorrectionShield, ResidualObservation, make_base_policy, residual_action
 from .train import ALGORITHMS, vecnormalize_path
 
-NAMED_POLICIES = ("nmpc", "geometric", "hover", "random")
+NAMED_POLICIES = ("nmpc", "nmpc_offset_free", "geometric", "hover", "random")
 
 
 def resolve_model_path(path: str | Path) -> Path:
@@ -129,7 +131,7 @@ def make_policy(spec: str, env: gym.Env) -> BasePolicy:
     """A policy for ``env`` from a spec (one of ``NAMED_POLICIES`` or a model path)."""
     if spec == "random":
         return RandomPolicy(env)
-    if spec in ("nmpc", "geometric", "hover"):
+    if spec in BASE_POLICIES:
         return make_base_policy(spec, env)
     path = Path(spec)
     if path.suffix == ".zip" or path.is_dir():

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 ALGOS = ("ppo", "sac")
-BASE_POLICIES = ("nmpc", "geometric", "hover")
+BASE_POLICIES = ("nmpc", "nmpc_offset_free", "geometric", "hover")
 CORRECTION_SPACES = ("rotor", "collective")
 
 
@@ -142,7 +142,8 @@ class ResidualConfig:
 
     Attributes:
         enabled: train a residual agent on top of ``base``.
-        base: the base policy, one of ``BASE_POLICIES`` (``"nmpc"``: controllers.NMPCPolicy).
+        base: the base policy, one of ``BASE_POLICIES`` (``"nmpc"``: controllers.NMPCPolicy;
+            ``"nmpc_offset_free"``: the same with ``NMPCConfig.disturbance_observer``).
         scale: the correction's authority, in normalised rotor-command units. 0.03 is +-1.4 Hz,
             about 2 % of the hover rate (4 % of thrust) per rotor: enough to trim thrust and
             torque biases under the robustness mismatch, small enough that SAC's uniform random
@@ -156,7 +157,7 @@ class ResidualConfig:
             FollowRandom-v0 seeds 0-3 (NMPC distance error 0.7-1.3 m) ended 3 of the 8 episodes early
             and raised the error to 0.8-6.4 m in the others: the follower weights hold altitude only
             through the target distance.
-        disturbance: append the :class:`~training.disturbance.DisturbanceObserver` estimate (6 entries)
+        disturbance: append the :class:`~controllers.disturbance.DisturbanceObserver` estimate (6 entries)
             to the agent's observation: the model mismatch the correction is there to cancel.
         time_constant: that estimate's low-pass time constant [s].
         correction_penalty: training-only reward shaping ``-w mean(c^2)`` on the correction (0: off).

@@ -14,7 +14,7 @@ and :class:`HoverPolicy` implement)::
   ``scale`` is documented in :class:`training.config.ResidualConfig`. ``c = 0`` gives exactly
   ``a_base`` (as float32, the env's action dtype).
 - observation: ``concat(obs, a_base)``, so the agent sees what the base policy is about to do,
-  and optionally ``d``, the :class:`~training.disturbance.DisturbanceObserver`'s estimate of what
+  and optionally ``d``, the :class:`~controllers.disturbance.DisturbanceObserver`'s estimate of what
   the nominal model does not explain (model mismatch, wind), so that it can see what to correct.
   :class:`ResidualObservation` builds it, for training (the wrapper) and for evaluation
   (:class:`training.agents.AgentPolicy`) alike.
@@ -28,8 +28,9 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
-from .config import CORRECTION_SPACES
-from .disturbance import DISTURBANCE_SIZE, DisturbanceObserver
+from controllers.disturbance import DISTURBANCE_SIZE, DisturbanceObserver
+
+from .config import BASE_POLICIES, CORRECTION_SPACES
 
 PENALISED_VIOLATIONS = ("obstacle", "speed", "body_rate")
 """The constraints ``violation_penalty`` counts: those the benchmark's violation fraction counts
@@ -68,18 +69,18 @@ class HoverPolicy:
 
 
 def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
-    """A base policy by name (``"nmpc"``, ``"geometric"``, ``"hover"``) built from ``env``'s model."""
-    if name == "nmpc":
-        from controllers import NMPCPolicy
+    """A base policy by name (one of ``training.config.BASE_POLICIES``) built from ``env``'s model."""
+    if name in ("nmpc", "nmpc_offset_free"):
+        from controllers import NMPCConfig, NMPCPolicy
 
-        return NMPCPolicy.from_env(env)
+        return NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=name == "nmpc_offset_free"))
     if name == "geometric":
         from controllers.baselines import GeometricBaseline
 
         return GeometricBaseline.from_env(env)
     if name == "hover":
         return HoverPolicy.from_env(env)
-    raise ValueError(f"base policy must be one of ('nmpc', 'geometric', 'hover') (got {name!r})")
+    raise ValueError(f"base policy must be one of {BASE_POLICIES} (got {name!r})")
 
 
 def correction_size(space: str, num_rotors: int) -> int:
@@ -150,7 +151,7 @@ class ResidualObservation:
 
     Args:
         env: the env the agent acts in (its nominal platform, layout and control period).
-        disturbance: append the 6 disturbance-estimate entries (:mod:`training.disturbance`).
+        disturbance: append the 6 disturbance-estimate entries (:mod:`controllers.disturbance`).
         time_constant: the estimate's low-pass time constant [s].
     """
 

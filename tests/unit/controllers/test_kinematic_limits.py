@@ -19,7 +19,7 @@ def test_soft_rows_bound_the_next_state_and_take_their_slack():
     assert ocp.slack_names[-2:] == ("s_speed", "s_body_rate")
     assert set(ocp.state_bound_indices) == set(range(13, ocp.nx))  # only the rotor rates stay hard boxes
     h = ca.Function("h", [ocp.x, ocp.w, ocp.p], [ocp.constraints])
-    f = ca.Function("F", [ocp.x, ocp.w], [ocp.x_next])
+    f = ocp.stage_functions()["F"]
     x = np.zeros(ocp.nx)
     x[3] = 1.0
     x[VEL] = [12.0, 0.0, -3.0]
@@ -27,7 +27,7 @@ def test_soft_rows_bound_the_next_state_and_take_their_slack():
     x[13:] = pf.hover_gamma
     w = np.zeros(ocp.nw)
     w[-2:] = [0.1, 0.25]
-    x1 = np.asarray(f(x, w)).ravel()
+    x1 = np.asarray(f(x, w, np.zeros(ocp.np))).ravel()
     rows = np.asarray(h(x, w, np.zeros(ocp.np))).ravel()[-12:]
     v, om = x1[VEL] / pf.max_speed, x1[RATE] / pf.max_body_rate
     np.testing.assert_allclose(rows, np.r_[v - 1.1, -v - 1.1, om - 1.25, -om - 1.25], atol=1e-12)

@@ -196,6 +196,8 @@ def test_action_maps_to_planned_input_exactly(mode):
 def test_config_validation():
     with pytest.raises(ValueError, match="prediction"):
         NMPCConfig(prediction="oracle")
+    with pytest.raises(ValueError, match=r"disturbance_time_constant must be finite and > 0 s \(got 0.0\)"):
+        NMPCConfig(disturbance_observer=True, disturbance_time_constant=0.0)
     with pytest.raises(ValueError, match="qp_backend"):
         RTISolver(_small_problem()[1], RTIOptions(qp_backend="cplex"))
 

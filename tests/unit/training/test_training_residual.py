@@ -67,6 +67,20 @@ def test_bad_scale_and_base_names():
         make_base_policy("lqr", env)
 
 
+def test_offset_free_base_is_the_nmpc_with_the_model_error_estimate():
+    """``nmpc_offset_free`` estimates the thrust factor of a heavier plant; ``nmpc`` keeps the nominal model."""
+    env = make_env("UAVPerception/TrackTrajectory-v0", {"realism": {"mass_scale": (1.2, 1.2)}})
+    nominal, offset_free = make_base_policy("nmpc", env), make_base_policy("nmpc_offset_free", env)
+    assert nominal.observer is None and not nominal.config.ocp.model_error
+    assert offset_free.config.ocp.model_error
+    obs, info = env.reset(seed=0)
+    offset_free.reset(info)
+    for _ in range(120):
+        action, _ = offset_free.predict(obs)
+        obs, *_ = env.step(action)
+    np.testing.assert_allclose(offset_free.last_info["model_error"][0], 1 / 1.2 - 1, atol=0.01)
+
+
 def test_fresh_residual_sac_starts_at_the_base_policy_with_small_noise(tmp_path):
     """Zero-initialised mean, log-std at log_std_init everywhere, warm-up actions from that policy."""
     import torch
