@@ -76,10 +76,12 @@ uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/Tr
     --timesteps 100000 --seed 0 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 \
     --set residual.violation_penalty=2.0 --set residual.shield_margin=0.25 --set checkpoint_freq=25000 \
     --out "$RUNS/res_of_tt_s0"
-# 13. The FollowRandom run of item 12 with training seed 1
+# 13. The FollowRandom run of item 12 with training seeds 1, 2 and 3 (seeds 2 and 3 side by side)
+for seed in 1 2 3; do
 uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/FollowRandom-v0 --timesteps 100000 \
-    --seed 1 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
-    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_of_fr_s1"
+    --seed $seed --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_of_fr_s$seed"
+done
 # Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
@@ -129,8 +131,17 @@ uavpe benchmark --policy nmpc --policy nmpc_offset_free \
     --policy residual_of_best="$RUNS/res_of_fr_s0/best_model.zip" --policy residual_of_final="$RUNS/res_of_fr_s0/final_model.zip" \
     --policy residual_of_s1_best="$RUNS/res_of_fr_s1/best_model.zip" \
     --policy residual_of_s1_final="$RUNS/res_of_fr_s1/final_model.zip" \
-    --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out results/offset_free/follow_random \
-    --run residual_of_s0="$RUNS/res_of_fr_s0" --run residual_of_s1="$RUNS/res_of_fr_s1"
+    --policy residual_of_s2_best="$RUNS/res_of_fr_s2/best_model.zip" \
+    --policy residual_of_s2_final="$RUNS/res_of_fr_s2/final_model.zip" \
+    --policy residual_of_s3_best="$RUNS/res_of_fr_s3/best_model.zip" \
+    --policy residual_of_s3_final="$RUNS/res_of_fr_s3/final_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:20 --out results/offset_free/follow_random
+# the four training seeds as one policy each (the per-scenario mean of the runs), against nmpc and against the base
+POOLS=(--pool residual_of_final_seeds0-3=residual_of_final,residual_of_s1_final,residual_of_s2_final,residual_of_s3_final
+       --pool residual_of_best_seeds0-3=residual_of_best,residual_of_s1_best,residual_of_s2_best,residual_of_s3_best)
+uavpe report --episodes results/offset_free/follow_random/episodes.csv --out results/offset_free/follow_random "${POOLS[@]}"
+uavpe report --episodes results/offset_free/follow_random/episodes.csv --out /tmp/vs_base --reference nmpc_offset_free \
+    "${POOLS[@]}"
 uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy residual_of_best="$RUNS/res_of_tt_s0/best_model.zip" \
     --policy residual_of_final="$RUNS/res_of_tt_s0/final_model.zip" --env UAVPerception/TrackTrajectoryRandom-v0 \
     --seeds 0:20 --out results/offset_free/track_trajectory_random

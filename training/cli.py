@@ -126,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--reference", default=None, help="label of the reference policy (default: nmpc if present)")
     r.add_argument("--title", default="Benchmark", help="markdown title")
     r.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (default: %(default)s)")
+    r.add_argument("--pool", action="append", default=[], metavar="LABEL=P1,P2,...",
+                   help="add a policy made of several policies' episodes (e.g. one config's training seeds), "
+                        "repeatable")
 
     s = sub.add_parser("sweep", help="train over seeds/configs with Ray Tune (optional extra 'ray')",
                        description="Grid of seeds (and optional config values) trained with Ray Tune; each trial "
@@ -214,13 +217,18 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .evaluate import episodes_from_rows, summarize
+    from .evaluate import episodes_from_rows, pool_policies, summarize
     from .report import plot_metric_bars, read_episodes_csv, summary_markdown, write_summary
 
     path = Path(args.episodes)
     if not path.is_file():
         raise ValueError(f"--episodes must be an episodes.csv file (no file at {path})")
     episodes = episodes_from_rows(read_episodes_csv(path))
+    for spec in args.pool:
+        label, sep, members = spec.partition("=")
+        if not sep or not label:
+            raise ValueError(f"--pool must look like LABEL=P1,P2 (got {spec!r})")
+        episodes += pool_policies(episodes, label, [m for m in members.split(",") if m])
     reference = args.reference
     if reference is None and any(e.policy == "nmpc" for e in episodes):
         reference = "nmpc"

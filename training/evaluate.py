@@ -289,6 +289,42 @@ def summarize(episodes: Sequence[EpisodeMetrics], reference: str | None = None, 
     return result
 
 
+def pool_policies(episodes: Sequence[EpisodeMetrics], label: str, members: Sequence[str]) -> list[EpisodeMetrics]:
+    """One policy made of several training runs: per (env, seed), the mean of the ``members``' episodes.
+
+    The pooled episode of a scenario averages every numeric metric over the members that ran it
+    (``success`` and ``collision`` become the fraction of runs); it counts as terminated if any
+    member's episode ended early (its ``termination_reason`` joins theirs). Appended to ``episodes``,
+    :func:`summarize` then aggregates and resamples scenarios, as for any policy, so that runs which
+    share the scenarios are not counted as independent draws.
+
+    Raises:
+        ValueError: for an empty ``members``, a member without episodes, or a ``label`` already in use.
+    """
+    present = set(e.policy for e in episodes)
+    if not members:
+        raise ValueError(f"pool {label!r} needs at least one member policy")
+    if label in present:
+        raise ValueError(f"pool label {label!r} is already a policy in the episodes")
+    missing = [m for m in members if m not in present]
+    if missing:
+        raise ValueError(f"pool {label!r}: no episodes for {missing} (policies: {sorted(present)})")
+    chosen = set(members)
+    groups: dict[tuple[str, int], list[EpisodeMetrics]] = {}
+    for e in episodes:
+        if e.policy in chosen:
+            groups.setdefault((e.env_id, e.seed), []).append(e)
+    numeric = [f.name for f in fields(EpisodeMetrics) if f.name not in ("policy", "env_id", "seed",
+                                                                          "termination_reason")]
+    out = []
+    for (env_id, seed), group in groups.items():
+        reasons = sorted({e.termination_reason for e in group if e.termination_reason})
+        means = {name: float(np.mean([getattr(e, name) for e in group])) for name in numeric}
+        out.append(EpisodeMetrics(policy=label, env_id=env_id, seed=seed, termination_reason="+".join(reasons),
+                                  **means))
+    return out
+
+
 def episodes_from_rows(rows: Sequence[dict[str, Any]]) -> list[EpisodeMetrics]:
     """Rebuild :class:`EpisodeMetrics` from CSV/JSON rows (as written by :mod:`training.report`)."""
     names = {f.name: f.type for f in fields(EpisodeMetrics)}

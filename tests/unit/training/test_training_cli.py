@@ -72,6 +72,12 @@ def test_train_then_evaluate_then_benchmark(tmp_path, capsys):
     second = json.loads((again / "summary.json").read_text())["policies"]
     assert second["geometric"]["return"]["point"] == pytest.approx(first["geometric"]["return"]["point"])
     assert second["ppo"]["terminated"] == first["ppo"]["terminated"]
+    # a pool of one member is that member, under its own label
+    pooled = tmp_path / "pooled"
+    assert main(["report", "--episodes", str(bench / "episodes.csv"), "--out", str(pooled), "--reference", "geometric",
+                 "--resamples", "100", "--pool", "ppo_runs=ppo"]) == 0
+    third = json.loads((pooled / "summary.json").read_text())["policies"]
+    assert third["ppo_runs"]["return"]["point"] == pytest.approx(first["ppo"]["return"]["point"])
 
 
 def test_parser_defaults():

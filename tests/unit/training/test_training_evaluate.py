@@ -12,6 +12,7 @@ from training.evaluate import (
     episodes_from_rows,
     evaluate,
     iqm,
+    pool_policies,
     run_episode,
     stratified_bootstrap,
     summarize,
@@ -78,6 +79,29 @@ def test_summarize_paired_differences():
     assert summary["policies"]["new"]["tracking_error"].n == 0
     with pytest.raises(ValueError, match="reference must be one of"):
         summarize(eps, reference="nmpc")
+
+
+def test_pooled_policy_is_the_per_scenario_mean_of_its_runs():
+    """Two training runs, +0.1 and +0.3 over the reference on every seed: the pool is +0.2 on each scenario."""
+    eps = []
+    for s in range(8):
+        eps.append(_episode("ref", "A", s, in_view_fraction=0.5))
+        eps.append(_episode("run0", "A", s, in_view_fraction=0.6))
+        eps.append(_episode("run1", "A", s, in_view_fraction=0.8 + 0.01 * s))
+    eps[-1] = _episode("run1", "A", 7, in_view_fraction=0.87, termination_reason="crash", success=0.0)
+    pooled = pool_policies(eps, "runs", ["run0", "run1"])
+    assert len(pooled) == 8 and {e.policy for e in pooled} == {"runs"}
+    by_seed = {e.seed: e for e in pooled}
+    assert by_seed[3].in_view_fraction == pytest.approx(0.715) and by_seed[3].termination_reason == ""
+    assert by_seed[7].termination_reason == "crash" and by_seed[7].success == pytest.approx(0.5)
+    summary = summarize(eps + pooled, reference="ref", n_resamples=300)
+    diff = summary["differences"]["runs"]["in_view_fraction"]
+    assert diff.n == 8 and diff.point == pytest.approx(np.mean([0.21, 0.215, 0.22, 0.225]))  # IQM of 0.2 + 0.005 s
+    assert summary["policies"]["runs"]["terminated"].point == pytest.approx(1 / 8)
+    with pytest.raises(ValueError, match="no episodes for \\['run2'\\]"):
+        pool_policies(eps, "runs", ["run0", "run2"])
+    with pytest.raises(ValueError, match="already a policy"):
+        pool_policies(eps, "ref", ["run0"])
 
 
 def test_run_episode_reduces_the_step_infos():
