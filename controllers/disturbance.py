@@ -4,8 +4,9 @@ Under mass, inertia and thrust mismatch and wind the plant accelerates different
 the NMPC's model (eq. 4.6, nominal platform, no wind). The estimate serves twice: the residual
 agent can only correct what it can see, so its observation carries it
 (:class:`training.residual.ResidualObservation`), and the offset-free NMPC
-(``NMPCConfig.disturbance_observer``) adds it to its prediction model
-(:func:`controllers.model.continuous_dynamics`):
+(``NMPCConfig.disturbance_observer``) predicts with it, split by :class:`ModelErrorObserver`
+into a thrust factor, a wind and an angular acceleration
+(:func:`controllers.model.continuous_dynamics`). :class:`DisturbanceObserver` estimates:
 
     d_k = LPF[ (v_k - v_{k-1}) / T - (a(x_k) + a(x_{k-1})) / 2 ]            (6,)
 
