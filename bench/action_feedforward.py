@@ -31,6 +31,7 @@ from controllers import NMPCPolicy
 from controllers.disturbance import DisturbanceObserver
 from training.evaluate import evaluate
 from uav_perception_env.geometry import rotate_inverse
+from uav_perception_env.spaces import rate_action, rate_command
 
 
 class ActionFeedforward:
@@ -59,10 +60,8 @@ class ActionFeedforward:
         force_body = rotate_inverse(*self.layout.own_state(obs)[3:7], *(-pf.mass * d[:3]))
         wrench = np.r_[np.array(force_body), -pf.inertia @ d[3:]]
         extra_gamma = self.gain * self.pinv @ wrench[self.rows]
-        span = pf.omega_max - pf.omega_min
-        command = pf.omega_min + 0.5 * (np.asarray(action, dtype=float) + 1.0) * span
-        gamma = np.clip(command**2 + extra_gamma, pf.omega_min**2, pf.omega_max**2)
-        return np.clip(2.0 * (np.sqrt(gamma) - pf.omega_min) / span - 1.0, -1.0, 1.0).astype(np.float32), None
+        gamma = np.clip(rate_command(pf, action) ** 2 + extra_gamma, pf.omega_min**2, pf.omega_max**2)
+        return np.clip(rate_action(pf, np.sqrt(gamma)), -1.0, 1.0).astype(np.float32), None
 
 
 def main() -> None:

@@ -32,6 +32,7 @@ from uav_perception_env.errors import ConfigError, require
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
+from uav_perception_env.spaces import rate_action
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ class GeometricBaseline:
         gamma = np.clip(gamma, pf.omega_min**2, pf.omega_max**2)
         omega_cmd = np.sqrt(gamma)
         if self.action_mode == "rate":
-            action = 2.0 * (omega_cmd - pf.omega_min) / (pf.omega_max - pf.omega_min) - 1.0
+            action = rate_action(pf, omega_cmd)
         else:
             omega = o["rotor_rates"]
             omega_dot = (omega_cmd - omega) / self.control_period

@@ -46,6 +46,8 @@ class DisturbanceObserver:
         time_constant: low-pass time constant tau [s], > 0.
     """
 
+    size = DISTURBANCE_SIZE
+
     def __init__(self, platform: Platform, layout: ObservationLayout, period: float,
                  time_constant: float = 0.25) -> None:
         if not (np.isfinite(period) and period > 0):
@@ -55,7 +57,7 @@ class DisturbanceObserver:
         self.platform, self.layout, self.period = platform, layout, float(period)
         self.alpha = self.period / (time_constant + self.period)
         self._zero_u = np.zeros(platform.num_rotors)
-        self.estimate = np.zeros(DISTURBANCE_SIZE)
+        self.estimate = np.zeros(self.size)
         self._rates = np.zeros(DISTURBANCE_SIZE)
         self._accel = np.zeros(DISTURBANCE_SIZE)
 
@@ -66,7 +68,7 @@ class DisturbanceObserver:
     def reset(self, obs: np.ndarray) -> np.ndarray:
         """Start an episode at observation ``obs``; the estimate starts at zero."""
         self._rates, self._accel = self._measure(obs)
-        self.estimate = np.zeros(DISTURBANCE_SIZE)
+        self.estimate = np.zeros(self.size)
         return self.estimate.copy()
 
     def _residual(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -100,23 +102,18 @@ class ModelErrorObserver(DisturbanceObserver):
     (``MODEL_ERROR_SIZE`` entries); theta is held while a_T,z < ``MIN_THRUST_FRACTION`` g.
     """
 
+    size = MODEL_ERROR_SIZE
+
     def __init__(self, platform: Platform, layout: ObservationLayout, period: float,
                  time_constant: float = 0.25) -> None:
         super().__init__(platform, layout, period, time_constant)
-        self.estimate = np.zeros(MODEL_ERROR_SIZE)
         self._gravity = np.array([0.0, 0.0, platform.gravity])
-
-    def reset(self, obs: np.ndarray) -> np.ndarray:
-        """Start an episode at observation ``obs``; the estimate starts at zero (the nominal model)."""
-        self._rates, self._accel = self._measure(obs)
-        self.estimate = np.zeros(MODEL_ERROR_SIZE)
-        return self.estimate.copy()
 
     def update(self, obs: np.ndarray) -> np.ndarray:
         """Fold in the next observation (one control period later); returns ``(theta, d_v, d_w)``."""
         residual, mean_accel = self._residual(obs)
         thrust = mean_accel[:3] + self._gravity
-        raw = np.empty(MODEL_ERROR_SIZE)
+        raw = np.empty(self.size)
         if thrust[2] >= MIN_THRUST_FRACTION * self.platform.gravity:
             raw[THRUST_ERROR] = residual[2] / thrust[2]
         else:

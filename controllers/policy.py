@@ -25,6 +25,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
+from uav_perception_env.spaces import rate_action
 from uav_perception_env.state import GAMMA_START
 
 from .disturbance import ModelErrorObserver
@@ -248,7 +249,7 @@ class NMPCPolicy:
             u0 = self._hover_input(x0)
         if self.config.action_mode == "rate":
             cmd = np.sqrt(np.clip(gamma + u0 * self.config.control_period, pf.omega_min**2, pf.omega_max**2))
-            a = 2.0 * (cmd - pf.omega_min) / (pf.omega_max - pf.omega_min) - 1.0
+            a = rate_action(pf, cmd)
         else:
             omega_dot = u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2)))
             a = np.where(omega_dot >= 0, omega_dot / pf.omega_dot_max, -omega_dot / pf.omega_dot_min)

@@ -30,7 +30,7 @@ from uav_perception_env import kernels as K
 from uav_perception_env.config import resolve
 from uav_perception_env.platform import Platform
 from uav_perception_env.simulator import WorldBatch
-from uav_perception_env.spaces import action_space, observation_space
+from uav_perception_env.spaces import action_space, observation_space, rate_action
 
 from .config import EnvConfig, TrainConfig
 
@@ -58,8 +58,7 @@ class HoverActionMap:
             raise ValueError(f"hover_band must be in (0, 2] (got {band!r})")
         self.band = float(band)
         omega = platform.hover_omega
-        self.center = (2.0 * (omega - platform.omega_min) / (platform.omega_max - platform.omega_min) - 1.0)
-        self.center = self.center.astype(np.float64)
+        self.center = rate_action(platform, omega)
 
     def __call__(self, action: np.ndarray) -> np.ndarray:
         return np.clip(self.center + self.band * np.asarray(action, dtype=np.float64), -1.0, 1.0)

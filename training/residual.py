@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers.disturbance import DISTURBANCE_SIZE, DisturbanceObserver
+from uav_perception_env.spaces import rate_action
 
 from .config import BASE_POLICIES, CORRECTION_SPACES
 
@@ -53,8 +54,7 @@ class HoverPolicy:
         if action_mode != "rate":
             raise ValueError(f"HoverPolicy needs action_mode='rate' (got {action_mode!r})")
         omega = platform.hover_omega
-        self.action = (2.0 * (omega - platform.omega_min) / (platform.omega_max - platform.omega_min) - 1.0)
-        self.action = self.action.astype(np.float32)
+        self.action = rate_action(platform, omega).astype(np.float32)
         self.last_info: dict = {}
 
     @classmethod

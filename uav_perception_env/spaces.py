@@ -16,6 +16,20 @@ def action_space(platform: Platform) -> spaces.Box:
     return spaces.Box(-np.ones(k, np.float32), np.ones(k, np.float32), dtype=np.float32)
 
 
+def rate_action(platform: Platform, omega: np.ndarray) -> np.ndarray:
+    """Rate-mode action for rotor-rate commands ``omega`` [Hz]: 2 (omega - omega_min) / (omega_max - omega_min) - 1.
+
+    Not clipped: a command outside [omega_min, omega_max] maps outside [-1, 1].
+    """
+    return 2.0 * (np.asarray(omega, dtype=float) - platform.omega_min) / (platform.omega_max - platform.omega_min) - 1.0
+
+
+def rate_command(platform: Platform, action: np.ndarray) -> np.ndarray:
+    """The rotor-rate command [Hz] of a rate-mode action, the inverse of :func:`rate_action`."""
+    span = platform.omega_max - platform.omega_min
+    return platform.omega_min + 0.5 * (np.asarray(action, dtype=float) + 1.0) * span
+
+
 MAX_OBSERVED_SPEED = 100.0  # m/s, far beyond anything the plant reaches before it terminates
 MAX_OBSERVED_BODY_RATE = 100.0  # rad/s
 MAX_OBSERVED_TIME = 1e4  # s
