@@ -27,8 +27,9 @@ import numpy as np
 from uav_perception_env.dynamics import rhs_numpy
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
+from uav_perception_env.state import RATE, VEL
 
-from .model import MODEL_ERROR_SIZE, THRUST_ERROR
+from .model import ANGULAR_ACCELERATION, MODEL_ERROR_SIZE, THRUST_ERROR, WIND_ACCELERATION
 
 DISTURBANCE_SIZE = 6
 MIN_THRUST_FRACTION = 0.3
@@ -63,7 +64,8 @@ class DisturbanceObserver:
 
     def _measure(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = self.layout.own_state(obs)
-        return x[7:13], rhs_numpy(self.platform, x, self._zero_u)[7:13]
+        rows = slice(VEL.start, RATE.stop)  # (velocity, body rates)
+        return x[rows], rhs_numpy(self.platform, x, self._zero_u)[rows]
 
     def reset(self, obs: np.ndarray) -> np.ndarray:
         """Start an episode at observation ``obs``; the estimate starts at zero."""
@@ -118,7 +120,7 @@ class ModelErrorObserver(DisturbanceObserver):
             raw[THRUST_ERROR] = residual[2] / thrust[2]
         else:
             raw[THRUST_ERROR] = self.estimate[THRUST_ERROR]
-        raw[1:4] = residual[:3] - raw[THRUST_ERROR] * thrust
-        raw[4:7] = residual[3:]
+        raw[WIND_ACCELERATION] = residual[:3] - raw[THRUST_ERROR] * thrust
+        raw[ANGULAR_ACCELERATION] = residual[3:]
         self.estimate = self.estimate + self.alpha * (raw - self.estimate)
         return self.estimate.copy()

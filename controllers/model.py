@@ -20,6 +20,8 @@ MODEL_ERROR_SIZE = 7
 """Entries of the model's error terms: thrust factor error theta (1), world acceleration d_v (3), body angular
 acceleration d_w (3); see :func:`continuous_dynamics`."""
 THRUST_ERROR = 0
+WIND_ACCELERATION = slice(1, 4)
+ANGULAR_ACCELERATION = slice(4, 7)
 
 
 def continuous_dynamics(platform: Platform, x: ca.SX, u: ca.SX, model_error: ca.SX | None = None) -> ca.SX:
@@ -39,8 +41,9 @@ def continuous_dynamics(platform: Platform, x: ca.SX, u: ca.SX, model_error: ca.
         force, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     else:
         force_matrix = ca.SX(force_matrix) * (1.0 + model_error[THRUST_ERROR])
-        force = tuple(platform.mass * model_error[1 + i] for i in range(3))
-        angular = tuple(model_error[4 + i] for i in range(3))
+        wind, angular_acceleration = model_error[WIND_ACCELERATION], model_error[ANGULAR_ACCELERATION]
+        force = tuple(platform.mass * wind[i] for i in range(3))
+        angular = tuple(angular_acceleration[i] for i in range(3))
     multirotor_rhs(out, [x[i] for i in range(nx)], [u[k] for k in range(platform.num_rotors)], platform.mass,
                    platform.gravity, np.asarray(platform.inertia), np.asarray(platform.inertia_inv),
                    force_matrix, np.asarray(platform.torque_matrix), force)
