@@ -13,8 +13,8 @@ from .policy import FallbackRung, NMPCConfig, NMPCPolicy
 from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPStatus
 from .riccati import RiccatiSettings
 from .rti import RTIOptions, RTISolver
-from .weights import NMPCWeights, follower, tracking
+from .weights import NMPCWeights, follower, follower_view, tracking
 
 __all__ = ["FallbackRung", "HPIPMSettings", "NMPCConfig", "NMPCPolicy", "NMPCWeights", "OCPOptions", "OSQPSettings",
            "PIQPSettings", "PerceptionOCP", "QPStatus", "RTIOptions", "RTISolver", "RiccatiSettings", "follower",
-           "tracking"]
+           "follower_view", "tracking"]

@@ -61,11 +61,22 @@ def tracking() -> NMPCWeights:
                        centering_rate=1.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4)
 
 
-WEIGHT_PRESETS = {"follower": follower, "tracking": tracking}
+def follower_view() -> NMPCWeights:
+    """The follower weights with w_tgt = 40 (thesis: 10) on the centering term (eq. 4.23); not a thesis value.
+
+    For the offset-free NMPC on the follow tasks under model mismatch. Chosen on held-out scenarios
+    (FollowRandom-v0 seeds 100-119, ``python bench/weight_sweep.py``): with the follower weights
+    the offset-free NMPC kept the target in view 0.900 of the time (IQM), with these 0.980, at a
+    distance error of 0.73 m instead of 0.80 m and with half the constraint violations.
+    """
+    return follower().with_changes(centering=40.0)
+
+
+WEIGHT_PRESETS = {"follower": follower, "follower_view": follower_view, "tracking": tracking}
 
 
 def get_weights(weights: str | NMPCWeights) -> NMPCWeights:
-    """A preset by name (``"follower"``, ``"tracking"``) or the given weights."""
+    """A preset by name (``"follower"``, ``"follower_view"``, ``"tracking"``) or the given weights."""
     if isinstance(weights, NMPCWeights):
         return weights
     if isinstance(weights, str) and weights in WEIGHT_PRESETS:

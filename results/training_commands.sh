@@ -82,6 +82,20 @@ uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/Fo
     --seed $seed --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
     --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_of_fr_s$seed"
 done
+# 14. The follower weights with w_tgt = 40 for the offset-free NMPC (controllers.weights.follower_view), chosen on held-out
+#     FollowRandom-v0 seeds 100-119 (none of the benchmark's 0-49), then the item-12 recipe on that base
+#     (--base nmpc_offset_free_view), training seeds 0-3, two side by side (26-29 min each)
+python bench/weight_sweep.py
+for seed in 0 1 2 3; do
+uavpe train --algo sac --residual --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 100000 \
+    --seed $seed --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 --set residual.violation_penalty=2.0 \
+    --set residual.shield_margin=0.25 --set checkpoint_freq=25000 --out "$RUNS/res_ofv_fr_s$seed"
+done
+# 15. Item 12's TrackTrajectoryRandom-v0 run with the training-only correction penalty 0.5 mean(c^2) (27 min)
+uavpe train --algo sac --residual --base nmpc_offset_free --env UAVPerception/TrackTrajectoryRandom-v0 \
+    --timesteps 100000 --seed 0 --eval-freq 10000 --eval-episodes 3 --set env.n_envs=1 \
+    --set residual.violation_penalty=2.0 --set residual.shield_margin=0.25 --set residual.correction_penalty=0.5 \
+    --set checkpoint_freq=25000 --out "$RUNS/res_of_tt_cp_s0"
 # Benchmarks (scenario seeds 0..9, 0..19 for FollowRandom; the same layouts, perturbations and wind for every policy)
 uavpe benchmark --policy nmpc --policy geometric \
     --policy residual_sac_best="$RUNS/res_sac_fobsr_s0/best_model.zip" \
@@ -143,10 +157,33 @@ uavpe report --episodes results/offset_free/follow_random/episodes.csv --out res
 uavpe report --episodes results/offset_free/follow_random/episodes.csv --out /tmp/vs_base --reference nmpc_offset_free \
     "${POOLS[@]}"
 uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy residual_of_best="$RUNS/res_of_tt_s0/best_model.zip" \
-    --policy residual_of_final="$RUNS/res_of_tt_s0/final_model.zip" --env UAVPerception/TrackTrajectoryRandom-v0 \
+    --policy residual_of_final="$RUNS/res_of_tt_s0/final_model.zip" \
+    --policy residual_of_cp_best="$RUNS/res_of_tt_cp_s0/best_model.zip" \
+    --policy residual_of_cp_final="$RUNS/res_of_tt_cp_s0/final_model.zip" --env UAVPerception/TrackTrajectoryRandom-v0 \
     --seeds 0:20 --out results/offset_free/track_trajectory_random
 uavpe benchmark --policy nmpc --policy nmpc_offset_free --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 \
     --out results/offset_free/follow_obstacles_random
 # (the summaries' titles: uavpe report --episodes results/offset_free/<env>/episodes.csv --out results/offset_free/<env> --title ...)
 # Why the correction belongs in the model, not on the action: a disturbance-observer feedforward on the NMPC's action
 python bench/action_feedforward.py
+# The view weights (item 14): every NMPC and residual agent on FollowRandom-v0 seeds 0-49 (results/view_weights/follow_random;
+# run here in parts on the same seeds, with 1-3 other jobs on the cores, merged into one episodes.csv, policy labels as below)
+uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy nmpc_offset_free_view \
+    --policy residual_of_final="$RUNS/res_of_fr_s0/final_model.zip" --policy residual_of_best="$RUNS/res_of_fr_s0/best_model.zip" \
+    --policy residual_of_s1_final="$RUNS/res_of_fr_s1/final_model.zip" --policy residual_of_s1_best="$RUNS/res_of_fr_s1/best_model.zip" \
+    --policy residual_of_s2_final="$RUNS/res_of_fr_s2/final_model.zip" --policy residual_of_s2_best="$RUNS/res_of_fr_s2/best_model.zip" \
+    --policy residual_of_s3_final="$RUNS/res_of_fr_s3/final_model.zip" --policy residual_of_s3_best="$RUNS/res_of_fr_s3/best_model.zip" \
+    --policy residual_ofv_s0_final="$RUNS/res_ofv_fr_s0/final_model.zip" --policy residual_ofv_s0_best="$RUNS/res_ofv_fr_s0/best_model.zip" \
+    --policy residual_ofv_s1_final="$RUNS/res_ofv_fr_s1/final_model.zip" --policy residual_ofv_s1_best="$RUNS/res_ofv_fr_s1/best_model.zip" \
+    --policy residual_ofv_s2_final="$RUNS/res_ofv_fr_s2/final_model.zip" --policy residual_ofv_s2_best="$RUNS/res_ofv_fr_s2/best_model.zip" \
+    --policy residual_ofv_s3_final="$RUNS/res_ofv_fr_s3/final_model.zip" --policy residual_ofv_s3_best="$RUNS/res_ofv_fr_s3/best_model.zip" \
+    --env UAVPerception/FollowRandom-v0 --seeds 0:50 --out results/view_weights/follow_random
+POOLS_50=(--pool residual_of_final_seeds0-3=residual_of_final,residual_of_s1_final,residual_of_s2_final,residual_of_s3_final
+          --pool residual_of_best_seeds0-3=residual_of_best,residual_of_s1_best,residual_of_s2_best,residual_of_s3_best
+          --pool residual_ofv_final_seeds0-3=residual_ofv_s0_final,residual_ofv_s1_final,residual_ofv_s2_final,residual_ofv_s3_final
+          --pool residual_ofv_best_seeds0-3=residual_ofv_s0_best,residual_ofv_s1_best,residual_ofv_s2_best,residual_ofv_s3_best)
+uavpe report --episodes results/view_weights/follow_random/episodes.csv --out results/view_weights/follow_random "${POOLS_50[@]}"
+uavpe report --episodes results/view_weights/follow_random/episodes.csv --out results/view_weights/follow_random/vs_base \
+    --reference nmpc_offset_free_view "${POOLS_50[@]}"
+uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy nmpc_offset_free_view \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 --out results/view_weights/follow_obstacles_random

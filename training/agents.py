@@ -8,6 +8,7 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 - ``"nmpc"``: :class:`controllers.NMPCPolicy` (the thesis's NMPC)
 - ``"nmpc_offset_free"``: the same NMPC with the disturbance estimate in its model
   (``NMPCConfig.disturbance_observer``)
+- ``"nmpc_offset_free_view"``: that NMPC with the ``follower_view`` weights (follow tasks)
 - ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)
@@ -28,7 +29,7 @@ from .envs import HoverActionMap
 from .residual import BasePolicy, CorrectionShield, ResidualObservation, make_base_policy, residual_action
 from .train import ALGORITHMS, vecnormalize_path
 
-NAMED_POLICIES = ("nmpc", "nmpc_offset_free", "geometric", "hover", "random")
+NAMED_POLICIES = ("nmpc", "nmpc_offset_free", "nmpc_offset_free_view", "geometric", "hover", "random")
 
 
 def resolve_model_path(path: str | Path) -> Path:

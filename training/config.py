@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 ALGOS = ("ppo", "sac")
-BASE_POLICIES = ("nmpc", "nmpc_offset_free", "geometric", "hover")
+BASE_POLICIES = ("nmpc", "nmpc_offset_free", "nmpc_offset_free_view", "geometric", "hover")
 CORRECTION_SPACES = ("rotor", "collective")
 
 
@@ -143,7 +143,8 @@ class ResidualConfig:
     Attributes:
         enabled: train a residual agent on top of ``base``.
         base: the base policy, one of ``BASE_POLICIES`` (``"nmpc"``: controllers.NMPCPolicy;
-            ``"nmpc_offset_free"``: the same with ``NMPCConfig.disturbance_observer``).
+            ``"nmpc_offset_free"``: the same with ``NMPCConfig.disturbance_observer``;
+            ``"nmpc_offset_free_view"``: that with the ``follower_view`` weights, follow tasks only).
         scale: the correction's authority, in normalised rotor-command units. 0.03 is +-1.4 Hz,
             about 2 % of the hover rate (4 % of thrust) per rotor: enough to trim thrust and
             torque biases under the robustness mismatch, small enough that SAC's uniform random

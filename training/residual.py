@@ -33,6 +33,15 @@ from uav_perception_env.spaces import rate_action
 
 from .config import BASE_POLICIES, CORRECTION_SPACES
 
+NMPC_VARIANTS: dict[str, tuple[bool, str | None]] = {
+    "nmpc": (False, None),
+    "nmpc_offset_free": (True, None),
+    "nmpc_offset_free_view": (True, "follower_view"),
+}
+"""The NMPC base policies: name -> (``NMPCConfig.disturbance_observer``, weights preset; ``None``: the
+task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` is the offset-free
+NMPC with :func:`controllers.weights.follower_view` (follow tasks only)."""
+
 PENALISED_VIOLATIONS = ("obstacle", "speed", "body_rate")
 """The constraints ``violation_penalty`` counts: those the benchmark's violation fraction counts
 (the field of view is rewarded by the env already)."""
@@ -70,10 +79,18 @@ class HoverPolicy:
 
 def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     """A base policy by name (one of ``training.config.BASE_POLICIES``) built from ``env``'s model."""
-    if name in ("nmpc", "nmpc_offset_free"):
+    if name in NMPC_VARIANTS:
         from controllers import NMPCConfig, NMPCPolicy
 
-        return NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=name == "nmpc_offset_free"))
+        offset_free, weights = NMPC_VARIANTS[name]
+        overrides = {}
+        if weights is not None:
+            task = env.unwrapped.scenario.task
+            if task != "follow":
+                raise ValueError(f"base policy {name!r} uses the {weights!r} weights, tuned for the follow tasks "
+                                 f"(this env's task is {task!r}); use 'nmpc' or 'nmpc_offset_free'")
+            overrides["weights"] = weights
+        return NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=offset_free), **overrides)
     if name == "geometric":
         from controllers.baselines import GeometricBaseline
 

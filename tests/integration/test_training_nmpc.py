@@ -1,11 +1,12 @@
 """The NMPC as the residual agent's base policy and as a benchmark policy."""
 
 import numpy as np
+import pytest
 
-from controllers import NMPCPolicy
+from controllers import NMPCPolicy, follower_view
 from training.envs import make_env
 from training.evaluate import evaluate
-from training.residual import BasePolicy, ResidualWrapper
+from training.residual import BasePolicy, ResidualWrapper, make_base_policy
 
 ENV_ID = "UAVPerception/FollowObstaclesRandom-v0"
 STEPS = 40
@@ -35,3 +36,23 @@ def test_nmpc_runs_through_the_evaluation_path():
     (m,) = evaluate("nmpc", [ENV_ID], [0], max_steps=STEPS)
     assert m.policy == "nmpc" and m.steps == STEPS and m.compute_ms > 0
     assert m.termination_reason == "" and m.in_view_fraction > 0.9
+
+
+@pytest.mark.slow
+def test_view_weights_keep_the_target_in_view_longer_under_mismatch():
+    """``nmpc_offset_free_view`` (w_tgt 40) against ``nmpc_offset_free`` (w_tgt 10) on a held-out
+    FollowRandom-v0 scenario of the weight sweep: measured 1.000 against 0.861 of the steps in view."""
+    env_id = "UAVPerception/FollowRandom-v0"
+    env = make_env(env_id)
+    view = make_base_policy("nmpc_offset_free_view", env)
+    assert view.config.ocp.weights == follower_view() and view.config.ocp.model_error
+    (plain,) = evaluate("nmpc_offset_free", [env_id], [104])
+    (tuned,) = evaluate("nmpc_offset_free_view", [env_id], [104])
+    assert plain.termination_reason == tuned.termination_reason == ""
+    assert tuned.in_view_fraction > plain.in_view_fraction + 0.08
+    assert tuned.fov_violation_steps < 0.5 * plain.fov_violation_steps
+
+
+def test_view_weights_refuse_a_tracking_task():
+    with pytest.raises(ValueError, match="tuned for the follow tasks"):
+        make_base_policy("nmpc_offset_free_view", make_env("UAVPerception/TrackTrajectory-v0"))
