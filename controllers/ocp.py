@@ -54,6 +54,11 @@ class OCPOptions:
             being gamma_dot), and the controller then falls back to hover: measured on
             FollowRandom-v0 seed 0 with rotor-command noise of std 0.01, the hard form lost its QP at
             step 10 (|omega_y| = 1.18 rad/s) and crashed at step 141.
+        max_tilt: a soft limit on the tilt from level of x_1..x_N [rad], in (0, pi): the row
+            cos(max_tilt) - R_33(q) <= s_tilt with one slack (weight ``NMPCWeights.kinematic``), on
+            x_{i+1} like the kinematic limits. Not in the thesis, whose OCP has no attitude constraint
+            (the env counts a tilt past ``max_tilt`` of the simulator, 90 degrees, as a crash);
+            ``None`` (default): no limit, no slack, the thesis's OCP.
         model_error: put the error terms (theta, d_v, d_w) of the stage parameters
             (``ParameterLayout.model_error``) into the prediction model (offset-free NMPC,
             :func:`~controllers.model.continuous_dynamics`); ``False`` is the thesis's nominal model
@@ -69,6 +74,7 @@ class OCPOptions:
     integrator_steps: int = 1
     control_scale: float = 1e4
     kinematic_constraints: str = "soft"
+    max_tilt: float | None = None
     model_error: bool = False
 
     def __post_init__(self) -> None:
@@ -87,6 +93,8 @@ class OCPOptions:
         if self.kinematic_constraints not in KINEMATIC_FORMS:
             raise ConfigError(f"OCPOptions.kinematic_constraints must be one of {KINEMATIC_FORMS} "
                               f"(got {self.kinematic_constraints!r})")
+        if self.max_tilt is not None and not (isinstance(self.max_tilt, int | float) and 0 < self.max_tilt < np.pi):
+            raise ConfigError(f"OCPOptions.max_tilt must be None or in (0, pi) rad (got {self.max_tilt!r})")
         if not (np.isfinite(self.control_scale) and self.control_scale > 0):
             raise ConfigError(f"OCPOptions.control_scale must be finite and > 0 (got {self.control_scale!r})")
         object.__setattr__(self, "weights", get_weights(self.weights))
@@ -161,7 +169,8 @@ class PerceptionOCP:
         self.nx = state_size(platform.num_rotors)
         self.nu = platform.num_rotors
         self.soft_kinematics = opts.kinematic_constraints == "soft"
-        self.ns = 3 + opts.num_obstacles + (2 if self.soft_kinematics else 0)
+        self.tilt_limit = opts.max_tilt is not None
+        self.ns = 3 + opts.num_obstacles + (2 if self.soft_kinematics else 0) + (1 if self.tilt_limit else 0)
         self.nw = self.nu + self.ns
         self.params = ParameterLayout(opts.num_obstacles)
         self.np = self.params.size
@@ -200,7 +209,8 @@ class PerceptionOCP:
         """Names of the slacks s, in order."""
         names = ("s_tgt_h", "s_tgt_v", "s_obs (target)") + tuple(
             f"s_obs_{j + 1}" for j in range(self.options.num_obstacles))
-        return names + (("s_speed", "s_body_rate") if self.soft_kinematics else ())
+        names += ("s_speed", "s_body_rate") if self.soft_kinematics else ()
+        return names + (("s_tilt",) if self.tilt_limit else ())
 
     def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Box on w = (u, s): |u| <= 2 Omega_max Omega_dot_max (the state-dependent bound is in h), s >= 0."""
@@ -248,10 +258,13 @@ class PerceptionOCP:
                      wt.target_distance, wt.centering, wt.centering_rate]
 
     def slack_weights(self) -> np.ndarray:
-        """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21), w_kin twice if soft."""
+        """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21), w_kin twice if soft,
+        w_kin once with ``max_tilt``."""
         wt = self.weights
         kin = np.full(2, wt.kinematic) if self.soft_kinematics else np.zeros(0)
-        return np.r_[wt.fov_horizontal, wt.fov_vertical, np.full(1 + self.options.num_obstacles, wt.obstacle), kin]
+        tilt = np.full(1, wt.kinematic) if self.tilt_limit else np.zeros(0)
+        obstacles = np.full(1 + self.options.num_obstacles, wt.obstacle)
+        return np.r_[wt.fov_horizontal, wt.fov_vertical, obstacles, kin, tilt]
 
     def input_weights(self) -> np.ndarray:
         """Diagonal cost on w = (u, s) (Gauss-Newton Hessian of those terms, exact)."""
@@ -264,8 +277,9 @@ class PerceptionOCP:
 
     # -- constraints g <= 0 ---------------------------------------------------------------
     def _constraints(self) -> ca.SX:
-        """Stage constraints h(x, w, p) <= 0: FoV (4), target + obstacles (1 + L), Omega_dot (2K), and with
-        soft kinematic limits |v_j| / v_max - 1 <= s_v, |omega_j| / omega_max - 1 <= s_omega (12 rows)."""
+        """Stage constraints h(x, w, p) <= 0: FoV (4), target + obstacles (1 + L), Omega_dot (2K), with
+        soft kinematic limits |v_j| / v_max - 1 <= s_v, |omega_j| / omega_max - 1 <= s_omega (12 rows),
+        and with ``max_tilt`` cos(max_tilt) - R_33 <= s_tilt (1 row)."""
         x, p, s, u = self.x, self.p, self.s, self.u
         lay = self.params
         opts = self.options
@@ -300,6 +314,10 @@ class PerceptionOCP:
             # on x_{i+1} = F(x_i, u_i), like the hard boxes: the stage-0 slack absorbs what x_0 makes unavoidable
             v, w = self.x_next[VEL] / pf.max_speed, self.x_next[RATE] / pf.max_body_rate
             rows += [v - 1.0 - s_speed, -v - 1.0 - s_speed, w - 1.0 - s_body_rate, -w - 1.0 - s_body_rate]
+        if self.tilt_limit:
+            q = self.x_next[QUAT]  # (w, x, y, z): R_33 = 1 - 2 (q_x^2 + q_y^2) = cos(tilt)
+            cos_tilt = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
+            rows.append(np.cos(opts.max_tilt) - cos_tilt - s[self.ns - 1])
         return ca.vertcat(*rows)
 
     @property

@@ -187,3 +187,5 @@ uavpe report --episodes results/view_weights/follow_random/episodes.csv --out re
     --reference nmpc_offset_free_view "${POOLS_50[@]}"
 uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy nmpc_offset_free_view \
     --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 --out results/view_weights/follow_obstacles_random
+# The tilt limit (OCPOptions.max_tilt) on the NMPCs and under the committed residual agents' base (results/view_weights/tilt_limit.txt)
+python bench/tilt_limit.py

@@ -9,9 +9,9 @@ from controllers import NMPCPolicy
 from controllers.rollout import run_episode
 
 
-def _episode(env_id, **env_kwargs):
+def _episode(env_id, ocp_overrides=None, **env_kwargs):
     env = gym.make(env_id, **env_kwargs)
-    policy = NMPCPolicy.from_env(env)
+    policy = NMPCPolicy.from_env(env, **(ocp_overrides or {}))
     rec = run_episode(env, policy, seed=0)
     env.close()
     return rec
@@ -53,3 +53,20 @@ def test_follow_regains_target_after_rapid_turn():
         assert lost[-1] < 0.6 * in_fov.size
         assert np.all(in_fov[lost[-1] + 1:] > 0.5)
     assert in_fov[-int(2.0 / rec.dt):].mean() == 1.0
+
+
+def _max_tilt_deg(rec):
+    q = np.asarray(rec.quaternions)  # (w, x, y, z)
+    return float(np.degrees(np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1))).max())
+
+
+@pytest.mark.slow
+def test_tilt_limit_holds_the_follower_below_it():
+    """``OCPOptions.max_tilt``: the thesis follower's rapid turn tilts the quad 38 degrees; a 25-degree
+    soft limit holds it there, and it still follows the target through the episode."""
+    free = _episode("UAVPerception/Follow-v0")
+    limited = _episode("UAVPerception/Follow-v0", ocp_overrides={"max_tilt": float(np.radians(25))})
+    assert _max_tilt_deg(free) > 35
+    assert _max_tilt_deg(limited) < 25.5
+    assert not limited.terminated and limited.truncated
+    assert limited.metrics()["target_in_view_fraction"] >= 0.9

@@ -24,7 +24,7 @@ def test_weight_presets_are_the_thesis_values():
 @pytest.mark.parametrize("kwargs, name", [
     ({"horizon": 0}, "horizon"), ({"dt": -0.1}, "dt"), ({"obstacle_form": "cube"}, "obstacle_form"),
     ({"fov_form": "cone"}, "fov_form"), ({"weights": "aggressive"}, "weights"),
-    ({"num_obstacles": -1}, "num_obstacles"),
+    ({"num_obstacles": -1}, "num_obstacles"), ({"max_tilt": 0.0}, "max_tilt"), ({"max_tilt": 3.5}, "max_tilt"),
 ])
 def test_bad_options_name_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -91,3 +91,29 @@ def test_obstacle_constraint_norm_form_value():
     assert vals[4] == pytest.approx(1.0 - 3.0, abs=1e-5)
     # target straight ahead of the camera: both horizontal rows negative (eq. 4.19)
     assert vals[0] < 0 and vals[1] < 0
+
+
+def test_tilt_limit_row_is_cos_max_tilt_minus_cos_tilt_of_the_next_state():
+    """``max_tilt`` adds one slack and one row cos(max_tilt) - R_33(x_{i+1}) - s_tilt; ``None`` adds neither."""
+    pf, cam = get_platform("quad_x"), Camera()
+    plain = PerceptionOCP(pf, cam, OCPOptions(horizon=5))
+    limited = PerceptionOCP(pf, cam, OCPOptions(horizon=5, max_tilt=np.radians(30)))
+    assert limited.ns == plain.ns + 1 and limited.nh == plain.nh + 1
+    assert limited.slack_names[-1] == "s_tilt" and limited.slack_names[:-1] == plain.slack_names
+    x = hover_state(pf, position=(0.0, 0.0, 2.0))
+    tilt = np.radians(40)
+    x[3:7] = [np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0]  # 40 degrees about body x, at rest
+    p = np.zeros(limited.np)
+    h = limited.stage_functions()["h"]
+    F = limited.stage_functions()["F"]
+    w = np.zeros(limited.nw)
+    x_next = np.asarray(F(x, w, p)).ravel()
+    cos_next = 1 - 2 * (x_next[4] ** 2 + x_next[5] ** 2)
+    row = float(h(x, w, p)[-1])
+    np.testing.assert_allclose(row, np.cos(np.radians(30)) - cos_next, atol=1e-12)
+    assert row > 0.09  # 40 degrees is past the 30-degree limit: the slack has to pay
+    w[-1] = 0.5
+    np.testing.assert_allclose(float(h(x, w, p)[-1]), row - 0.5, atol=1e-12)
+    h_plain = plain.stage_functions()["h"]
+    np.testing.assert_array_equal(np.asarray(h_plain(x, np.zeros(plain.nw), p)).ravel(),
+                                  np.asarray(h(x, np.zeros(limited.nw), p)).ravel()[:-1])
