@@ -47,10 +47,8 @@ def agent_factory(model: Path, weights: str | None, max_tilt: float | None):
     """``env -> AgentPolicy`` whose offset-free base NMPC gets ``max_tilt`` (``None``: as trained)."""
 
     def make(env):
-        policy = AgentPolicy(model, env)
-        if max_tilt is not None:
-            policy.base = nmpc_factory(True, weights, max_tilt)(env)
-        return policy
+        base = nmpc_factory(True, weights, max_tilt)(env) if max_tilt is not None else None
+        return AgentPolicy(model, env, base=base)
 
     return make
 

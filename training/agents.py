@@ -60,9 +60,11 @@ class AgentPolicy:
     Args:
         model_path: the ``.zip`` (or run directory).
         env: the env it will act in (builds the residual's base policy and the hover band).
+        base: a residual agent's base policy in place of the one its config names (e.g. the same
+            NMPC with a tilt limit, ``bench/tilt_limit.py``); ``None``: the config's.
     """
 
-    def __init__(self, model_path: str | Path, env: gym.Env) -> None:
+    def __init__(self, model_path: str | Path, env: gym.Env, base: BasePolicy | None = None) -> None:
         self.model_path = resolve_model_path(model_path)
         self.config = TrainConfig.load(_run_dir(self.model_path) / "config.json")
         self.model = ALGORITHMS[self.config.algo].load(self.model_path, device="cpu")
@@ -76,7 +78,11 @@ class AgentPolicy:
             self.obs_rms.training = False
         self.residual = self.config.residual.enabled
         res = self.config.residual
-        self.base: BasePolicy | None = make_base_policy(res.base, env) if self.residual else None
+        if base is not None and not self.residual:
+            raise ValueError(f"base is only for residual agents; {self.model_path} is a pure {self.config.algo} agent")
+        self.base: BasePolicy | None = None
+        if self.residual:
+            self.base = base if base is not None else make_base_policy(res.base, env)
         self.compose = ResidualObservation(env, res.disturbance, res.time_constant) if self.residual else None
         self.shield = CorrectionShield(env, res.shield_margin) if (self.residual and res.shield_margin > 0) else None
         expected = env.observation_space.shape[0] + (self.compose.extra if self.compose is not None else 0)

@@ -31,7 +31,15 @@ from pathlib import Path
 from typing import Any
 
 ALGOS = ("ppo", "sac")
-BASE_POLICIES = ("nmpc", "nmpc_offset_free", "nmpc_offset_free_view", "geometric", "hover")
+NMPC_BASES: dict[str, tuple[bool, str | None]] = {
+    "nmpc": (False, None),
+    "nmpc_offset_free": (True, None),
+    "nmpc_offset_free_view": (True, "follower_view"),
+}
+"""The NMPC base policies: name -> (``NMPCConfig.disturbance_observer``, weights preset; ``None``: the
+task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` is the offset-free
+NMPC with :func:`controllers.weights.follower_view` (follow tasks only)."""
+BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
 CORRECTION_SPACES = ("rotor", "collective")
 
 

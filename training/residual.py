@@ -31,16 +31,7 @@ import numpy as np
 from controllers.disturbance import DISTURBANCE_SIZE, DisturbanceObserver
 from uav_perception_env.spaces import rate_action
 
-from .config import BASE_POLICIES, CORRECTION_SPACES
-
-NMPC_VARIANTS: dict[str, tuple[bool, str | None]] = {
-    "nmpc": (False, None),
-    "nmpc_offset_free": (True, None),
-    "nmpc_offset_free_view": (True, "follower_view"),
-}
-"""The NMPC base policies: name -> (``NMPCConfig.disturbance_observer``, weights preset; ``None``: the
-task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` is the offset-free
-NMPC with :func:`controllers.weights.follower_view` (follow tasks only)."""
+from .config import BASE_POLICIES, CORRECTION_SPACES, NMPC_BASES
 
 PENALISED_VIOLATIONS = ("obstacle", "speed", "body_rate")
 """The constraints ``violation_penalty`` counts: those the benchmark's violation fraction counts
@@ -79,10 +70,10 @@ class HoverPolicy:
 
 def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     """A base policy by name (one of ``training.config.BASE_POLICIES``) built from ``env``'s model."""
-    if name in NMPC_VARIANTS:
+    if name in NMPC_BASES:
         from controllers import NMPCConfig, NMPCPolicy
 
-        offset_free, weights = NMPC_VARIANTS[name]
+        offset_free, weights = NMPC_BASES[name]
         overrides = {}
         if weights is not None:
             task = env.unwrapped.scenario.task

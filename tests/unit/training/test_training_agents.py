@@ -7,7 +7,7 @@ from training_test_utils import tiny_config
 
 from training.agents import AgentPolicy, make_policy, resolve_model_path
 from training.envs import make_env
-from training.residual import ResidualObservation, make_base_policy, residual_action
+from training.residual import HoverPolicy, ResidualObservation, make_base_policy, residual_action
 from training.train import ALGORITHMS, train
 
 CASES = {
@@ -58,6 +58,16 @@ def test_train_save_load_identical_actions(tmp_path, case):
         obs, _, term, trunc, _ = env.step(act_a)
         if term or trunc:
             break
+    if a.residual:  # another base in place of the config's: the correction is composed on its action
+        hover = HoverPolicy.from_env(env)
+        c = AgentPolicy(result.final_model, env, base=hover)
+        obs, info = env.reset(seed=1)
+        c.reset(info)
+        act_c, _ = c.predict(obs)
+        base_action, _ = hover.predict(obs)
+        fresh = ResidualObservation(env, cfg.residual.disturbance, cfg.residual.time_constant)
+        raw, _ = model.predict(c.obs_rms.normalize_obs(fresh(obs, base_action, first=True)), deterministic=True)
+        np.testing.assert_array_equal(act_c, residual_action(base_action, raw, cfg.residual.scale))
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -82,6 +92,9 @@ def test_model_paths_resolve_and_fail_clearly(tmp_path):
         AgentPolicy(result.final_model, make_env("UAVPerception/FollowObstacles-v0"))
     with pytest.raises(ValueError, match="policy must be one of"):
         make_policy("not-a-policy", make_env("UAVPerception/Follow-v0"))
+    env = make_env("UAVPerception/Follow-v0")
+    with pytest.raises(ValueError, match="base is only for residual agents"):
+        AgentPolicy(result.final_model, env, base=HoverPolicy.from_env(env))
 
 
 def test_fine_tuning_starts_from_the_saved_agent_and_its_statistics(tmp_path):
