@@ -20,19 +20,20 @@ import numpy as np
 
 from controllers import NMPCConfig, NMPCPolicy
 from training.agents import AgentPolicy
+from training.config import NMPC_BASES, TrainConfig
 from training.evaluate import evaluate, iqm
 
 ENV_ID = "UAVPerception/FollowRandom-v0"
 RUNS = Path(__file__).resolve().parents[1] / "results" / "training_runs"
-# (model, its base's weights preset, scenario seed): the committed models' flips on FollowRandom-v0
-FLIPS = [("res_sac_fr_ofv_s1/best_model.zip", "follower_view", 46),
-         ("res_sac_fr_of_s0/final_model.zip", None, 18),
-         ("res_sac_fr_of_s0/final_model.zip", None, 37),
-         ("res_sac_fr_of_s0/best_model.zip", None, 1)]
+# (model, scenario seed): the committed models' flips on FollowRandom-v0
+FLIPS = [("res_sac_fr_ofv_s1/best_model.zip", 46), ("res_sac_fr_of_s0/final_model.zip", 18),
+         ("res_sac_fr_of_s0/final_model.zip", 37), ("res_sac_fr_of_s0/best_model.zip", 1)]
 
 
-def nmpc_factory(offset_free: bool, weights: str | None, max_tilt: float | None):
-    """``env -> NMPCPolicy``: the thesis NMPC or an offset-free one, with an optional tilt limit [rad]."""
+def nmpc_factory(name: str, max_tilt: float | None):
+    """``env -> NMPCPolicy``: the NMPC base ``name`` (``training.config.NMPC_BASES``) with an optional tilt
+    limit [rad]."""
+    offset_free, weights = NMPC_BASES[name]
 
     def make(env):
         kw = {"max_tilt": max_tilt}
@@ -43,11 +44,12 @@ def nmpc_factory(offset_free: bool, weights: str | None, max_tilt: float | None)
     return make
 
 
-def agent_factory(model: Path, weights: str | None, max_tilt: float | None):
-    """``env -> AgentPolicy`` whose offset-free base NMPC gets ``max_tilt`` (``None``: as trained)."""
+def agent_factory(model: Path, max_tilt: float | None):
+    """``env -> AgentPolicy`` whose base NMPC (the one it was trained on) gets ``max_tilt`` (``None``: as trained)."""
+    base_name = TrainConfig.load(model.parent / "config.json").residual.base
 
     def make(env):
-        base = nmpc_factory(True, weights, max_tilt)(env) if max_tilt is not None else None
+        base = nmpc_factory(base_name, max_tilt)(env) if max_tilt is not None else None
         return AgentPolicy(model, env, base=base)
 
     return make
@@ -63,10 +65,10 @@ def main() -> None:
 
     print(f"{ENV_ID}, seeds 0-{args.seeds - 1}, tilt limit {args.degrees:g} deg")
     print(f"{'policy':>34} {'in view':>8} {'dist err':>8} {'violations':>10} {'ended early':>11}")
-    for name, offset_free, weights in (("nmpc", False, None), ("nmpc_offset_free_view", True, "follower_view")):
+    for name in ("nmpc", "nmpc_offset_free_view"):
         for max_tilt in (None, limit):
             label = name if max_tilt is None else f"{name} + tilt limit"
-            eps = evaluate(nmpc_factory(offset_free, weights, max_tilt), [ENV_ID], range(args.seeds), label=label,
+            eps = evaluate(nmpc_factory(name, max_tilt), [ENV_ID], range(args.seeds), label=label,
                            progress=True)
             print(f"{label:>34} {iqm(np.array([e.in_view_fraction for e in eps])):8.3f} "
                   f"{iqm(np.array([e.distance_error for e in eps])):8.3f} "
@@ -75,9 +77,9 @@ def main() -> None:
     if args.skip_flips:
         return
     print("\nflipped residual episodes, base without / with the tilt limit")
-    for model, weights, seed in FLIPS:
+    for model, seed in FLIPS:
         for max_tilt in (None, limit):
-            (e,) = evaluate(agent_factory(RUNS / model, weights, max_tilt), [ENV_ID], [seed])
+            (e,) = evaluate(agent_factory(RUNS / model, max_tilt), [ENV_ID], [seed])
             print(f"{model:>36} seed {seed:2d} {'limit' if max_tilt else 'as trained':>10}: "
                   f"{e.termination_reason or 'flew the episode'} at step {e.steps}, in view {e.in_view_fraction:.3f}, "
                   f"distance error {e.distance_error:.2f} m")
