@@ -3,60 +3,38 @@
 The cache key is a hash of the function's serialised expression graph, so a changed problem
 (platform, camera, options, CasADi version) gets its own library. The library's entry point
 is called directly with preallocated numpy buffers (no per-call conversion). Without a C
-compiler the caller falls back to CasADi's virtual machine (same numbers, slower).
+compiler the caller falls back to CasADi's virtual machine (same numbers, about 10x slower),
+with a warning. Compiling, caching and loading: :mod:`.build`.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-CACHE_ENV = "UAVPE_CACHE_DIR"
+from .build import CACHE_ENV, cache_dir, cache_key, compile_shared, compiler_available, load_library, warn_no_compiler
+
+__all__ = ["CACHE_ENV", "NativeFunction", "cache_dir", "compile_native", "compiled_library", "compiler_available"]
+
 CODEGEN_VERSION = "1:casadi_int=long long"
 _int = ctypes.c_longlong  # casadi_int
 
 
-def cache_dir() -> Path:
-    """``$UAVPE_CACHE_DIR`` or ``$XDG_CACHE_HOME/uav_perception_env/casadi`` (``~/.cache/...``)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "uav_perception_env" / "casadi"
-
-
-def compiler_available() -> bool:
-    return shutil.which("gcc") is not None
-
-
 def compiled_library(fun: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Path:
-    """Path of the shared library of ``fun`` (generated and compiled on a cache miss)."""
-    digest = hashlib.sha256((fun.serialize() + repr(flags) + CODEGEN_VERSION).encode()).hexdigest()[:20]
+    """Path of the shared library of ``fun`` (generated and compiled on a cache miss, see :mod:`.build`)."""
     name = fun.name()
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}_{digest}.so"
-    if not lib.exists():
-        with tempfile.TemporaryDirectory() as tmp:
-            src = Path(tmp) / f"{name}.c"
-            cg = ca.CodeGenerator(src.name, {"with_header": False, "casadi_int": "long long int"})
-            cg.add(fun)
-            cg.generate(tmp + os.sep)
-            out = Path(tmp) / lib.name
-            subprocess.run(["gcc", "-shared", "-fPIC", *flags, "-o", str(out), str(src), "-lm"], check=True,
-                           capture_output=True)
-            # Atomic move: concurrent processes may compile the same library.
-            shutil.move(str(out), str(lib) + f".{os.getpid()}")
-            os.replace(str(lib) + f".{os.getpid()}", lib)
-    return lib
+
+    def write_source(tmp: Path) -> Path:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
+        cg.add(fun)
+        cg.generate(str(tmp) + os.sep)
+        return tmp / f"{name}.c"
+
+    return compile_shared(name, cache_key(fun.serialize(), repr(flags), CODEGEN_VERSION), write_source, flags)
 
 
 class NativeFunction:
@@ -64,7 +42,7 @@ class NativeFunction:
 
     def __init__(self, fun: ca.Function, lib: Path) -> None:
         self.name = fun.name()
-        self._lib = ctypes.CDLL(str(lib))
+        self._lib = load_library(lib)
         self._fun = getattr(self._lib, self.name)
         self._fun.restype = ctypes.c_int
         self._fun.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
@@ -103,7 +81,8 @@ class NativeFunction:
 
 
 def compile_native(fun: ca.Function) -> NativeFunction | None:
-    """``fun`` compiled (cached) and loaded, or ``None`` where no C compiler is available."""
+    """``fun`` compiled (cached) and loaded, or ``None`` (with a one-time warning) without a C compiler."""
     if not compiler_available():
+        warn_no_compiler()
         return None
     return NativeFunction(fun, compiled_library(fun))

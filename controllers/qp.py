@@ -30,7 +30,9 @@ class QPStatus(enum.Enum):
     PRIMAL_INFEASIBLE = "primal_infeasible"
     DUAL_INFEASIBLE = "dual_infeasible"
     NON_CONVEX = "non_convex"
-    NON_FINITE = "non_finite"
+    NON_FINITE = "non_finite"  # the solver's iterate or solution is NaN/inf
+    NON_FINITE_DATA = "non_finite_data"  # NaN (or inf other than an absent bound) in the QP data: refused
+    FACTORIZATION_FAILED = "factorization_failed"  # a matrix factorisation of the Newton system failed
     ERROR = "error"
 
     @property

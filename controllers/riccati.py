@@ -6,18 +6,21 @@ C_k x + D_k u - s <= d with one slack per row (eq. 4.15, 4.20) and the boxes. Th
 eliminated inside each stage, so the recursion runs over (x, u) with n_u = K; the QP bound
 s >= 0 is dropped because with the cost w s^2 an optimal slack is never negative.
 Mehrotra predictor-corrector, a bounded number of iterations, no allocation per call.
+
+The C solver checks its arguments and data on every call and answers with a
+:class:`RiccatiStatus` (mapped to :class:`~controllers.qp.QPStatus` by :data:`QP_STATUS`);
+:class:`RiccatiLibrary` compiles it for one set of dimensions (cached, see
+:mod:`controllers.build`) and refuses buffers that do not match N and the dimensions.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import platform as host
+import enum
+import functools
 import shutil
-import subprocess
-import tempfile
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,16 +29,148 @@ import scipy.sparse as sp
 
 from uav_perception_env.errors import ConfigError
 
-from .codegen import cache_dir, compiler_available
+from .build import cache_key, compile_shared, compiler_available, cpu_identity, load_library
 from .qp import QPResult, QPStatus, RowStructure, StoredQPData
 
 SOURCE = Path(__file__).with_name("riccati_ipm.c")
 FLAGS = ("-O3", "-march=native", "-fno-math-errno")
+# a build for tests: every out-of-bounds access or undefined operation aborts with a report
+SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
+STACK_LIMIT = 65536  # doubles of stack arrays per Riccati step (the C source's #error bound)
+
+
+class RiccatiStatus(enum.IntEnum):
+    """Return codes of ``riccati_ipm`` (``rip_status`` in the C source)."""
+
+    SOLVED = 0
+    MAX_ITERATIONS = 1
+    NON_FINITE = 2  # an iterate became NaN/inf
+    INVALID_ARGS = 3  # N, dimensions, work length, index arrays or settings out of range
+    NON_FINITE_DATA = 4  # NaN anywhere, or inf anywhere but a bound
+    INFEASIBLE = 5  # a lower bound above its upper bound, or diverging iterates (mu up 1e8, residual stalled)
+    UNBOUNDED = 6  # a slack with a linear cost but no weight, in no active row
+    FACTORIZATION = 7  # the Riccati Cholesky (or a slack pivot) failed
+    NON_CONVEX = 8  # a negative R or slack weight
+
+
+QP_STATUS: Mapping[RiccatiStatus, QPStatus] = {
+    RiccatiStatus.SOLVED: QPStatus.SOLVED,
+    RiccatiStatus.MAX_ITERATIONS: QPStatus.MAX_ITERATIONS,
+    RiccatiStatus.NON_FINITE: QPStatus.NON_FINITE,
+    RiccatiStatus.INVALID_ARGS: QPStatus.ERROR,
+    RiccatiStatus.NON_FINITE_DATA: QPStatus.NON_FINITE_DATA,
+    RiccatiStatus.INFEASIBLE: QPStatus.PRIMAL_INFEASIBLE,
+    RiccatiStatus.UNBOUNDED: QPStatus.DUAL_INFEASIBLE,
+    RiccatiStatus.FACTORIZATION: QPStatus.FACTORIZATION_FAILED,
+    RiccatiStatus.NON_CONVEX: QPStatus.NON_CONVEX,
+}
 
 
 class _Args(ctypes.Structure):
     _fields_ = [("N", ctypes.c_int), ("max_iter", ctypes.c_int), ("tol", ctypes.c_double),
-                ("mu0", ctypes.c_double), ("step_tol", ctypes.c_double)]
+                ("mu0", ctypes.c_double), ("step_tol", ctypes.c_double), ("nx", ctypes.c_int),
+                ("nu", ctypes.c_int), ("ns", ctypes.c_int), ("ng", ctypes.c_int), ("nbx", ctypes.c_int),
+                ("work_len", ctypes.c_longlong)]
+
+
+@dataclass(frozen=True)
+class RiccatiDims:
+    """Stage dimensions of the solver: states, controls, slacks, general rows, state bounds."""
+
+    nx: int
+    nu: int
+    ns: int
+    ng: int
+    nbx: int
+
+    def __post_init__(self) -> None:
+        for name, low in (("nx", 1), ("nu", 1), ("ns", 0), ("ng", 0), ("nbx", 0)):
+            v = getattr(self, name)
+            if not (isinstance(v, int | np.integer) and v >= low):
+                raise ConfigError(f"RiccatiDims.{name} must be an integer >= {low} (got {v!r})")
+        if self.nbx > self.nx:
+            raise ConfigError(f"RiccatiDims.nbx must be <= nx = {self.nx} (got {self.nbx})")
+        nz = self.nx + self.nu
+        if self.nx * nz + self.nu * self.nu + 4 * nz > STACK_LIMIT:
+            raise ConfigError(f"RiccatiDims: nx*(nx+nu) + nu^2 + 4(nx+nu) must be <= {STACK_LIMIT} (the solver's "
+                              f"stack arrays; got nx={self.nx}, nu={self.nu})")
+
+    @property
+    def mrow(self) -> int:
+        """Inequality rows per stage: general rows, u upper and lower, x upper and lower."""
+        return self.ng + 2 * self.nu + 2 * self.nbx
+
+    def buffer_sizes(self, N: int) -> dict[str, int]:
+        """Length of every float64 buffer of ``riccati_ipm`` for horizon N (``work`` excluded)."""
+        nx, nu, ns, ng, nbx = self.nx, self.nu, self.ns, self.ng, self.nbx
+        return {"A": N * nx * nx, "B": N * nx * nu, "b": N * nx, "Q": (N + 1) * nx * nx, "q": (N + 1) * nx,
+                "R": N * nu, "r": N * nu, "Z": N * ns, "z": N * ns, "C": N * ng * nx, "D": N * ng * nu,
+                "d": N * ng, "lbu": N * nu, "ubu": N * nu, "lbx": N * nbx, "ubx": N * nbx, "x0": nx,
+                "x": (N + 1) * nx, "u": N * nu, "s": N * ns, "lam": (N + 1) * self.mrow,
+                "t": (N + 1) * self.mrow, "info": 8}
+
+
+_ARG_ORDER = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "sidx", "d", "lbu", "ubu", "idxbx", "lbx",
+              "ubx", "x0", "x", "u", "s", "lam", "t", "work", "info")
+
+
+def riccati_library(dims: RiccatiDims, flags: tuple[str, ...] = FLAGS) -> Path:
+    """The solver compiled for ``dims`` (cached; the key is the source, flags, dims and CPU identity)."""
+    source = SOURCE.read_text()
+    defines = [f"-D{k.upper()}={getattr(dims, k)}" for k in ("nx", "nu", "ns", "ng", "nbx")]
+
+    def write_source(tmp: Path) -> Path:
+        return Path(shutil.copy(SOURCE, tmp / SOURCE.name))
+
+    key = cache_key(source, repr(defines), repr(flags), cpu_identity())
+    return compile_shared("riccati_ipm", key, write_source, [*flags, *defines])
+
+
+class RiccatiLibrary:
+    """The loaded solver for one set of dimensions; :meth:`bind` checks buffers against N."""
+
+    def __init__(self, dims: RiccatiDims, flags: tuple[str, ...] = FLAGS) -> None:
+        self.dims = dims
+        self._lib = load_library(riccati_library(dims, flags))
+        self._lib.riccati_ipm_work_size.restype = ctypes.c_longlong
+        self._lib.riccati_ipm_work_size.argtypes = [ctypes.c_int]
+        self._fun = self._lib.riccati_ipm
+        self._fun.restype = ctypes.c_int
+
+    def work_size(self, N: int) -> int:
+        """Doubles of workspace for horizon N; :class:`ConfigError` where N is out of range."""
+        if not (isinstance(N, int | np.integer) and 1 <= N <= np.iinfo(np.int32).max):
+            raise ConfigError(f"RiccatiLibrary: horizon N must be an integer >= 1 (got {N!r})")
+        size = int(self._lib.riccati_ipm_work_size(int(N)))
+        if size < 0:
+            raise ConfigError(f"RiccatiLibrary: horizon N = {N} is too long for dimensions {self.dims} "
+                              f"(the solver's indices would overflow a C int)")
+        return size
+
+    def bind(self, N: int, settings: RiccatiSettings, buffers: Mapping[str, np.ndarray]) -> Callable[[], int]:
+        """A call of the solver on these buffers (float64, C-contiguous, sizes of
+        :meth:`RiccatiDims.buffer_sizes`; int32 ``sidx`` (ng) and ``idxbx`` (nbx); ``work`` of
+        :meth:`work_size`), each checked here. The buffers must outlive the call object."""
+        dims = self.dims
+        want = dict(dims.buffer_sizes(N), work=self.work_size(N))
+        for name, size in want.items():
+            a = buffers.get(name)
+            if a is None or a.dtype != np.float64 or not a.flags.c_contiguous or a.size != size:
+                got = "missing" if a is None else f"{a.dtype} of size {a.size}"
+                raise ConfigError(f"RiccatiLibrary.bind: buffer {name!r} must be C-contiguous float64 of size {size} "
+                                  f"for N = {N} and {dims} (got {got})")
+        for name, size, low, high in (("sidx", dims.ng, -1, dims.ns), ("idxbx", dims.nbx, 0, dims.nx)):
+            a = buffers.get(name)
+            if a is None or a.dtype != np.int32 or not a.flags.c_contiguous or a.size != size:
+                raise ConfigError(f"RiccatiLibrary.bind: {name!r} must be C-contiguous int32 of size {size}")
+            if np.any((a < low) | (a >= high)):
+                raise ConfigError(f"RiccatiLibrary.bind: {name!r} entries must lie in [{low}, {high}) (got {a})")
+        args = _Args(int(N), settings.max_iter, settings.tol, settings.mu0, settings.step_tol, dims.nx, dims.nu,
+                     dims.ns, dims.ng, dims.nbx, want["work"])
+        ptrs = [_ptr(buffers[k], ctypes.c_int if k in ("sidx", "idxbx") else ctypes.c_double) for k in _ARG_ORDER]
+        call = functools.partial(self._fun, ctypes.byref(args), *ptrs)
+        call.keep = (args, buffers)  # type: ignore[attr-defined]
+        return call
 
 
 @dataclass(frozen=True)
@@ -54,26 +189,6 @@ class RiccatiSettings:
                 raise ConfigError(f"RiccatiSettings.{name} must be finite and > 0 (got {v!r})")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ConfigError(f"RiccatiSettings.max_iter must be an integer >= 1 (got {self.max_iter!r})")
-
-
-def _library(dims: dict[str, int]) -> Path:
-    cpu = host.machine() + host.processor() + (Path("/proc/cpuinfo").read_text()[:2000] if Path(
-        "/proc/cpuinfo").exists() else "")
-    key = SOURCE.read_text() + repr(sorted(dims.items())) + repr(FLAGS) + cpu
-    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"riccati_ipm_{digest}.so"
-    if not lib.exists():
-        defines = [f"-D{k}={v}" for k, v in dims.items()]
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / lib.name
-            subprocess.run(["gcc", "-shared", "-fPIC", *FLAGS, *defines, "-o", str(out), str(SOURCE), "-lm"],
-                           check=True, capture_output=True)
-            staged = str(lib) + f".{os.getpid()}"
-            shutil.move(str(out), staged)
-            os.replace(staged, lib)
-    return lib
 
 
 def _ptr(a: np.ndarray, ctype=ctypes.c_double):
@@ -200,20 +315,9 @@ class RiccatiBackend(StoredQPData):
         self.bufs["lam"] = np.zeros((N + 1) * mrow)
         self.bufs["t"] = np.zeros((N + 1) * mrow)
         self.bufs["info"] = np.zeros(8)
-        dims = {"NX": nx, "NU": nu, "NS": ns, "NG": nh, "NBX": nbx}
-        self._lib = ctypes.CDLL(str(_library(dims)))
-        self._lib.riccati_ipm_work_size.restype = ctypes.c_int
-        self.bufs["work"] = np.zeros(self._lib.riccati_ipm_work_size(N))
-        self._fun = self._lib.riccati_ipm
-        self._fun.restype = ctypes.c_int
-        st = self.settings
-        self._args = _Args(N, st.max_iter, st.tol, st.mu0, st.step_tol)
-        b = self.bufs
-        self._call = (ctypes.byref(self._args), _ptr(b["A"]), _ptr(b["B"]), _ptr(b["b"]), _ptr(b["Q"]), _ptr(b["q"]),
-                      _ptr(b["R"]), _ptr(b["r"]), _ptr(b["Z"]), _ptr(b["z"]), _ptr(b["C"]), _ptr(b["D"]),
-                      _ptr(self.sidx, ctypes.c_int), _ptr(b["d"]), _ptr(b["lbu"]), _ptr(b["ubu"]),
-                      _ptr(self.idxbx, ctypes.c_int), _ptr(b["lbx"]), _ptr(b["ubx"]), _ptr(b["x0"]), _ptr(b["x"]),
-                      _ptr(b["u"]), _ptr(b["s"]), _ptr(b["lam"]), _ptr(b["t"]), _ptr(b["work"]), _ptr(b["info"]))
+        self._lib = RiccatiLibrary(RiccatiDims(nx, nu, ns, nh, nbx))
+        self.bufs["work"] = np.zeros(self._lib.work_size(N))
+        self._solve_c = self._lib.bind(N, self.settings, {**self.bufs, "sidx": self.sidx, "idxbx": self.idxbx})
         self._store(P, A, q, l, u)
 
     def solve(self, z0: np.ndarray | None = None, y0: np.ndarray | None = None) -> QPResult:
@@ -245,13 +349,13 @@ class RiccatiBackend(StoredQPData):
                 np.maximum(b[key], -1e10, out=b[key])
             for key in ("ubu", "ubx"):
                 np.minimum(b[key], 1e10, out=b[key])
-            self._fun(*self._call)
+            self._solve_c()
         except Exception as exc:
             return QPResult(QPStatus.ERROR, np.full(self.n, np.nan), np.full(self.m, np.nan),
                             solve_time=time.perf_counter() - t0, message=f"{type(exc).__name__}: {exc}")
         info = b["info"]
-        code = int(info[0])
-        status = {0: QPStatus.SOLVED, 1: QPStatus.MAX_ITERATIONS}.get(code, QPStatus.NON_FINITE)
+        code = RiccatiStatus(int(info[0]))
+        status = QP_STATUS[code]
         z = np.empty(self.n)
         z[self._qx_idx] = b["x"]
         z[self._qu_idx] = b["u"]
@@ -259,4 +363,4 @@ class RiccatiBackend(StoredQPData):
         if status.usable and not np.all(np.isfinite(z)):
             status = QPStatus.NON_FINITE
         return QPResult(status, z, np.zeros(self.m), int(info[1]), float(info[3]), time.perf_counter() - t0,
-                        f"riccati status {code}, mu {info[2]:.2e}")
+                        f"riccati {code.name.lower()}, mu {info[2]:.2e}")

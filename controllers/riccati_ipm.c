@@ -8,22 +8,52 @@
  *        C_k x_k + D_k u_k - s_k[sidx] <= d_k   (rows with sidx < 0 have no slack),
  *        lbu_k <= u_k <= ubu_k,  lbx_k <= x_k[idxbx] <= ubx_k (k = 1..N).
  *
- * R_k, Z_k diagonal. Bounds with |value| >= BIG are absent. Dimensions are compile-time
- * constants (-DNX=.. -DNU=.. -DNS=.. -DNG=.. -DNBX=..) so the small loops unroll.
+ * R_k, Z_k diagonal. Bounds with |value| >= BIG (or +-inf) are absent. Dimensions are
+ * compile-time constants (-DNX=.. -DNU=.. -DNS=.. -DNG=.. -DNBX=..) so the small loops unroll;
+ * the caller repeats them in ipm_args with the length of its work buffer, and every call is
+ * checked against them before any buffer is touched (status RIP_INVALID_ARGS).
+ *
+ * A slack with Z = 0 and z = 0 costs nothing: its rows are dropped (the slack takes the smallest
+ * nonnegative value that satisfies them). Statuses: see rip_status.
  */
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
 #ifndef NX
 #error "define NX NU NS NG NBX"
 #endif
+#if NX < 1 || NU < 1 || NS < 0 || NG < 0 || NBX < 0 || NBX > NX
+#error "need NX >= 1, NU >= 1, NS >= 0, NG >= 0, 0 <= NBX <= NX"
+#endif
+/* stack arrays of one Riccati step (PA, PB, Quu, rows): keep them far below any thread's stack */
+#if NX * (NX + NU) + NU * NU + 4 * (NX + NU) > 65536
+#error "dimensions too large for the stack workspace (NX*(NX+NU) + NU*NU + 4*(NX+NU) <= 65536)"
+#endif
 #define NZ (NX + NU)
 #define BIG 1e9
 #define MROW (NG + 2 * NU + 2 * NBX)
+/* mu above this factor of its first value while the inequality residual has not fallen to 1e-3 of
+ * its first value (a feasible QP drives mu down): the iterates diverge, the QP is infeasible */
+#define DIVERGE_MU 1e8
+
+typedef enum {
+    RIP_SOLVED = 0,
+    RIP_MAX_ITER = 1,
+    RIP_NON_FINITE = 2,      /* an iterate became NaN/inf */
+    RIP_INVALID_ARGS = 3,    /* N, dimensions, work length, index arrays or settings out of range */
+    RIP_NON_FINITE_DATA = 4, /* NaN anywhere, or inf anywhere but a bound */
+    RIP_INFEASIBLE = 5,      /* a lower bound above its upper bound, or diverging iterates */
+    RIP_UNBOUNDED = 6,       /* a slack with a linear cost and no weight, in no active row */
+    RIP_FACTORIZATION = 7,   /* the Riccati Cholesky (or a slack pivot) failed */
+    RIP_NON_CONVEX = 8,      /* a negative R or slack weight */
+} rip_status;
 
 typedef struct {
     int N, max_iter;
     double tol, mu0, step_tol;
+    int nx, nu, ns, ng, nbx;
+    long long work_len; /* doubles in work */
 } ipm_args;
 
 /* per-stage workspace */
@@ -93,15 +123,87 @@ static double row_value(int r, int k, const double *x, const double *u, const do
     return -x[idxbx[r]];
 }
 
+#define STAGE_DOUBLES (sizeof(stage_ws) / sizeof(double) + 1)
+
+/* doubles of work for horizon N, or -1 where N < 1 or an index would overflow an int */
+long long riccati_ipm_work_size(int N) {
+    if (N < 1) return -1;
+    long long n1 = (long long)N + 1;
+    long long need = n1 * (long long)STAGE_DOUBLES + n1 * MROW * 9 + n1 * NX + (long long)N * (NU + 2 * NS) + 16;
+    long long widest = NX * NX > NG * NZ ? NX * NX : NG * NZ;
+    if (widest < MROW) widest = MROW;
+    if (need > INT_MAX / 2 || n1 * widest > INT_MAX / 2) return -1;
+    return need;
+}
+
+static int all_finite(const double *a, long long n) {
+    int bad = 0;
+    for (long long i = 0; i < n; i++) bad |= !isfinite(a[i]);
+    return !bad;
+}
+
+static int no_nan(const double *a, long long n) {
+    int bad = 0;
+    for (long long i = 0; i < n; i++) bad |= isnan(a[i]);
+    return !bad;
+}
+
+static int check_args(const ipm_args *args, const int *sidx, const int *idxbx) {
+    if (args->nx != NX || args->nu != NU || args->ns != NS || args->ng != NG || args->nbx != NBX) return 0;
+    long long need = riccati_ipm_work_size(args->N);
+    if (need < 0 || args->work_len < need || args->max_iter < 0) return 0;
+    if (!(args->tol > 0 && args->mu0 > 0 && args->step_tol > 0 && isfinite(args->mu0))) return 0;
+    for (int i = 0; i < NG; i++)
+        if (sidx[i] < -1 || sidx[i] >= NS) return 0;
+    for (int i = 0; i < NBX; i++)
+        if (idxbx[i] < 0 || idxbx[i] >= NX) return 0;
+    return 1;
+}
+
+/* non-finite data, convexity (R, Z >= 0), bounds in order; RIP_SOLVED when the data are fine */
+static int check_data(int N, const double *A, const double *B, const double *b, const double *Q, const double *q,
+                      const double *R, const double *r, const double *Zs, const double *zs, const double *C,
+                      const double *D, const double *d, const double *lbu, const double *ubu, const double *lbx,
+                      const double *ubx, const double *x0) {
+    long long n = N, n1 = n + 1;
+    int ok = all_finite(A, n * NX * NX) & all_finite(B, n * NX * NU) & all_finite(b, n * NX) &
+             all_finite(Q, n1 * NX * NX) & all_finite(q, n1 * NX) & all_finite(R, n * NU) & all_finite(r, n * NU) &
+             all_finite(Zs, n * NS) & all_finite(zs, n * NS) & all_finite(C, n * NG * NX) &
+             all_finite(D, n * NG * NU) & all_finite(x0, NX) & no_nan(d, n * NG) & no_nan(lbu, n * NU) &
+             no_nan(ubu, n * NU) & no_nan(lbx, n * NBX) & no_nan(ubx, n * NBX);
+    if (!ok) return RIP_NON_FINITE_DATA;
+    for (long long i = 0; i < n * NU; i++)
+        if (R[i] < 0) return RIP_NON_CONVEX;
+    for (long long i = 0; i < n * NS; i++)
+        if (Zs[i] < 0) return RIP_NON_CONVEX;
+    for (long long i = 0; i < n * NU; i++)
+        if (lbu[i] > ubu[i]) return RIP_INFEASIBLE;
+    for (long long i = 0; i < n * NBX; i++)
+        if (lbx[i] > ubx[i]) return RIP_INFEASIBLE;
+    return RIP_SOLVED;
+}
+
+static double finite_or_big(double v) { return isfinite(v) ? v : (v > 0 ? 2 * BIG : -2 * BIG); }
+
 int riccati_ipm(const ipm_args *args, const double *A, const double *B, const double *b, const double *Q,
                 const double *q, const double *R, const double *r, const double *Zs, const double *zs,
                 const double *C, const double *D, const int *sidx, const double *d, const double *lbu,
                 const double *ubu, const int *idxbx, const double *lbx, const double *ubx, const double *x0,
                 double *x, double *u, double *s, double *lam, double *t, double *work, double *info) {
+    for (int i = 0; i < 5; i++) info[i] = 0.0;
+    if (!check_args(args, sidx, idxbx)) {
+        info[0] = RIP_INVALID_ARGS;
+        return RIP_INVALID_ARGS;
+    }
     const int N = args->N;
+    int status = check_data(N, A, B, b, Q, q, R, r, Zs, zs, C, D, d, lbu, ubu, lbx, ubx, x0);
+    if (status != RIP_SOLVED) {
+        info[0] = status;
+        return status;
+    }
     stage_ws *ws = (stage_ws *)work;
-    /* work layout after stages: hh[(N+1)*MROW], act[(N+1)*MROW], dz buffers */
-    double *hh = work + (size_t)(N + 1) * (sizeof(stage_ws) / sizeof(double) + 1);
+    /* work layout after stages: hh[(N+1)*MROW], act[(N+1)*MROW], dz buffers, relaxed-slack flags */
+    double *hh = work + (size_t)(N + 1) * STAGE_DOUBLES;
     double *act = hh + (size_t)(N + 1) * MROW;
     double *dx = act + (size_t)(N + 1) * MROW;
     double *du = dx + (size_t)(N + 1) * NX;
@@ -113,27 +215,35 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
     double *rc = wv + (size_t)(N + 1) * MROW;
     double *dla = rc + (size_t)(N + 1) * MROW;  /* affine steps */
     double *dta = dla + (size_t)(N + 1) * MROW;
+    double *srel = dta + (size_t)(N + 1) * MROW; /* 1: slack with Z = z = 0, its rows dropped */
 
     /* bounds and masks */
-    int n_active = 0;
     for (int k = 0; k <= N; k++) {
         double *h = hh + k * MROW, *a = act + k * MROW;
         for (int i = 0; i < MROW; i++) { h[i] = 0.0; a[i] = 0.0; }
         if (k < N) {
-            for (int i = 0; i < NG; i++) { h[i] = d[k * NG + i]; a[i] = fabs(h[i]) < BIG; }
+            for (int i = 0; i < NG; i++) { h[i] = finite_or_big(d[k * NG + i]); a[i] = fabs(h[i]) < BIG; }
             for (int i = 0; i < NU; i++) {
-                h[NG + i] = ubu[k * NU + i]; a[NG + i] = fabs(h[NG + i]) < BIG;
-                h[NG + NU + i] = -lbu[k * NU + i]; a[NG + NU + i] = fabs(h[NG + NU + i]) < BIG;
+                h[NG + i] = finite_or_big(ubu[k * NU + i]); a[NG + i] = fabs(h[NG + i]) < BIG;
+                h[NG + NU + i] = -finite_or_big(lbu[k * NU + i]); a[NG + NU + i] = fabs(h[NG + NU + i]) < BIG;
+            }
+            for (int j = 0; j < NS; j++) srel[k * NS + j] = Zs[k * NS + j] == 0.0 && zs[k * NS + j] == 0.0;
+            for (int i = 0; i < NG; i++)
+                if (sidx[i] >= 0 && srel[k * NS + sidx[i]] > 0.5) a[i] = 0.0;
+            for (int j = 0; j < NS; j++) {
+                if (Zs[k * NS + j] != 0.0 || srel[k * NS + j] > 0.5) continue;
+                int used = 0;
+                for (int i = 0; i < NG; i++) used |= sidx[i] == j && a[i] > 0.5;
+                if (!used) { info[0] = RIP_UNBOUNDED; return RIP_UNBOUNDED; }
             }
         }
         if (k >= 1) {
             for (int i = 0; i < NBX; i++) {
                 int o = NG + 2 * NU;
-                h[o + i] = ubx[(k - 1) * NBX + i]; a[o + i] = fabs(h[o + i]) < BIG;
-                h[o + NBX + i] = -lbx[(k - 1) * NBX + i]; a[o + NBX + i] = fabs(h[o + NBX + i]) < BIG;
+                h[o + i] = finite_or_big(ubx[(k - 1) * NBX + i]); a[o + i] = fabs(h[o + i]) < BIG;
+                h[o + NBX + i] = -finite_or_big(lbx[(k - 1) * NBX + i]); a[o + NBX + i] = fabs(h[o + NBX + i]) < BIG;
             }
         }
-        for (int i = 0; i < MROW; i++) n_active += a[i] > 0.5;
     }
     /* initial point: u = 0, s = 0, x from the dynamics (kept feasible by every step) */
     memcpy(x, x0, sizeof(double) * NX);
@@ -157,11 +267,12 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             lam[id] = args->mu0 / t[id] > 1.0 ? args->mu0 / t[id] : 1.0;
         }
     }
-    n_active = 0;
+    int n_active = 0;
     for (int i = 0; i < (N + 1) * MROW; i++) n_active += act[i] > 0.5;
 
-    int iter = 0, status = 1; /* 0 solved, 1 max iterations, 2 numerical failure */
-    double mu = 0.0, res_in = 0.0, alpha = 0.0, step_inf = INFINITY;
+    int iter = 0;
+    status = RIP_MAX_ITER;
+    double mu = 0.0, res_in = 0.0, alpha = 0.0, step_inf = INFINITY, mu_first = 0.0, res_first = 0.0;
     for (iter = 0; iter < args->max_iter; iter++) {
         /* residuals of the inequalities and the complementarity */
         mu = 0.0;
@@ -173,13 +284,18 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 if (act[id] < 0.5) { rin[id] = 0.0; continue; }
                 double g = row_value(i, k, xk, uk, sk, C + (size_t)k * NG * NX, D + (size_t)k * NG * NU, sidx, idxbx);
                 rin[id] = g + t[id] - hh[id];
-                if (fabs(rin[id]) > res_in) res_in = fabs(rin[id]);
+                double ar = fabs(rin[id]);
+                if (ar > res_in || ar != ar) res_in = ar; /* a NaN sticks */
                 mu += lam[id] * t[id];
             }
         }
         mu = n_active > 0 ? mu / n_active : 0.0;
+        if (!isfinite(mu) || !isfinite(res_in)) { status = RIP_NON_FINITE; break; }
+        if (iter == 0) { mu_first = mu; res_first = res_in; }
+        else if (mu > DIVERGE_MU * (mu_first > 1.0 ? mu_first : 1.0) &&
+                 res_in > 1e-3 * (res_first > args->tol ? res_first : args->tol)) { status = RIP_INFEASIBLE; break; }
         /* stationarity check uses the step size: converged when mu and the residuals are small */
-        if (iter > 0 && mu < args->tol && res_in < args->tol && step_inf < args->step_tol) { status = 0; break; }
+        if (iter > 0 && mu < args->tol && res_in < args->tol && step_inf < args->step_tol) { status = RIP_SOLVED; break; }
 
         for (int pass = 0; pass < 2; pass++) {
             /* pass 0: affine (rc = lam t); pass 1: corrector (rc = lam t + dla dta - sigma mu) */
@@ -273,6 +389,8 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     /* eliminate the slacks: M -= cs' cs / hs, m -= cs' zsv / hs */
                     for (int j = 0; j < NS; j++) {
                         W->rs[j] = zsv[j];
+                        if (srel[k * NS + j] > 0.5) { W->hs[j] = 1.0; continue; } /* no rows, no cost: ds = 0 */
+                        if (!(W->hs[j] > 0.0)) { status = RIP_FACTORIZATION; goto done; }
                         double inv = 1.0 / W->hs[j];
                         if (pass == 0)
                             for (int a = 0; a < NZ; a++) {
@@ -337,7 +455,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     }
                     if (chol(Quu, W->L) != 0) {
                         /* barrier terms at round-off scale: the current iterate is the answer if it is accurate */
-                        status = (mu < 1e-9 && res_in < 1e-9) ? 0 : 2;
+                        status = (mu < 1e-9 && res_in < 1e-9) ? RIP_SOLVED : RIP_FACTORIZATION;
                         goto done;
                     }
                     for (int j = 0; j < NX; j++) {
@@ -433,10 +551,24 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             lam[id] += alpha * dl[id];
             t[id] += alpha * dt[id];
         }
-        int finite = 1;
-        for (int i = 0; i < (N + 1) * NX && finite; i++) finite = isfinite(x[i]);
-        if (!finite) { status = 2; break; }
+        if (!(all_finite(x, (long long)(N + 1) * NX) && all_finite(u, (long long)N * NU) &&
+              all_finite(s, (long long)N * NS) && all_finite(lam, (long long)(N + 1) * MROW) &&
+              all_finite(t, (long long)(N + 1) * MROW))) { status = RIP_NON_FINITE; break; }
     }
+    /* slacks of weight 0: the smallest nonnegative value that satisfies their (dropped) rows */
+    for (int k = 0; k < N && status != RIP_NON_FINITE; k++)
+        for (int j = 0; j < NS; j++) {
+            if (srel[k * NS + j] < 0.5) continue;
+            double v = 0.0;
+            for (int i = 0; i < NG; i++) {
+                if (sidx[i] != j || fabs(hh[k * MROW + i]) >= BIG) continue;
+                double g = 0.0;
+                for (int c = 0; c < NX; c++) g += C[((size_t)k * NG + i) * NX + c] * x[k * NX + c];
+                for (int c = 0; c < NU; c++) g += D[((size_t)k * NG + i) * NU + c] * u[k * NU + c];
+                if (g - hh[k * MROW + i] > v) v = g - hh[k * MROW + i];
+            }
+            s[k * NS + j] = v;
+        }
 done:
     info[0] = status;
     info[1] = iter;
@@ -444,9 +576,4 @@ done:
     info[3] = res_in;
     info[4] = alpha;
     return status;
-}
-
-int riccati_ipm_work_size(int N) {
-    return (int)((N + 1) * (sizeof(stage_ws) / sizeof(double) + 1) + (N + 1) * MROW * 10 + (N + 1) * NX +
-                 N * NU + N * NS + 16);
 }
