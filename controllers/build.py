@@ -89,7 +89,7 @@ def _check_owned_private(path: Path, st: os.stat_result, what: str) -> None:
         raise CacheSecurityError(
             f"refusing to load compiled code: the {what} {path} is writable by its group or by others "
             f"(mode {stat.filemode(st.st_mode)}), so another user could plant a library there. Fix it with "
-            f"`chmod go-w {path}` (`chmod 700` for the cache directory), or set ${CACHE_ENV} to a private "
+            f"`chmod {'700' if stat.S_ISDIR(st.st_mode) else 'go-w'} {path}`, or set ${CACHE_ENV} to a private "
             f"directory.")
 
 

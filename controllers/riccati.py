@@ -35,7 +35,7 @@ from .qp import QPResult, QPStatus, RowStructure, StoredQPData
 SOURCE = Path(__file__).with_name("riccati_ipm.c")
 FLAGS = ("-O3", "-march=native", "-fno-math-errno")
 # a build for tests: every out-of-bounds access or undefined operation aborts with a report
-SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
+SANITIZE_FLAGS = ("-O0", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
 STACK_LIMIT = 65536  # doubles of stack arrays per Riccati step (the C source's #error bound)
 
 

@@ -1,0 +1,67 @@
+/* Standalone driver of controllers/riccati_ipm.c for the sanitizer test (test_riccati_hardening.py).
+ *
+ * Reads QPs from stdin and solves each with every buffer in its own exact-size heap block, so
+ * AddressSanitizer reports any access outside them. Record (native byte order):
+ *   int32 N, max_iter, nx, nu, ns, ng, nbx, work_short   (dims as the caller claims them; work_short
+ *                                                          doubles fewer than the solver needs)
+ *   double tol, mu0, step_tol
+ *   int32 sidx[NG], idxbx[NBX]
+ *   double A, B, b, Q, q, R, r, Z, z, C, D, d, lbu, ubu, lbx, ubx, x0  (sizes from max(N, 1) and NX..NBX)
+ * Writes one line per QP: "status iterations finite", finite = 1 when x, u, s are all finite.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "riccati_ipm.c"
+
+static void *block(long long n, size_t size) {
+    void *p = malloc(n > 0 ? (size_t)n * size : 1);
+    if (!p) { fprintf(stderr, "out of memory\n"); exit(2); }
+    return p;
+}
+
+static double *read_doubles(long long n) {
+    double *p = block(n, sizeof(double));
+    if (n > 0 && fread(p, sizeof(double), (size_t)n, stdin) != (size_t)n) { fprintf(stderr, "short read\n"); exit(2); }
+    return p;
+}
+
+int main(void) {
+    int head[8];
+    while (fread(head, sizeof(int), 8, stdin) == 8) {
+        ipm_args args;
+        args.N = head[0];
+        args.max_iter = head[1];
+        args.nx = head[2]; args.nu = head[3]; args.ns = head[4]; args.ng = head[5]; args.nbx = head[6];
+        double set[3];
+        if (fread(set, sizeof(double), 3, stdin) != 3) { fprintf(stderr, "short read\n"); return 2; }
+        args.tol = set[0]; args.mu0 = set[1]; args.step_tol = set[2];
+        int *sidx = block(NG, sizeof(int)), *idxbx = block(NBX, sizeof(int));
+        if ((NG && fread(sidx, sizeof(int), NG, stdin) != NG) || (NBX && fread(idxbx, sizeof(int), NBX, stdin) != NBX)) {
+            fprintf(stderr, "short read\n");
+            return 2;
+        }
+        long long n = args.N >= 1 ? args.N : 1, n1 = n + 1, mrow = MROW;
+        double *A = read_doubles(n * NX * NX), *B = read_doubles(n * NX * NU), *b = read_doubles(n * NX);
+        double *Q = read_doubles(n1 * NX * NX), *q = read_doubles(n1 * NX), *R = read_doubles(n * NU);
+        double *r = read_doubles(n * NU), *Z = read_doubles(n * NS), *z = read_doubles(n * NS);
+        double *C = read_doubles(n * NG * NX), *D = read_doubles(n * NG * NU), *d = read_doubles(n * NG);
+        double *lbu = read_doubles(n * NU), *ubu = read_doubles(n * NU), *lbx = read_doubles(n * NBX);
+        double *ubx = read_doubles(n * NBX), *x0 = read_doubles(NX);
+        double *x = block(n1 * NX, sizeof(double)), *u = block(n * NU, sizeof(double));
+        double *s = block(n * NS, sizeof(double)), *lam = block(n1 * mrow, sizeof(double));
+        double *t = block(n1 * mrow, sizeof(double)), info[8];
+        long long need = riccati_ipm_work_size(args.N);
+        args.work_len = (need > 0 ? need : 1) - head[7];
+        double *work = block(args.work_len, sizeof(double));
+        int status = riccati_ipm(&args, A, B, b, Q, q, R, r, Z, z, C, D, sidx, d, lbu, ubu, idxbx, lbx, ubx, x0, x, u,
+                                 s, lam, t, work, info);
+        int finite = 1;
+        if (status == RIP_SOLVED || status == RIP_MAX_ITER)
+            finite = all_finite(x, n1 * NX) && all_finite(u, n * NU) && all_finite(s, n * NS);
+        printf("%d %d %d\n", status, (int)info[1], finite);
+        void *blocks[] = {sidx, idxbx, A, B, b, Q, q, R, r, Z, z, C, D, d, lbu, ubu, lbx, ubx, x0, x, u, s, lam, t, work};
+        for (size_t i = 0; i < sizeof(blocks) / sizeof(blocks[0]); i++) free(blocks[i]);
+    }
+    return 0;
+}
