@@ -41,15 +41,15 @@ class CacheSecurityError(RuntimeError):
     """The compiled-code cache (or a library in it) could be written by someone else."""
 
 
-class CompileError(RuntimeError):
-    """The C compiler failed; the message holds the command and the compiler's stderr."""
+class CompileError(subprocess.CalledProcessError):
+    """The C compiler failed; unlike its base class, the message shows the compiler's stderr."""
 
     def __init__(self, command: Sequence[str], returncode: int, stderr: str) -> None:
-        self.command = list(command)
-        self.returncode = returncode
-        self.stderr = stderr
-        super().__init__(f"{command[0]} failed with exit status {returncode}: {' '.join(command)}\n"
-                         f"{stderr.strip() or '(no output on stderr)'}")
+        super().__init__(returncode, list(command), stderr=stderr)
+
+    def __str__(self) -> str:
+        return (f"{self.cmd[0]} failed with exit status {self.returncode}: {' '.join(self.cmd)}\n"
+                f"{self.stderr.strip() or '(no output on stderr)'}")
 
 
 def cache_dir() -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import stat
+import subprocess
 import threading
 import warnings
 from pathlib import Path
@@ -136,6 +137,7 @@ def test_a_compile_error_shows_gccs_stderr(cache):
     with pytest.raises(CompileError, match=r"exit status 1(.|\n)*twice\.c:1:.*error") as info:
         compile_shared("broken", "k6", lambda tmp: _source(tmp, "double twice(double x) { return x +; }\n"), [])
     assert "error" in info.value.stderr and info.value.returncode == 1
+    assert isinstance(info.value, subprocess.CalledProcessError)  # callers catching the old error still do
     assert not any(cache.iterdir())
 
 

@@ -380,3 +380,39 @@ def test_sanitizer_build_on_fuzzed_qps(tmp_path):
             status, _, finite = (int(v) for v in line.split())
             assert RiccatiStatus(status) in expect, (dims, line)
             assert finite == 1, (dims, line)
+
+
+@pytest.mark.slow
+def test_the_backend_reports_a_nan_bound_of_the_ocp_qp_instead_of_dropping_its_row():
+    """Through RiccatiBackend on the RTI's QP: a NaN bound or matrix entry is NON_FINITE_DATA, not solved."""
+    from controllers.ocp import OCPOptions, PerceptionOCP
+    from controllers.rti import RTIOptions, RTISolver
+    from uav_perception_env.camera import Camera
+    from uav_perception_env.presets import get_platform
+    from uav_perception_env.state import hover_state
+
+    platform = get_platform("quad_x")
+    ocp = PerceptionOCP(platform, Camera(), OCPOptions(horizon=10, num_obstacles=1))
+    ps = np.zeros((11, ocp.np))
+    ps[:, ocp.params.target_position] = [2.0, 0.5, 0.0]
+    ps[:, ocp.params.target_distance] = 1.5
+    solver = RTISolver(ocp, RTIOptions(qp_backend="riccati"))
+    solver.set_parameters(ps)
+    x0 = hover_state(platform, np.zeros(3))
+    solver.initialize(x0)
+    assert solver.step(x0).status is QPStatus.SOLVED
+    backend = solver.backend
+    assert backend.solve().status is QPStatus.SOLVED
+    row = int(backend._h_rows[3])  # a stage-constraint row (eq. 4.15)
+    hi = backend._u.copy()
+    bad = hi.copy()
+    bad[row] = np.nan
+    backend.update(u=bad)
+    res = backend.solve()
+    assert res.status is QPStatus.NON_FINITE_DATA and not res.status.usable and "non_finite_data" in res.message
+    backend.update(u=hi)
+    Ax = backend._Ax.copy()
+    backend.update(Ax=np.where(np.arange(Ax.size) == 7, np.inf, Ax))
+    assert backend.solve().status is QPStatus.NON_FINITE_DATA
+    backend.update(Ax=Ax)
+    assert backend.solve().status is QPStatus.SOLVED
