@@ -281,7 +281,8 @@ def test_dimensions_out_of_range_are_refused(dims):
 
 # ---- sanitizer build on fuzzed QPs -------------------------------------------------------------------
 
-FUZZ_DIMS = [RiccatiDims(1, 1, 0, 0, 0), RiccatiDims(3, 2, 1, 2, 1), RiccatiDims(6, 3, 3, 4, 6)]
+FUZZ_DIMS = [RiccatiDims(1, 1, 0, 0, 0), RiccatiDims(2, 1, 0, 3, 0), RiccatiDims(3, 2, 1, 2, 1),
+             RiccatiDims(6, 3, 3, 4, 6)]
 
 
 def _record(dims: RiccatiDims, N: int, qp: dict, claimed: RiccatiDims | None = None, work_short: int = 0,
