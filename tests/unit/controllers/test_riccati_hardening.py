@@ -161,7 +161,9 @@ def test_contradicting_hard_rows_are_detected_as_infeasible(solver):
 
 
 def test_zero_slack_weight_drops_its_rows(solver):
-    """A slack with Z = z = 0 makes its rows free: the solution equals the QP without those rows."""
+    """A slack with Z = z = 0 makes its rows free: the solution equals the QP without those rows.
+
+    The reference QP (rows absent, weight 0) is the case that divided by zero before (1/hs, hs = 0)."""
     N = 8
     qp = random_qp(np.random.default_rng(6), DIMS, N)
     qp["d"][:] = -0.5  # the soft rows are active
@@ -417,3 +419,39 @@ def test_the_backend_reports_a_nan_bound_of_the_ocp_qp_instead_of_dropping_its_r
     assert backend.solve().status is QPStatus.NON_FINITE_DATA
     backend.update(Ax=Ax)
     assert backend.solve().status is QPStatus.SOLVED
+
+
+@pytest.mark.slow
+def test_zero_slack_weights_in_the_ocp_give_the_piqp_solution():
+    """NMPCWeights allow 0 on the obstacle and FoV slacks: the constraint is then off, and the
+    Riccati SQP reaches PIQP's controls (PIQP keeps s >= 0 and needs no special case)."""
+    from controllers.ocp import OCPOptions, PerceptionOCP
+    from controllers.qp import PIQPSettings
+    from controllers.rti import RTIOptions, RTISolver
+    from controllers.weights import follower
+    from uav_perception_env.camera import Camera
+    from uav_perception_env.presets import get_platform
+    from uav_perception_env.state import hover_state
+
+    platform = get_platform("quad_x")
+    weights = follower().with_changes(obstacle=0.0, fov_horizontal=0.0)
+    ocp = PerceptionOCP(platform, Camera(), OCPOptions(horizon=10, num_obstacles=1, weights=weights))
+    ps = np.zeros((11, ocp.np))
+    ps[:, ocp.params.target_position] = [2.0, 0.5, 0.0]
+    ps[:, ocp.params.obstacles] = [0.3, 0.6, 0.0]  # violated at the start: its slack would be active
+    ps[:, ocp.params.target_distance] = 1.5
+    ps[:, ocp.params.d_min] = 1.0
+    x0 = hover_state(platform, np.zeros(3))
+    options = {"riccati": RTIOptions(qp_backend="riccati", riccati=RiccatiSettings(tol=1e-10, step_tol=1e-9,
+                                                                                   max_iter=60)),
+               "piqp": RTIOptions(qp_backend="piqp", piqp=PIQPSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=100))}
+    controls = {}
+    for name, opts in options.items():
+        sqp = RTISolver(ocp, opts)
+        sqp.set_parameters(ps)
+        sqp.initialize(x0)
+        info = sqp.solve(x0, max_iterations=60, tolerance=1e-9)
+        assert info.status is QPStatus.SOLVED, (name, info.message)
+        assert np.all(np.isfinite(sqp.ws))
+        controls[name] = sqp.ws[:, : ocp.nu].copy()
+    np.testing.assert_allclose(controls["riccati"], controls["piqp"], rtol=1e-5, atol=1e-3)
