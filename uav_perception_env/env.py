@@ -41,7 +41,8 @@ class UAVPerceptionEnv(gym.Env):
       NMPC's native input gamma_dot = 2 Omega Omega_dot.
 
     Out-of-range entries are clipped and counted in ``info["saturations"]``; the motor's
-    rate and acceleration limits are applied by the plant and counted there too. An action
+    rate and acceleration limits are applied by the plant over the whole control period (in both
+    modes |Omega_dot| <= 180 Hz/s holds at every instant of it) and counted there too. An action
     of the wrong shape or with NaN/inf raises ``ValueError``.
 
     ## Observation Space
@@ -73,7 +74,9 @@ class UAVPerceptionEnv(gym.Env):
 
     ## Starting State
     Hovering, level, at the scenario's start, facing the target (unless the scenario fixes
-    a yaw), rotors at the hover rate. Randomized scenarios draw start, target path and
+    a yaw), rotors at the hover rate of the episode's plant (``info["plant"].hover_omega``: under
+    ``realism`` the perturbed mass and thrust coefficient's, so the vehicle starts with zero net
+    thrust; wind then acts from the first step). Randomized scenarios draw start, target path and
     obstacles from ``np_random``; ``realism`` draws mass, inertia, thrust and wind.
 
     ## Episode End
@@ -88,8 +91,19 @@ class UAVPerceptionEnv(gym.Env):
     ``action_mode``, ``control_period``, ``simulation_rate``, ``max_tilt``,
     ``preview_times``, ``max_obstacles``, ``render_mode`` (``"human"`` or ``"rgb_array"``).
 
+    ## Info
+    Fixed-shape entries, the same keys in every episode of an id (obstacle slots padded to
+    ``max_obstacles``, with ``obstacle_mask``); schema in :mod:`~uav_perception_env.info` and
+    ``docs/envs.md``. Vector envs stack it as ``SyncVectorEnv`` does.
+
     ## Version History
     - v0: initial release.
+    - v0, revised (issue 11): ``info["obstacle_distances"]`` padded to ``max_obstacles`` with inf
+      and ``info["obstacle_mask"]`` added (every vector mode works on the randomized ids);
+      acceleration mode holds the rotor-acceleration bound to the end of the control period
+      (a = -1 at low rates was 17 % past it, uncounted); under ``realism`` the rotors start at the
+      perturbed plant's hover rate instead of the nominal one (before: a net thrust of
+      (thrust scale / mass scale - 1) times the weight, within -22 % .. +29 % under ``"robustness"``).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -119,9 +133,7 @@ class UAVPerceptionEnv(gym.Env):
         world.reset_world(0, self.np_random)
         world.observe(world.active, (self.np_random,))
         self._needs_reset = False
-        info = world_info(world, 0)
-        info["scenario"] = world.episode_scenarios[0]
-        info["plant"] = world.episode_platforms[0]
+        info = world_info(world, 0, reset=True)
         if self._renderer is not None:
             self._renderer.reset()
         if self.render_mode is not None:

@@ -1,4 +1,40 @@
-"""Turn the kernel's metric rows into the ``info`` dictionaries the envs return."""
+"""Turn the kernel's metric rows into the ``info`` dictionaries the envs return.
+
+Info schema
+-----------
+One schema for the single env and every vector mode. The single env's ``info`` holds Python
+scalars and fixed-shape arrays (L = ``observation_layout.max_obstacles``, the same for every
+episode of an env, whatever number of obstacles a randomized scenario draws):
+
+==========================  ===========================  ======  ==========================================
+key                         type (single env)            unit    meaning
+==========================  ===========================  ======  ==========================================
+time                        float                        s       time since the episode's start
+target_in_fov               bool                         -       target inside the camera's FoV
+cos_beta_tgt                float                        -       cos of the target's angle to the optical axis
+target_distance             float                        m       distance to the target
+obstacle_distances          float64 (L,)                 m       distance to each obstacle slot, inf if empty
+obstacle_mask               bool (L,)                    -       the slot holds an obstacle this episode
+min_obstacle_distance       float                        m       min over the obstacles, inf without any
+control_effort              float                        -       mean_k (Omega_dot_k / Omega_dot_max)^2
+tracking_error              float                        m       ||p - p_ref|| (track scenarios only)
+constraint_violations       dict of bool                 -       fov, obstacle, speed, body_rate
+saturations                 dict of int                  -       action_clipped, rotor_rate, rotor_acceleration
+                                                                 (rotors limited this step)
+reward_terms                dict of float                -       the terms of :mod:`~uav_perception_env.rewards`
+termination_reason          str                          -       "" or one of ``kernels.TERMINATION_REASONS``
+scenario, plant             Scenario, Platform           -       reset only: the episode's draw
+==========================  ===========================  ======  ==========================================
+
+A vector env's ``info`` stacks these the way Gymnasium's ``SyncVectorEnv`` does: every key
+holds an array with a leading ``num_envs`` axis (``float64``, ``bool``, ``int64``; ``object`` for
+``termination_reason``, ``scenario`` and ``plant``), and ``"_" + key`` a bool mask of the worlds
+that report it; the nested dicts are stacked key by key, with their own masks inside. Every key
+is reported by every world at every step, except ``scenario`` and ``plant``: at ``reset()`` by
+all worlds, at ``step()`` only by the worlds that autoreset in that step (``None`` elsewhere,
+and absent when none did). So ``gym.make_vec(id, n, vectorization_mode=m)`` returns the same
+``info`` for ``m`` in ``"sync"``, ``"async"`` and ``"vector_entry_point"`` (``tests/unit/env/test_vector_modes.py``).
+"""
 
 from __future__ import annotations
 
@@ -16,75 +52,86 @@ VIOLATION_TOLERANCE = 0.01
 amounts (the NMPC's body rate peaks at 1.0007 rad/s for a 1 rad/s bound), which is not a violation
 a benchmark should count."""
 
+_REASONS = np.array(K.TERMINATION_REASONS, dtype=object)
+RESET_KEYS = ("scenario", "plant")
+"""The keys only a reset reports (see the module docstring)."""
 
-def world_info(world: WorldBatch, b: int) -> dict[str, Any]:
-    """Metrics of world ``b`` (the benchmark's quantities), as Python scalars and arrays."""
-    m = world.metrics[:, b]
-    scenario = world.episode_scenarios[b]
-    n_obs = len(scenario.obstacles)
-    distances = world.obstacle_distances[b, :n_obs].copy()
-    d_min = scenario.d_min * (1.0 - VIOLATION_TOLERANCE)
-    target_distance = float(m[K.M_TARGET_DIST])
-    code = int(world.termination[b])
+
+def _metrics(world: WorldBatch, index: int | slice) -> dict[str, Any]:
+    """The schema's entries for world ``index`` (numpy scalars) or for all worlds (``slice``: arrays).
+
+    Written once for both: an entry of the kernel's rows indexed by an int is a scalar, by a slice
+    a row. Every array is a copy, not a view of the kernel's buffers.
+    """
+    m = world.metrics[:, index].copy()  # (METRICS_SIZE,) or (METRICS_SIZE, B)
+    terms = world.terms[:, index].copy()
+    distances = world.obstacle_distances[index].copy()  # (L,) or (B, L)
+    mask = world.path_n[index, 1:1 + world.max_obstacles] > 0
+    d_min = world.world[index, K.W_D_MIN] * (1.0 - VIOLATION_TOLERANCE)
+    target_distance = m[K.M_TARGET_DIST]
+    too_close = (distances < np.expand_dims(d_min, -1)).any(axis=-1)  # absent slots are inf, never too close
     info = {
-        "time": float(world.step_index[b] * world.config.control_period),
-        "target_in_fov": bool(m[K.M_IN_FOV] > 0.5),
-        "cos_beta_tgt": float(m[K.M_COS_BETA]),
+        "time": world.step_index[index] * world.config.control_period,
+        "target_in_fov": m[K.M_IN_FOV] > 0.5,
+        "cos_beta_tgt": m[K.M_COS_BETA],
         "target_distance": target_distance,
         "obstacle_distances": distances,
-        "min_obstacle_distance": float(m[K.M_MIN_OBS_DIST]),
-        "control_effort": float(m[K.M_EFFORT]),
+        "obstacle_mask": mask,
+        "min_obstacle_distance": m[K.M_MIN_OBS_DIST],
+        "control_effort": m[K.M_EFFORT],
         "constraint_violations": {
-            "fov": bool(m[K.M_IN_FOV] < 0.5),
-            "obstacle": bool(target_distance < d_min or (n_obs > 0 and float(distances.min()) < d_min)),
-            "speed": bool(m[K.M_SPEED] > world.platform.max_speed * (1.0 + VIOLATION_TOLERANCE)),
-            "body_rate": bool(m[K.M_BODY_RATE] > world.platform.max_body_rate * (1.0 + VIOLATION_TOLERANCE)),
+            "fov": m[K.M_IN_FOV] < 0.5,
+            "obstacle": (target_distance < d_min) | too_close,
+            "speed": m[K.M_SPEED] > world.platform.max_speed * (1.0 + VIOLATION_TOLERANCE),
+            "body_rate": m[K.M_BODY_RATE] > world.platform.max_body_rate * (1.0 + VIOLATION_TOLERANCE),
         },
         "saturations": {
-            "action_clipped": int(m[K.M_CLIPPED]),
-            "rotor_rate": int(m[K.M_RATE_SAT]),
-            "rotor_acceleration": int(m[K.M_ACCEL_SAT]),
+            "action_clipped": m[K.M_CLIPPED].astype(np.int64),
+            "rotor_rate": m[K.M_RATE_SAT].astype(np.int64),
+            "rotor_acceleration": m[K.M_ACCEL_SAT].astype(np.int64),
         },
-        "reward_terms": dict(zip(REWARD_TERMS, world.terms[:, b].tolist(), strict=True)),
-        "termination_reason": K.TERMINATION_REASONS[code],
+        "reward_terms": {name: terms[i] for i, name in enumerate(REWARD_TERMS)},
+        "termination_reason": _REASONS[world.termination[index]],
     }
-    if scenario.reference is not None:
-        info["tracking_error"] = float(m[K.M_TRACK_ERR])
+    if world.scenario.reference is not None:  # the base scenario's: the same keys in every episode
+        info["tracking_error"] = m[K.M_TRACK_ERR]
     return info
 
 
-def batch_info(world: WorldBatch) -> dict[str, Any]:
-    """Metrics of every world as arrays with a leading batch axis (vector env).
+def _as_python(info: dict[str, Any]) -> dict[str, Any]:
+    """numpy scalars to Python ones (bool, int, float), recursively; arrays stay arrays."""
+    return {key: _as_python(v) if isinstance(v, dict) else v.item() if isinstance(v, np.generic) else v
+            for key, v in info.items()}
 
-    The kernel keeps one row per metric and reward term; they are copied once per call, so every
-    entry is a contiguous row of a new array (not a view of the kernel's buffers).
+
+def _with_masks(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """Add Gymnasium's ``"_" + key`` masks (a copy of ``mask`` each), recursively."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        out[key] = _with_masks(value, mask) if isinstance(value, dict) else value
+        out["_" + key] = mask.copy()
+    return out
+
+
+def world_info(world: WorldBatch, b: int, *, reset: bool = False) -> dict[str, Any]:
+    """The single env's ``info`` for world ``b`` (schema above); ``reset`` adds the episode's draw."""
+    info = _as_python(_metrics(world, b))
+    if reset:
+        info["scenario"] = world.episode_scenarios[b]
+        info["plant"] = world.episode_platforms[b]
+    return info
+
+
+def batch_info(world: WorldBatch, reset: np.ndarray | None = None) -> dict[str, Any]:
+    """The vector env's ``info``: every world's :func:`world_info`, stacked as ``SyncVectorEnv`` stacks them.
+
+    ``reset`` marks the worlds that were reset in this call: they also report ``scenario`` and ``plant``.
     """
-    m = world.metrics.copy()  # (METRICS_SIZE, B)
-    terms = world.terms.copy()  # (REWARD_SIZE, B)
-    d_min = world.world[:, K.W_D_MIN] * (1.0 - VIOLATION_TOLERANCE)
-    target_distance = m[K.M_TARGET_DIST]
-    obstacle_violation = target_distance < d_min
-    distances = world.obstacle_distances
-    for l in range(distances.shape[1]):
-        obstacle_violation |= distances[:, l] < d_min
-    counts = m[K.M_RATE_SAT:K.M_CLIPPED + 1].astype(np.int64)  # rotor rate, rotor acceleration, action clipped
-    in_fov = m[K.M_IN_FOV]
-    return {
-        "time": world.step_index * world.config.control_period,
-        "target_in_fov": in_fov > 0.5,
-        "cos_beta_tgt": m[K.M_COS_BETA],
-        "target_distance": target_distance,
-        "obstacle_distances": distances.copy(),
-        "min_obstacle_distance": m[K.M_MIN_OBS_DIST],
-        "tracking_error": m[K.M_TRACK_ERR],
-        "control_effort": m[K.M_EFFORT],
-        "fov_violation": in_fov < 0.5,
-        "obstacle_violation": obstacle_violation,
-        "speed_violation": m[K.M_SPEED] > world.platform.max_speed * (1.0 + VIOLATION_TOLERANCE),
-        "body_rate_violation": m[K.M_BODY_RATE] > world.platform.max_body_rate * (1.0 + VIOLATION_TOLERANCE),
-        "action_clipped": counts[K.M_CLIPPED - K.M_RATE_SAT],
-        "rotor_rate_saturations": counts[0],
-        "rotor_acceleration_saturations": counts[K.M_ACCEL_SAT - K.M_RATE_SAT],
-        "reward_terms": {name: terms[i] for i, name in enumerate(REWARD_TERMS)},
-        "termination_code": world.termination.copy(),
-    }
+    info = _with_masks(_metrics(world, slice(None)), np.ones(world.num_worlds, dtype=np.bool_))
+    if reset is not None and reset.any():
+        for key, objects in zip(RESET_KEYS, (world.episode_scenarios, world.episode_platforms), strict=True):
+            column = np.full(world.num_worlds, None, dtype=object)
+            for b in np.flatnonzero(reset):
+                column[b] = objects[b]
+            info[key], info["_" + key] = column, reset.copy()
+    return info

@@ -92,10 +92,12 @@ def _lane_column(b, size):
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
-    Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period, with
-    Omega_dot in bounds over the whole period (so Omega changes by at most 180 Hz/s * T per step).
-    Acceleration mode: Omega_dot = a * Omega_dot_max (a = 0 holds the rates), u = 2 Omega Omega_dot.
-    Then |Omega_dot| = |u| / (2 Omega) is held in bounds and gamma kept in [Omega_min^2, Omega_max^2].
+    Rate mode: Omega_cmd in [Omega_min, Omega_max], gamma ramps to Omega_cmd^2 over the period.
+    Acceleration mode: Omega_dot = a * Omega_dot_max at the start of the period (a = 0 holds the
+    rates), u = 2 Omega Omega_dot, the NMPC's input gamma_dot.
+    Both modes then hold Omega_dot = u / (2 Omega(t)) in bounds over the whole period: gamma_dot is
+    constant, so Omega_dot peaks at the start when speeding up and at the end when slowing down
+    (Omega changes by at most 180 Hz/s * T per step); and gamma is kept in [Omega_min^2, Omega_max^2].
     """
     num_rotors = action.shape[1]
     o_min = config[C_OMEGA_MIN]
@@ -120,22 +122,17 @@ def _rotor_input(b, x, action, config, u, metrics):
         if config[C_ACTION_MODE] == ACTION_MODE_RATE:
             cmd = o_min + 0.5 * (a + 1.0) * (o_max - o_min)
             uk = (cmd * cmd - gamma) / period
-            # Slowing down with gamma_dot held, |Omega_dot| = |u| / (2 Omega) peaks at the end of the
-            # period: hold it to Omega_dot_min there (Omega_end = s with s^2 - 2 od_min T s - gamma = 0).
-            s_end = od_min * period + math.sqrt(od_min * od_min * period * period + gamma)
-            u_slowest = (s_end * s_end - gamma) / period
-            if uk < u_slowest:
-                uk = u_slowest
-                accel_sat += 1.0
         else:
             od = a * od_max if a >= 0.0 else -a * od_min
             uk = 2.0 * omega * od
-        od = uk / (2.0 * omega)
-        if od > od_max:
+        # Slowing down: Omega_dot_min at the end of the period, Omega_end = s with s^2 - 2 od_min T s - gamma = 0.
+        s_end = od_min * period + math.sqrt(od_min * od_min * period * period + gamma)
+        u_slowest = (s_end * s_end - gamma) / period
+        if uk > 2.0 * omega * od_max:  # speeding up: Omega_dot_max at the start
             uk = 2.0 * omega * od_max
             accel_sat += 1.0
-        elif od < od_min:
-            uk = 2.0 * omega * od_min
+        elif uk < u_slowest:
+            uk = u_slowest
             accel_sat += 1.0
         gamma_end = gamma + uk * period
         if gamma_end > o_max * o_max + 1e-9:

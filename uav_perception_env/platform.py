@@ -14,9 +14,11 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import ConfigError, require
+from .errors import ConfigError, require, require_number
 
 GRAVITY = 9.81  # m/s^2, table 5.1
+SCALAR_FIELDS = ("mass", "thrust_coefficient", "drag_coefficient", "omega_min", "omega_max", "omega_dot_min",
+                 "omega_dot_max", "max_speed", "max_body_rate", "gravity")
 
 
 def _frozen_array(value: object, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -92,6 +94,8 @@ class Platform:
         require(bool(np.all(np.linalg.eigvalsh(inertia) > 0)), "Platform.inertia",
                 "positive definite", np.linalg.eigvalsh(inertia).tolist())
         object.__setattr__(self, "inertia", inertia)
+        for name in SCALAR_FIELDS:
+            require_number(getattr(self, name), f"Platform.{name}")
         for name in ("mass", "thrust_coefficient", "gravity", "max_speed", "max_body_rate"):
             value = getattr(self, name)
             require(np.isfinite(value) and value > 0, f"Platform.{name}", "finite and > 0", value)
@@ -101,8 +105,11 @@ class Platform:
                 "finite and > 0 (rotors never stop or reverse, section 4.1.3)", self.omega_min)
         require(np.isfinite(self.omega_max) and self.omega_max > self.omega_min, "Platform.omega_max",
                 f"finite and > omega_min = {self.omega_min}", self.omega_max)
-        require(self.omega_dot_min < 0, "Platform.omega_dot_min", "< 0", self.omega_dot_min)
-        require(self.omega_dot_max > 0, "Platform.omega_dot_max", "> 0", self.omega_dot_max)
+        # A motor has a finite acceleration: an inf bound would put inf into the first step's rotor input.
+        require(np.isfinite(self.omega_dot_min) and self.omega_dot_min < 0, "Platform.omega_dot_min",
+                "finite and < 0 Hz/s", self.omega_dot_min)
+        require(np.isfinite(self.omega_dot_max) and self.omega_dot_max > 0, "Platform.omega_dot_max",
+                "finite and > 0 Hz/s", self.omega_dot_max)
         gamma = self.hover_gamma  # raises if the platform cannot hover
         assert gamma.shape == (k,)
 

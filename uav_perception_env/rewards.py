@@ -6,7 +6,7 @@ from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 
-from .errors import require
+from .errors import require, require_number
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class RewardWeights:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            require_number(value, f"RewardWeights.{f.name}")
             require(np.isfinite(value) and value >= 0, f"RewardWeights.{f.name}", "finite and >= 0", value)
 
     @classmethod

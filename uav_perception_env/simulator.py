@@ -18,14 +18,14 @@ from numba.core.errors import NumbaIRAssumptionWarning
 
 from . import kernels as K
 from .camera import Camera
-from .errors import ConfigError, require
+from .errors import ConfigError, require, require_number
 from .lane_integrator import LANES, LaneLayout, lane_integrator
 from .observation import ObservationLayout
 from .platform import Platform
 from .realism import NUM_GUSTS, Realism
 from .rewards import RewardWeights
 from .scenarios import Scenario
-from .state import hover_state, state_size
+from .state import GAMMA_START, hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
 SIMULATION_RATE = 200.0  # Hz, section 5.1
@@ -57,7 +57,10 @@ class SimulationConfig:
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
-        require(self.action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}", self.action_mode)
+        require(isinstance(self.action_mode, str) and self.action_mode in ACTION_MODES, "action_mode",
+                f"one of {ACTION_MODES}", self.action_mode)
+        for name in ("control_period", "simulation_rate", "max_tilt"):
+            require_number(getattr(self, name), name)
         require(np.isfinite(self.simulation_rate) and self.simulation_rate > 0, "simulation_rate", "> 0 Hz",
                 self.simulation_rate)
         require(np.isfinite(self.control_period) and self.control_period > 0, "control_period", "> 0 s",
@@ -66,11 +69,15 @@ class SimulationConfig:
         require(abs(substeps - round(substeps)) < 1e-9 and round(substeps) >= 1, "control_period",
                 f"a positive multiple of 1/simulation_rate = {1 / self.simulation_rate:g} s", self.control_period)
         require(0 < self.max_tilt <= np.pi, "max_tilt", "in (0, pi] rad", self.max_tilt)
-        require(np.ndim(self.preview_times) == 1 and len(self.preview_times) >= 1
-                and all(np.isfinite(t) and t >= 0 for t in self.preview_times), "preview_times",
+        require(np.ndim(self.preview_times) == 1 and len(self.preview_times) >= 1, "preview_times",
                 "a non-empty tuple of times >= 0 s", self.preview_times)
-        require(self.max_obstacles is None or (isinstance(self.max_obstacles, int | np.integer)
-                                               and self.max_obstacles >= 0), "max_obstacles", "an int >= 0 or None",
+        for i, t in enumerate(self.preview_times):
+            require_number(t, f"preview_times[{i}]")
+        require(all(np.isfinite(t) and t >= 0 for t in self.preview_times), "preview_times",
+                "a non-empty tuple of times >= 0 s", self.preview_times)
+        if self.max_obstacles is not None:
+            require_number(self.max_obstacles, "max_obstacles", integer=True)
+        require(self.max_obstacles is None or self.max_obstacles >= 0, "max_obstacles", "an int >= 0 or None",
                 self.max_obstacles)
         if not isinstance(self.reward_weights, RewardWeights):
             raise ConfigError(f"reward_weights must be a RewardWeights (got {type(self.reward_weights).__name__})")
@@ -117,7 +124,12 @@ class WorldBatch:
 
     def __init__(self, platform: Platform, camera: Camera, scenario: Scenario, realism: Realism,
                  config: SimulationConfig, num_worlds: int) -> None:
+        require_number(num_worlds, "num_envs", integer=True)
         require(num_worlds >= 1, "num_envs", ">= 1", num_worlds)
+        # A period longer than the episode gives episodes of no step (and a vector env resetting forever).
+        require(config.control_period <= scenario.duration, "control_period",
+                f"<= the scenario's duration {scenario.duration:g} s (at least one step per episode)",
+                config.control_period)
         self.platform, self.camera, self.scenario, self.realism, self.config = (
             platform, camera, scenario, realism, config)
         self.num_worlds = num_worlds
@@ -217,6 +229,9 @@ class WorldBatch:
         x0, max_steps, world_row, path_t, path_p, path_v, path_n = self._scenario_rows(scenario)
         lane_parameters = self._plant_column(plant)
         self.state[b] = x0
+        if plant is not self.platform:  # start at the perturbed plant's hover, not the nominal one's
+            self.state[b, GAMMA_START:] = plant.hover_gamma
+        x0 = self.state[b]
         self.step_index[b] = 0
         self.max_steps[b] = max_steps
         self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0

@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from .camera import Camera
 from .config import resolve
-from .errors import ConfigError
+from .errors import ConfigError, require, require_number
 from .info import batch_info
 from .platform import Platform
 from .realism import Realism
@@ -27,7 +27,9 @@ class UAVPerceptionVectorEnv(VectorEnv):
 
     World ``i`` reset with ``seed=s`` equals a single env reset with ``seed=s + i``, step for
     step (like ``SyncVectorEnv``). Autoreset is Gymnasium's next-step mode: the step after an
-    episode ends returns that world's reset observation, reward 0 and no termination.
+    episode ends returns that world's reset observation, reward 0 and no termination. ``info``
+    is the single env's, stacked as ``SyncVectorEnv`` stacks it (schema in
+    :mod:`~uav_perception_env.info`), so this env, ``"sync"`` and ``"async"`` agree step for step.
     Built by ``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``.
     """
 
@@ -37,8 +39,10 @@ class UAVPerceptionVectorEnv(VectorEnv):
                  camera: Camera | dict | None = None, realism: Realism | dict | str | None = None,
                  reward_weights: RewardWeights | dict | None = None, render_mode: str | None = None,
                  max_episode_steps: int | None = None, **sim_options: Any) -> None:
-        if max_episode_steps is not None and max_episode_steps < 1:
-            raise ConfigError(f"max_episode_steps must be >= 1 or None (got {max_episode_steps})")
+        require_number(num_envs, "num_envs", integer=True)
+        if max_episode_steps is not None:
+            require_number(max_episode_steps, "max_episode_steps", integer=True)
+            require(max_episode_steps >= 1, "max_episode_steps", ">= 1 or None", max_episode_steps)
         if render_mode is not None:
             raise ConfigError(f"render_mode must be None for the vector env (got {render_mode!r}); "
                               "render a single UAVPerceptionEnv instead")
@@ -56,6 +60,7 @@ class UAVPerceptionVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._all = np.ones(num_envs, dtype=np.bool_)
+        self._needs_reset = True
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is None:
@@ -74,9 +79,12 @@ class UAVPerceptionVectorEnv(VectorEnv):
             world.reset_world(b, self._rngs[b])
         world.observe(self._all, self._rngs)
         self._autoreset[:] = False
-        return world.obs.copy(), batch_info(world)
+        self._needs_reset = False
+        return world.obs.copy(), batch_info(world, self._all)
 
     def step(self, actions: np.ndarray):
+        if self._needs_reset:
+            raise RuntimeError("UAVPerceptionVectorEnv.step called before reset()")
         world = self._world
         shape = np.shape(actions)
         if shape != (self.num_envs, self.platform.num_rotors):
@@ -100,7 +108,7 @@ class UAVPerceptionVectorEnv(VectorEnv):
             truncated |= world.step_index >= self.max_episode_steps
         self._autoreset = terminated | truncated
         world.active[:] = True
-        return (world.obs.copy(), world.reward.copy(), terminated, truncated, batch_info(world))
+        return (world.obs.copy(), world.reward.copy(), terminated, truncated, batch_info(world, resetting))
 
     @property
     def states(self) -> np.ndarray:

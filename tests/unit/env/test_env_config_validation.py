@@ -66,6 +66,9 @@ INVALID = {
     "omega_dot_max not positive": (_quad(omega_dot_max=0.0), r"Platform\.omega_dot_max"),
     "omega_dot_min not negative": (_quad(omega_dot_min=5.0), r"Platform\.omega_dot_min"),
     "max_body_rate zero": (_quad(max_body_rate=0.0), r"Platform\.max_body_rate"),
+    "omega_dot_max infinite": (_quad(omega_dot_max=np.inf), r"Platform\.omega_dot_max must be finite"),
+    "omega_dot_min infinite": (_quad(omega_dot_min=-np.inf), r"Platform\.omega_dot_min must be finite"),
+    "mass a string": (_quad(mass="0.9"), r"Platform\.mass must be a real number \(got '0\.9' of type str\)"),
     # Camera
     "fov of pi": (lambda: Camera(fov_horizontal=np.pi), r"Camera\.fov_horizontal"),
     "negative vertical fov": (lambda: Camera(fov_vertical=-0.1), r"Camera\.fov_vertical"),
@@ -108,6 +111,8 @@ INVALID = {
     "nan position noise": (lambda: Realism(position_noise=float("nan")), r"Realism\.position_noise"),
     # RewardWeights
     "negative reward weight": (lambda: RewardWeights(alive=-1.0), r"RewardWeights\.alive"),
+    "reward weight a string": (_make(reward_weights={"alive": "1"}),
+                               r"RewardWeights\.alive must be a real number \(got '1' of type str\)"),
     # SimulationConfig
     "control period not a multiple of 1/200 s": (lambda: SimulationConfig(control_period=0.012), r"control_period"),
     "control period zero": (lambda: SimulationConfig(control_period=0.0), r"control_period"),
@@ -118,6 +123,16 @@ INVALID = {
     "fractional max_obstacles": (lambda: SimulationConfig(max_obstacles=2.5), r"max_obstacles"),
     "preview_times a scalar": (_make(preview_times=0.5), r"preview_times"),
     "infinite preview time": (lambda: SimulationConfig(preview_times=(0.0, np.inf)), r"preview_times"),
+    "preview time a string": (lambda: SimulationConfig(preview_times=(0.0, "0.5")),
+                              r"preview_times\[1\] must be a real number"),
+    "control period a string": (_make(control_period="0.015"),
+                                r"control_period must be a real number \(got '0\.015' of type str\)"),
+    "simulation rate a string": (lambda: SimulationConfig(simulation_rate="200"), r"simulation_rate must be a real"),
+    "max_obstacles a bool": (_make(max_obstacles=True), r"max_obstacles must be an integer \(got True of type bool\)"),
+    "control period longer than the episode": (_make(control_period=10.0),
+                                               r"control_period must be <= the scenario's duration 8 s"),
+    "vector env control period longer than the episode": (
+        lambda: UAVPerceptionVectorEnv(num_envs=2, scenario="follow", control_period=8.5), r"control_period.*duration"),
     # env kwargs, through gym.make
     "unknown env kwarg": (_make(contrl_period=0.015), r"unknown env option.*contrl_period"),
     "unknown platform name": (_make(platform="octo"), r"platform.*quad_x"),
@@ -132,6 +147,13 @@ INVALID = {
     "max_obstacles below the scenario's count": (
         lambda: gym.make("UAVPerception/FollowObstacles-v0", max_obstacles=1), r"max_obstacles"),
     "vector env with zero worlds": (lambda: UAVPerceptionVectorEnv(num_envs=0), r"num_envs"),
+    "vector env with 2.5 worlds": (lambda: UAVPerceptionVectorEnv(num_envs=2.5),
+                                   r"num_envs must be an integer \(got 2\.5 of type float\)"),
+    "vector env with 2.5 worlds through make_vec": (
+        lambda: gym.make_vec("UAVPerception/Follow-v0", num_envs=2.5, vectorization_mode="vector_entry_point"),
+        r"num_envs must be an integer"),
+    "vector env max_episode_steps fractional": (lambda: UAVPerceptionVectorEnv(num_envs=1, max_episode_steps=2.5),
+                                                r"max_episode_steps must be an integer"),
     "vector env max_episode_steps zero": (lambda: UAVPerceptionVectorEnv(num_envs=1, max_episode_steps=0),
                                           r"max_episode_steps"),
     "platform of the wrong type": (lambda: UAVPerceptionEnv(platform=4), r"platform"),

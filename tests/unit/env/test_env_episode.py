@@ -174,10 +174,11 @@ def test_info_metrics_are_consistent_with_the_observation(env_id):
         fields = layout.unpack(obs)
         scenario = env.unwrapped.episode_scenario
         assert info["target_distance"] == pytest.approx(np.linalg.norm(fields["target_rel_position"]), rel=1e-6)
-        distances = info["obstacle_distances"]
-        assert distances.shape == (len(scenario.obstacles),)
         mask = fields["obstacle_mask"]
         assert mask.sum() == len(scenario.obstacles)
+        np.testing.assert_array_equal(info["obstacle_mask"], mask > 0.5)
+        distances = info["obstacle_distances"][info["obstacle_mask"]]
+        assert distances.shape == (len(scenario.obstacles),)
         np.testing.assert_allclose(distances, np.linalg.norm(fields["obstacle_rel_positions"][mask > 0.5], axis=1),
                                    rtol=1e-6)
         if len(distances):
@@ -208,11 +209,11 @@ def test_randomized_obstacle_count_matches_the_info(env_id):
         obs, info = env.reset(seed=seed)
         n = len(env.unwrapped.episode_scenario.obstacles)
         counts.add(n)
-        assert info["obstacle_distances"].shape == (n,)
-        assert layout.unpack(obs)["obstacle_mask"].sum() == n
+        assert info["obstacle_distances"].shape == (layout.max_obstacles,)  # fixed shape, padded with inf
+        assert info["obstacle_mask"].sum() == layout.unpack(obs)["obstacle_mask"].sum() == n
         assert n <= layout.max_obstacles
         obs, _, _, _, info = env.step(env.action_space.sample())
-        assert info["obstacle_distances"].shape == (n,)
+        assert np.isfinite(info["obstacle_distances"]).sum() == info["obstacle_mask"].sum() == n
     assert len(counts) >= 2  # the count really varies
     env.close()
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from envtest_utils import hover_action
 
-from uav_perception_env import UAVPerceptionEnv
+from uav_perception_env import Realism, UAVPerceptionEnv
 
 PERIOD = 0.015
 MAX_STEP_HZ = 180.0 * PERIOD  # 2.7 Hz per control step at |Omega_dot| <= 180 Hz/s
@@ -101,6 +101,66 @@ def test_acceleration_mode_counts_the_rate_bound():
         assert np.all(rotor_rates(env) <= 110.0 + 1e-9)
     np.testing.assert_allclose(rotor_rates(env), 110.0, rtol=1e-12)
     assert saturated[0] == 0 and saturated[-1] == 4
+
+
+def test_acceleration_mode_holds_the_deceleration_bound_to_the_end_of_the_period():
+    """a = -1 at 20 Hz: with gamma_dot = 2 Omega_0 (-180) held, Omega_dot = gamma_dot / (2 Omega) would reach
+    -210.7 Hz/s by the end of the 0.015 s period. The bound holds at the end instead, and is counted."""
+    env = UAVPerceptionEnv(action_mode="acceleration")
+    env.reset(seed=0)
+    env._world.state[0, 13:] = 20.0**2
+    _, _, _, _, info = env.step(-np.ones(4))
+    gamma_end = env.state[13:]
+    gamma_dot = (gamma_end - 20.0**2) / PERIOD
+    np.testing.assert_allclose(gamma_dot / (2.0 * np.sqrt(gamma_end)), -180.0, rtol=1e-9)
+    assert np.all(np.sqrt(gamma_end) > env.platform.omega_min)  # the rate bound plays no part
+    assert info["saturations"] == {"action_clipped": 0, "rotor_rate": 0, "rotor_acceleration": 4}
+
+
+@pytest.mark.parametrize("mode", ["rate", "acceleration"])
+def test_rotor_acceleration_bound_holds_at_both_ends_of_every_period(mode):
+    """Random actions in either mode: |Omega_dot| <= 180 Hz/s at the start and at the end of each period
+    (Omega_dot is monotonic in between, gamma_dot being constant), and the rotors at the bound are counted."""
+    env = UAVPerceptionEnv(action_mode=mode)
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    limited_steps = 0
+    for _ in range(120):
+        gamma_start = env.state[13:]
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 4))
+        gamma_end = env.state[13:]
+        gamma_dot = (gamma_end - gamma_start) / PERIOD
+        peak = np.maximum(np.abs(gamma_dot / (2.0 * np.sqrt(gamma_start))),
+                          np.abs(gamma_dot / (2.0 * np.sqrt(gamma_end))))
+        assert np.all(peak <= 180.0 * (1.0 + 1e-9))
+        at_bound = int(np.isclose(peak, 180.0, rtol=1e-9).sum())
+        counted = info["saturations"]["rotor_acceleration"]
+        # a rotor limited in acceleration and then by the rate bound ends below 180 Hz/s, still counted
+        assert at_bound <= counted <= at_bound + info["saturations"]["rotor_rate"]
+        limited_steps += int(counted > 0)
+        if terminated or truncated:
+            env.reset()
+    assert limited_steps >= 5  # the bound was exercised
+
+
+def test_robustness_episode_starts_at_the_perturbed_plants_hover():
+    """Under model mismatch the rotors start at the sampled plant's hover rate: no net force or torque, so
+    without wind the vehicle stays at rest with the rates held (it used to start with up to -22 %..+29 %
+    of its weight in net thrust)."""
+    windless = Realism(mass_scale=(0.85, 1.15), inertia_scale=(0.8, 1.2), thrust_scale=(0.9, 1.1))
+    env = UAVPerceptionEnv(scenario="follow_random", realism=windless, action_mode="acceleration")
+    masses = set()
+    for seed in range(4):
+        _, info = env.reset(seed=seed)
+        plant = info["plant"]
+        masses.add(plant.mass)
+        np.testing.assert_allclose(rotor_rates(env), plant.hover_omega, rtol=1e-12)
+        wrench = plant.allocation_matrix @ env.state[13:] - np.array([0.0, 0.0, plant.mass * plant.gravity, 0, 0, 0])
+        np.testing.assert_allclose(wrench, 0.0, atol=1e-9)
+        for _ in range(20):
+            env.step(np.zeros(4))
+        np.testing.assert_allclose(env.state[7:13], 0.0, atol=1e-9)  # velocity and body rates
+    assert len(masses) == 4 and env.platform.mass not in masses  # really perturbed
 
 
 @pytest.mark.parametrize("scale", [1.5, 7.0])

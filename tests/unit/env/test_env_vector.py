@@ -7,9 +7,10 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from envtest_utils import assert_info_equal, unstack_info
 
 import uav_perception_env
-from uav_perception_env import UAVPerceptionVectorEnv, get_scenario, kernels, simulator, static
+from uav_perception_env import UAVPerceptionVectorEnv, get_scenario, simulator, static
 from uav_perception_env.lane_integrator import LANES
 
 ENV_IDS = sorted(uav_perception_env.ENV_IDS)
@@ -32,7 +33,7 @@ def compare_with_single_envs(env_id: str, num_envs: int, num_steps: int, seed: i
     for i, env in enumerate(singles):
         single_obs, single_info = env.reset(seed=seed + i)
         np.testing.assert_array_equal(obs[i], single_obs)
-        assert info["target_distance"][i] == single_info["target_distance"]
+        assert_info_equal(unstack_info(info, i), single_info)
     rng = np.random.default_rng(seed)
     done = np.zeros(num_envs, dtype=bool)
     counts = {"terminated": 0, "truncated": 0, "autoreset_steps": 0}
@@ -42,8 +43,9 @@ def compare_with_single_envs(env_id: str, num_envs: int, num_steps: int, seed: i
         for i, env in enumerate(singles):
             if done[i]:
                 # next-step autoreset: this step returns the reset observation, reward 0, no end
-                single_obs, _ = env.reset()
+                single_obs, single_info = env.reset()
                 np.testing.assert_array_equal(obs[i], single_obs)
+                assert_info_equal(unstack_info(info, i), single_info)
                 assert reward[i] == 0.0
                 assert not terminated[i] and not truncated[i]
                 counts["autoreset_steps"] += 1
@@ -54,16 +56,7 @@ def compare_with_single_envs(env_id: str, num_envs: int, num_steps: int, seed: i
             assert reward[i] == single_reward
             assert terminated[i] == single_term and truncated[i] == single_trunc
             np.testing.assert_array_equal(vec.unwrapped.states[i], env.unwrapped.state)
-            assert info["target_distance"][i] == single_info["target_distance"]
-            assert info["cos_beta_tgt"][i] == single_info["cos_beta_tgt"]
-            assert bool(info["target_in_fov"][i]) == single_info["target_in_fov"]
-            n_obs = len(single_info["obstacle_distances"])
-            np.testing.assert_array_equal(info["obstacle_distances"][i, :n_obs], single_info["obstacle_distances"])
-            for name, value in single_info["reward_terms"].items():
-                assert info["reward_terms"][name][i] == value
-            assert info["rotor_acceleration_saturations"][i] == single_info["saturations"]["rotor_acceleration"]
-            code = kernels.TERMINATION_REASONS.index(single_info["termination_reason"])
-            assert info["termination_code"][i] == code
+            assert_info_equal(unstack_info(info, i), single_info)
             done[i] = single_term or single_trunc
             counts["terminated"] += int(single_term)
             counts["truncated"] += int(single_trunc)

@@ -24,7 +24,7 @@ def _info_with_body_rate(rate: float) -> tuple[dict, dict]:
 def test_body_rate_violation_has_a_tolerance(rate, violated):
     single, batch = _info_with_body_rate(rate)
     assert single["constraint_violations"]["body_rate"] is violated
-    assert bool(batch["body_rate_violation"][0]) is violated
+    assert bool(batch["constraint_violations"]["body_rate"][0]) is violated
 
 
 def test_obstacle_violation_below_99_percent_of_d_min():
@@ -37,4 +37,4 @@ def test_obstacle_violation_below_99_percent_of_d_min():
         world.state[0, 0:3] = target - np.array([fraction * d_min, 0.0, 0.0])
         world.observe(np.ones(1, dtype=bool), (env.unwrapped.np_random,))
         assert world_info(world, 0)["constraint_violations"]["obstacle"] is violated
-        assert bool(batch_info(world)["obstacle_violation"][0]) is violated
+        assert bool(batch_info(world)["constraint_violations"]["obstacle"][0]) is violated
