@@ -52,26 +52,39 @@ VIOLATION_TOLERANCE = 0.01
 amounts (the NMPC's body rate peaks at 1.0007 rad/s for a 1 rad/s bound), which is not a violation
 a benchmark should count."""
 
-_REASONS = np.array(K.TERMINATION_REASONS, dtype=object)
+_REASONS = np.array(K.TERMINATION_REASONS, dtype=object)  # indexed by an int: the str; by an array: objects
 RESET_KEYS = ("scenario", "plant")
 """The keys only a reset reports (see the module docstring)."""
 
 
-def _metrics(world: WorldBatch, index: int | slice) -> dict[str, Any]:
-    """The schema's entries for world ``index`` (numpy scalars) or for all worlds (``slice``: arrays).
+def _metrics(world: WorldBatch, index: int | None) -> dict[str, Any]:
+    """The schema's entries of world ``index`` (Python scalars), or of every world (``None``: arrays).
 
-    Written once for both: an entry of the kernel's rows indexed by an int is a scalar, by a slice
-    a row. Every array is a copy, not a view of the kernel's buffers.
+    Written once for both: the kernel's rows come in as Python floats of one world (``tolist``, so
+    that the single env's entries cost no numpy scalar arithmetic) or as whole rows, and the same
+    expressions give scalars or arrays. Every array is a copy, not a view of the kernel's buffers.
     """
-    m = world.metrics[:, index].copy()  # (METRICS_SIZE,) or (METRICS_SIZE, B)
-    terms = world.terms[:, index].copy()
-    distances = world.obstacle_distances[index].copy()  # (L,) or (B, L)
-    mask = world.path_n[index, 1:1 + world.max_obstacles] > 0
-    d_min = world.world[index, K.W_D_MIN] * (1.0 - VIOLATION_TOLERANCE)
+    max_obs = world.max_obstacles
+    if index is None:
+        m, terms = world.metrics.copy(), world.terms.copy()  # (METRICS_SIZE, B), (REWARD_SIZE, B)
+        steps, d_min, code = world.step_index.copy(), world.world[:, K.W_D_MIN], world.termination
+        distances, mask = world.obstacle_distances.copy(), np.empty((world.num_worlds, max_obs), dtype=np.bool_)
+        for l in range(max_obs):  # slot by slot: a compare over the strided (B, L) block costs 2.5x more
+            np.greater(world.path_n[:, 1 + l], 0, out=mask[:, l])
+        slots, count = distances.T, _int64
+    else:
+        m, terms = world.metrics[:, index].tolist(), world.terms[:, index].tolist()
+        steps, d_min, code = int(world.step_index[index]), float(world.world[index, K.W_D_MIN]), \
+            int(world.termination[index])
+        distances, mask = world.obstacle_distances[index].copy(), world.path_n[index, 1:1 + max_obs] > 0
+        slots, count = distances.tolist(), int
+    d_min = d_min * (1.0 - VIOLATION_TOLERANCE)
     target_distance = m[K.M_TARGET_DIST]
-    too_close = (distances < np.expand_dims(d_min, -1)).any(axis=-1)  # absent slots are inf, never too close
+    obstacle = target_distance < d_min
+    for d in slots:  # an empty slot is inf: never too close
+        obstacle |= d < d_min
     info = {
-        "time": world.step_index[index] * world.config.control_period,
+        "time": steps * world.config.control_period,
         "target_in_fov": m[K.M_IN_FOV] > 0.5,
         "cos_beta_tgt": m[K.M_COS_BETA],
         "target_distance": target_distance,
@@ -81,27 +94,25 @@ def _metrics(world: WorldBatch, index: int | slice) -> dict[str, Any]:
         "control_effort": m[K.M_EFFORT],
         "constraint_violations": {
             "fov": m[K.M_IN_FOV] < 0.5,
-            "obstacle": (target_distance < d_min) | too_close,
+            "obstacle": obstacle,
             "speed": m[K.M_SPEED] > world.platform.max_speed * (1.0 + VIOLATION_TOLERANCE),
             "body_rate": m[K.M_BODY_RATE] > world.platform.max_body_rate * (1.0 + VIOLATION_TOLERANCE),
         },
         "saturations": {
-            "action_clipped": m[K.M_CLIPPED].astype(np.int64),
-            "rotor_rate": m[K.M_RATE_SAT].astype(np.int64),
-            "rotor_acceleration": m[K.M_ACCEL_SAT].astype(np.int64),
+            "action_clipped": count(m[K.M_CLIPPED]),
+            "rotor_rate": count(m[K.M_RATE_SAT]),
+            "rotor_acceleration": count(m[K.M_ACCEL_SAT]),
         },
-        "reward_terms": {name: terms[i] for i, name in enumerate(REWARD_TERMS)},
-        "termination_reason": _REASONS[world.termination[index]],
+        "reward_terms": dict(zip(REWARD_TERMS, terms, strict=True)),
+        "termination_reason": _REASONS[code],
     }
     if world.scenario.reference is not None:  # the base scenario's: the same keys in every episode
         info["tracking_error"] = m[K.M_TRACK_ERR]
     return info
 
 
-def _as_python(info: dict[str, Any]) -> dict[str, Any]:
-    """numpy scalars to Python ones (bool, int, float), recursively; arrays stay arrays."""
-    return {key: _as_python(v) if isinstance(v, dict) else v.item() if isinstance(v, np.generic) else v
-            for key, v in info.items()}
+def _int64(row: np.ndarray) -> np.ndarray:
+    return row.astype(np.int64)
 
 
 def _with_masks(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
@@ -115,7 +126,7 @@ def _with_masks(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
 
 def world_info(world: WorldBatch, b: int, *, reset: bool = False) -> dict[str, Any]:
     """The single env's ``info`` for world ``b`` (schema above); ``reset`` adds the episode's draw."""
-    info = _as_python(_metrics(world, b))
+    info = _metrics(world, b)
     if reset:
         info["scenario"] = world.episode_scenarios[b]
         info["plant"] = world.episode_platforms[b]
@@ -127,7 +138,7 @@ def batch_info(world: WorldBatch, reset: np.ndarray | None = None) -> dict[str, 
 
     ``reset`` marks the worlds that were reset in this call: they also report ``scenario`` and ``plant``.
     """
-    info = _with_masks(_metrics(world, slice(None)), np.ones(world.num_worlds, dtype=np.bool_))
+    info = _with_masks(_metrics(world, None), np.ones(world.num_worlds, dtype=np.bool_))
     if reset is not None and reset.any():
         for key, objects in zip(RESET_KEYS, (world.episode_scenarios, world.episode_platforms), strict=True):
             column = np.full(world.num_worlds, None, dtype=object)

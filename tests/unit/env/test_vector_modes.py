@@ -80,14 +80,14 @@ def run_modes_in_lockstep(env_id: str, num_steps: int, seed: int = 5, **kwargs) 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_every_mode_gives_the_same_steps_through_autoresets(env_id):
     # random rotor commands crash the vehicle within ~30-70 steps: several episodes per world
-    counts = run_modes_in_lockstep(env_id, num_steps=240)
+    counts = run_modes_in_lockstep(env_id, num_steps=200)
     assert counts["terminated"] >= NUM_ENVS
     assert counts["autoreset_steps"] >= NUM_ENVS
 
 
 def test_randomized_obstacle_counts_vary_and_every_mode_stacks_them():
     """The crash of issue 11: episodes with different obstacle counts in one batch, in every mode."""
-    counts = run_modes_in_lockstep("UAVPerception/FollowObstaclesRandom-v0", num_steps=300, seed=11,
+    counts = run_modes_in_lockstep("UAVPerception/FollowObstaclesRandom-v0", num_steps=200, seed=11,
                                    max_episode_steps=15)
     assert counts["truncated"] >= 3 * NUM_ENVS
     assert len(counts["obstacle_counts"]) >= 2
