@@ -67,7 +67,7 @@ def _metrics(world: WorldBatch, index: int | None) -> dict[str, Any]:
     max_obs = world.max_obstacles
     if index is None:
         m, terms = world.metrics.copy(), world.terms.copy()  # (METRICS_SIZE, B), (REWARD_SIZE, B)
-        steps, d_min, code = world.step_index.copy(), world.world[:, K.W_D_MIN], world.termination
+        steps, d_min, code = world.step_index, world.world[:, K.W_D_MIN], world.termination
         distances, mask = world.obstacle_distances.copy(), np.empty((world.num_worlds, max_obs), dtype=np.bool_)
         for l in range(max_obs):  # slot by slot: a compare over the strided (B, L) block costs 2.5x more
             np.greater(world.path_n[:, 1 + l], 0, out=mask[:, l])
