@@ -143,3 +143,28 @@ def test_vector_step_before_reset_raises():
     obs, _ = vec.reset(seed=0)
     obs, *_ = vec.step(np.zeros((2, 4), dtype=np.float32))
     assert np.all(np.isfinite(obs))
+
+
+def test_gymnasium_vector_info_wrappers_agree_across_modes():
+    """``DictInfoToList`` reads the masks and ``RecordEpisodeStatistics`` adds its own keys: both work on
+    the stacked info, and give the same per-world dicts in vector_entry_point and sync mode."""
+    from gymnasium.wrappers.vector import DictInfoToList, RecordEpisodeStatistics
+
+    envs = [DictInfoToList(RecordEpisodeStatistics(gym.make_vec(
+        "UAVPerception/FollowObstaclesRandom-v0", num_envs=2, vectorization_mode=mode, max_episode_steps=20)))
+        for mode in ("vector_entry_point", "sync")]
+    infos = [env.reset(seed=2)[1] for env in envs]
+    episodes = 0
+    for _ in range(45):
+        steps = [env.step(np.full((2, 4), -0.2, dtype=np.float32)) for env in envs]
+        infos = [s[4] for s in steps]
+        assert isinstance(infos[0], list) and len(infos[0]) == 2
+        for world in range(2):
+            first, second = (dict(i[world]) for i in infos)
+            if "episode" in first:
+                episodes += 1
+                assert first.pop("episode")["l"] == second.pop("episode")["l"] == 20
+            assert_info_equal(first, second, f"world {world}")
+    assert episodes == 4
+    for env in envs:
+        close_within(env)
