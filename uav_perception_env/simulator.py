@@ -215,7 +215,8 @@ class WorldBatch:
         return std
 
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
-        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start.
+        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: at rest, level,
+        rotors at the drawn plant's hover rate (its ``hover_gamma``, computed when the plant is built).
 
         The rows a scenario and a plant give are built once per object and copied, so that a
         vector env's autoresets of unrandomized worlds cost a few array copies each.
