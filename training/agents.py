@@ -120,7 +120,9 @@ class AgentPolicy:
 
 
 class RandomPolicy:
-    """Uniform random actions, reseeded at every reset from the episode's scenario seed."""
+    """Uniform random actions, reseeded at every reset with ``seed + info["episode_seed"]`` (set by
+    :func:`training.evaluate.run_episode`), so an episode's actions do not depend on the episodes
+    before it; without an ``episode_seed`` the draws continue."""
 
     def __init__(self, env: gym.Env, seed: int = 0) -> None:
         self.space = env.action_space
@@ -128,20 +130,31 @@ class RandomPolicy:
         self.space.seed(seed)
 
     def reset(self, info: dict | None = None) -> None:
-        """Draws continue from the seeded space."""
+        """Reseed from the episode's seed."""
+        if info is not None and "episode_seed" in info:
+            self.space.seed(self._seed + int(info["episode_seed"]))
 
     def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
         return self.space.sample(), None
 
 
+def check_policy_spec(spec: str) -> None:
+    """Raise ``ValueError`` unless ``spec`` names a policy: one of ``NAMED_POLICIES``, or a saved model
+    (``.zip`` or run directory) whose run's ``config.json`` is there. Loads nothing."""
+    if spec in NAMED_POLICIES:
+        return
+    path = Path(spec)
+    if path.suffix != ".zip" and not path.is_dir():
+        raise ValueError(f"policy must be one of {NAMED_POLICIES} or a path to a saved model .zip / run directory "
+                         f"(got {spec!r})")
+    _run_dir(resolve_model_path(path))
+
+
 def make_policy(spec: str, env: gym.Env) -> BasePolicy:
     """A policy for ``env`` from a spec (one of ``NAMED_POLICIES`` or a model path)."""
+    check_policy_spec(spec)
     if spec == "random":
         return RandomPolicy(env)
     if spec in BASE_POLICIES:
         return make_base_policy(spec, env)
-    path = Path(spec)
-    if path.suffix == ".zip" or path.is_dir():
-        return AgentPolicy(path, env)
-    raise ValueError(f"policy must be one of {NAMED_POLICIES} or a path to a saved model .zip / run directory "
-                     f"(got {spec!r})")
+    return AgentPolicy(spec, env)

@@ -2,7 +2,10 @@
 
 :func:`run_benchmark` evaluates every policy with :func:`training.evaluate.evaluate` on
 the same (env, seed) grid and writes under ``out``: ``episodes.csv``, ``summary.{json,csv,md}``
-and ``metrics.png``; with ``run_dirs``, ``learning_curves.png`` too.
+and ``metrics.png``; with ``run_dirs``, ``learning_curves.png`` too. With ``ray_options`` the
+episodes run as Ray tasks (each a policy on one env and a contiguous block of seeds, one CPU
+each), on a local Ray or a cluster; every episode depends on its seed only, so the episodes
+are those of the serial run (up to the measured compute times).
 """
 
 from __future__ import annotations
@@ -11,23 +14,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from uav_perception_env.errors import ConfigError
+
+from .distributed import RayOptions, ray_session
 from .evaluate import EpisodeMetrics, evaluate, summarize
 from .report import plot_learning_curves, plot_metric_bars, write_episodes_csv, write_summary
-
-
-def parse_policy_specs(specs: Sequence[str]) -> dict[str, str]:
-    """``["nmpc", "sac=runs/x/best_model.zip"]`` -> ``{"nmpc": "nmpc", "sac": "runs/x/best_model.zip"}``."""
-    out: dict[str, str] = {}
-    for s in specs:
-        label, _, spec = s.partition("=")
-        if not spec:
-            label, spec = s, s
-        if not label or label in out:
-            raise ValueError(f"policy labels must be non-empty and unique (got {s!r})")
-        out[label] = spec
-    if not out:
-        raise ValueError("policy: give at least one policy spec")
-    return out
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -39,23 +32,97 @@ def parse_seeds(text: str) -> list[int]:
         else:
             seeds = [int(x) for x in text.split(",") if x.strip()]
     except ValueError as exc:
-        raise ValueError(f"seeds must look like '0:10', '0,3,7' or '5' (got {text!r})") from exc
+        raise ConfigError(f"seeds must look like '0:10', '0,3,7' or '5' (got {text!r})") from exc
     if not seeds or any(s < 0 for s in seeds):
-        raise ValueError(f"seeds must be a non-empty set of integers >= 0 (got {text!r})")
+        raise ConfigError(f"seeds must be a non-empty set of integers >= 0 (got {text!r})")
     return seeds
+
+
+def check_inputs(policies: dict[str, str], env_ids: Sequence[str], seeds: Sequence[int],
+                 reference: str | None = None, env_kwargs: dict[str, Any] | None = None,
+                 run_dirs: dict[str, str | Path] | None = None) -> None:
+    """Raise :class:`ConfigError` for anything :func:`run_benchmark` would fail on after its rollouts:
+    an unknown policy or env id, a model path without its run, a reference that is not a policy
+    label, a run directory without evaluations."""
+    from .agents import check_policy_spec
+    from .envs import env_spec_kwargs
+    from .train import evaluations_path
+
+    if not policies:
+        raise ConfigError("policies must name at least one policy")
+    if not env_ids:
+        raise ConfigError("env_ids must name at least one env")
+    if not seeds:
+        raise ConfigError("seeds must name at least one seed")
+    for label, spec in policies.items():
+        if not label:
+            raise ConfigError(f"policy labels must be non-empty (got {label!r} for {spec!r})")
+        check_policy_spec(spec)
+    for env_id in env_ids:
+        env_spec_kwargs(env_id, env_kwargs)
+    if reference is not None and reference not in policies:
+        raise ConfigError(f"reference must be one of the policy labels {list(policies)} (got {reference!r})")
+    for label, run_dir in (run_dirs or {}).items():
+        evaluations_path(run_dir, what=f"run {label!r}")
+
+
+def _evaluate_block(spec: str, env_id: str, seeds: list[int], label: str, env_kwargs: dict[str, Any] | None,
+                    max_steps: int | None) -> list[EpisodeMetrics]:
+    """One Ray task: ``spec`` on ``env_id`` for a block of seeds, on one CPU thread."""
+    import torch
+
+    torch.set_num_threads(1)
+    return evaluate(spec, [env_id], seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps)
+
+
+def evaluate_on_ray(policies: dict[str, str], env_ids: Sequence[str], seeds: Sequence[int],
+                    ray_options: RayOptions, env_kwargs: dict[str, Any] | None = None,
+                    max_steps: int | None = None, progress: bool = True) -> list[EpisodeMetrics]:
+    """The episodes of every (policy, env, seed) as Ray tasks, in the serial order (policy, env, seed).
+
+    Each (policy, env) pair's seeds are split into as many contiguous blocks as the Ray has CPUs
+    (one task, one env and one policy per block). Model paths are made absolute for the workers.
+    """
+    from .agents import NAMED_POLICIES
+
+    specs = {label: spec if spec in NAMED_POLICIES else str(Path(spec).resolve()) for label, spec in policies.items()}
+    with ray_session(ray_options) as ray:
+        n_blocks = max(1, min(len(seeds), int(ray.cluster_resources().get("CPU", 1))))
+        task = ray.remote(num_cpus=1)(_evaluate_block)
+        refs = [task.remote(spec, env_id, [int(s) for s in block], label, env_kwargs, max_steps)
+                for label, spec in specs.items() for env_id in env_ids
+                for block in np.array_split(np.asarray(seeds), n_blocks) if block.size]
+        if progress:
+            from tqdm.auto import tqdm
+
+            pending = list(refs)
+            with tqdm(total=len(refs), desc="benchmark (ray tasks)", leave=False) as bar:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    bar.update(len(done))
+        return [e for block in ray.get(refs) for e in block]
 
 
 def run_benchmark(policies: dict[str, str], env_ids: Sequence[str], seeds: Sequence[int], out: str | Path,
                   reference: str | None = None, env_kwargs: dict[str, Any] | None = None,
                   run_dirs: dict[str, str | Path] | None = None, max_steps: int | None = None,
                   n_resamples: int = 2000, progress: bool = True, title: str = "Benchmark",
-                  notes: str = "") -> tuple[list[EpisodeMetrics], dict[str, Any]]:
-    """Evaluate, summarise and write everything; returns the episodes and the summary."""
+                  notes: str = "", ray_options: RayOptions | None = None
+                  ) -> tuple[list[EpisodeMetrics], dict[str, Any]]:
+    """Evaluate, summarise and write everything; returns the episodes and the summary.
+
+    The inputs are checked first (:func:`check_inputs`); ``ray_options``: run the episodes on Ray
+    (:func:`evaluate_on_ray`) instead of one after the other in this process.
+    """
+    check_inputs(policies, env_ids, seeds, reference, env_kwargs, run_dirs)
     out = Path(out)
     episodes: list[EpisodeMetrics] = []
-    for label, spec in policies.items():
-        episodes += evaluate(spec, env_ids, seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps,
-                             progress=progress)
+    if ray_options is not None:
+        episodes = evaluate_on_ray(policies, env_ids, seeds, ray_options, env_kwargs, max_steps, progress)
+    else:
+        for label, spec in policies.items():
+            episodes += evaluate(spec, env_ids, seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps,
+                                 progress=progress)
     if reference is None and "nmpc" in policies:
         reference = "nmpc"
     summary = summarize(episodes, reference=reference, n_resamples=n_resamples)

@@ -18,9 +18,131 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from importlib import metadata
 from pathlib import Path
+from typing import Any
 
-from .config import ALGOS, BASE_POLICIES
+from .config import ALGOS, BASE_POLICIES, parse_field
+from .distributed import MissingExtraError
+
+RAY_HELP = ("run on Ray: a new local Ray without ADDRESS (or the cluster in $RAY_ADDRESS if set), the cluster "
+            "at ADDRESS ('auto', 'ray://head:10001', ...) with one")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``uavpe train: error: ...``, exit code 2), no usage dump."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def split_pair(text: str, metavar: str) -> tuple[str, str]:
+    """``"LABEL=VALUE"`` -> ``("LABEL", "VALUE")``, both non-empty, else an ``ArgumentTypeError``."""
+    label, sep, value = text.partition("=")
+    if not sep or not label.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"must look like {metavar} (got {text!r})")
+    return label.strip(), value.strip()
+
+
+def _split_values(text: str) -> list[str]:
+    """Comma-separated values; commas inside brackets or braces (JSON lists, objects) do not split."""
+    items, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += ch in "[{"
+        depth -= ch in "]}"
+        if ch == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item.strip() for item in items]
+
+
+def _set_item(text: str) -> tuple[str, Any]:
+    """``--set FIELD=VALUE``: the field path and its value, parsed by the field's type."""
+    path, raw = split_pair(text, "FIELD=VALUE (e.g. sac.batch_size=128)")
+    try:
+        return path, parse_field(path, raw)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _grid_item(text: str) -> tuple[str, list[Any]]:
+    """``--grid FIELD=V1,V2``: the field path and its values, each parsed by the field's type."""
+    path, raw = split_pair(text, "FIELD=V1,V2 (e.g. ppo.learning_rate=1e-4,3e-4)")
+    values = _split_values(raw)
+    if any(not v for v in values):
+        raise argparse.ArgumentTypeError(f"{path}: empty value in {raw!r}")
+    try:
+        return path, [parse_field(path, v) for v in values]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _run_item(text: str) -> tuple[str, str]:
+    return split_pair(text, "LABEL=RUN_DIR")
+
+
+def _pool_item(text: str) -> tuple[str, list[str]]:
+    label, members = split_pair(text, "LABEL=P1,P2,...")
+    return label, [m for m in _split_values(members) if m]
+
+
+def _policy_item(text: str) -> tuple[str, str]:
+    """``--policy LABEL=SPEC`` or ``--policy SPEC`` (labelled by itself)."""
+    if "=" not in text:
+        if not text.strip():
+            raise argparse.ArgumentTypeError("must be SPEC or LABEL=SPEC (got '')")
+        return text.strip(), text.strip()
+    return split_pair(text, "SPEC or LABEL=SPEC")
+
+
+def _seeds(text: str) -> list[int]:
+    from .benchmark import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"must be a JSON object (got {text!r}: {exc})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object (got {text!r})")
+    return value
+
+
+def _count(minimum: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum} (got {text!r})") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum} (got {text!r})")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def _unique(pairs: Sequence[tuple[str, Any]] | None, option: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs or []:
+        if key in out:
+            raise ValueError(f"{option} {key} is given twice")
+        out[key] = value
+    return out
+
+
+def _version() -> str:
+    try:
+        return metadata.version("uav-perception-env")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
 
 
 def _add_common_env(p: argparse.ArgumentParser, multiple: bool) -> None:
@@ -31,19 +153,12 @@ def _add_common_env(p: argparse.ArgumentParser, multiple: bool) -> None:
         p.add_argument("--env", default="UAVPerception/Follow-v0", help="env id (default: %(default)s)")
     p.add_argument("--platform", default=None, help="platform preset (quad_x, quad_plus, hexa, tilted_hexa)")
     p.add_argument("--realism", default=None, help="'none' or 'robustness' (default: the id's)")
-    p.add_argument("--env-kwargs", default=None, metavar="JSON",
+    p.add_argument("--env-kwargs", default=None, metavar="JSON", type=_json_object,
                    help='extra gym.make kwargs as JSON, e.g. \'{"max_obstacles": 4}\'')
 
 
 def _env_kwargs(args: argparse.Namespace) -> dict:
-    kw = {}
-    if args.env_kwargs is not None:
-        try:
-            kw = json.loads(args.env_kwargs)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--env-kwargs must be a JSON object (got {args.env_kwargs!r}): {exc}") from exc
-        if not isinstance(kw, dict):
-            raise ValueError(f"--env-kwargs must be a JSON object (got {args.env_kwargs!r})")
+    kw = dict(args.env_kwargs or {})
     if args.platform is not None:
         kw["platform"] = args.platform
     if args.realism is not None:
@@ -51,23 +166,22 @@ def _env_kwargs(args: argparse.Namespace) -> dict:
     return kw
 
 
-def _parse_set(values: Sequence[str] | None) -> dict:
-    out = {}
-    for item in values or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set must look like field.path=value (got {item!r})")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        out[key.replace(".", "__")] = value
-    return out
+def _add_ray(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help=RAY_HELP)
+    p.add_argument("--num-cpus", type=_count(1), default=None,
+                   help="CPUs of a new local Ray (default: all); not with a cluster")
+
+
+def _ray_options(args: argparse.Namespace):
+    from .distributed import RayOptions
+
+    return RayOptions(address=args.ray or None, num_cpus=args.num_cpus)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="uavpe", description="Train, evaluate and benchmark policies on the "
-                                     "uav-perception-env suite.")
+    parser = _Parser(prog="uavpe", description="Train, evaluate and benchmark policies on the "
+                     "uav-perception-env suite.")
+    parser.add_argument("--version", action="version", version=f"uavpe {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("train", help="train a PPO/SAC (or residual) agent", description="Train an agent; saves "
@@ -77,19 +191,21 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--residual", action="store_true", help="train a residual agent on top of --base")
     t.add_argument("--base", choices=BASE_POLICIES, default="nmpc", help="residual base policy (default: nmpc)")
     _add_common_env(t, multiple=False)
-    t.add_argument("--timesteps", type=int, default=200_000, help="total env steps (default: %(default)s)")
-    t.add_argument("--seed", type=int, default=0, help="seed (default: %(default)s)")
+    t.add_argument("--timesteps", type=_count(1), default=200_000,
+                   help="env steps over all worlds, at least one rollout (PPO: n_steps x n_envs), rounded up to "
+                        "whole rollouts (default: %(default)s)")
+    t.add_argument("--seed", type=_count(0), default=0, help="seed (default: %(default)s)")
     t.add_argument("--out", required=True, help="output directory")
-    t.add_argument("--n-envs", type=int, default=None, help="parallel worlds / workers (default: the config's)")
-    t.add_argument("--eval-freq", type=int, default=None, help="evaluate every N env steps, 0 disables")
-    t.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
+    t.add_argument("--n-envs", type=_count(1), default=None, help="parallel worlds / workers (default: the config's)")
+    t.add_argument("--eval-freq", type=_count(0), default=None, help="evaluate every N env steps, 0 disables")
+    t.add_argument("--eval-episodes", type=_count(1), default=None, help="episodes per evaluation")
     t.add_argument("--hover-band", type=float, default=None, help="action band around hover (pure RL)")
     t.add_argument("--no-hover-band", action="store_true", help="act on the raw rotor commands (pure RL)")
     t.add_argument("--residual-scale", type=float, default=None, help="residual correction scale")
-    t.add_argument("--max-episode-steps", type=int, default=None, help="shorter episodes for training")
+    t.add_argument("--max-episode-steps", type=_count(1), default=None, help="shorter episodes for training")
     t.add_argument("--init-model", default=None, metavar="ZIP",
                    help="start from this saved model and its normalisation statistics (fine-tuning)")
-    t.add_argument("--set", action="append", metavar="FIELD=VALUE",
+    t.add_argument("--set", action="append", type=_set_item, metavar="FIELD=VALUE", dest="overrides",
                    help="override any config field, e.g. --set sac.batch_size=128 (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -100,24 +216,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="nmpc | nmpc_offset_free | nmpc_offset_free_view | geometric | hover | random | "
                         "a model .zip/run dir")
     _add_common_env(e, multiple=True)
-    e.add_argument("--seeds", default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
+    e.add_argument("--seeds", type=_seeds, default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
     e.add_argument("--out", required=True, help="output directory")
-    e.add_argument("--max-steps", type=int, default=None, help="cap episode length (quick checks)")
+    e.add_argument("--max-steps", type=_count(1), default=None, help="cap episode length (quick checks)")
 
     b = sub.add_parser("benchmark", help="evaluate several policies on the same seeds, with intervals and plots",
                        description="Evaluate several policies on the same (env, seed) grid; writes episodes.csv, "
-                       "summary.{json,csv,md} (IQM and 95%% stratified bootstrap CIs, differences to the "
+                       "summary.{json,csv,md} (IQM and 95 % stratified bootstrap CIs, differences to the "
                        "reference) and metrics.png under --out.")
-    b.add_argument("--policy", action="append", required=True, dest="policies",
+    b.add_argument("--policy", action="append", required=True, dest="policies", type=_policy_item,
                    help="LABEL=SPEC or SPEC (repeat), SPEC as for evaluate")
     _add_common_env(b, multiple=True)
-    b.add_argument("--seeds", default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
+    b.add_argument("--seeds", type=_seeds, default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
     b.add_argument("--out", required=True, help="output directory")
     b.add_argument("--reference", default=None, help="label of the reference policy (default: nmpc if given)")
-    b.add_argument("--run", action="append", default=None, metavar="LABEL=RUN_DIR",
+    b.add_argument("--run", action="append", default=None, metavar="LABEL=RUN_DIR", type=_run_item, dest="runs",
                    help="training run for learning_curves.png (repeat)")
-    b.add_argument("--max-steps", type=int, default=None, help="cap episode length (quick checks)")
-    b.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (default: %(default)s)")
+    b.add_argument("--max-steps", type=_count(1), default=None, help="cap episode length (quick checks)")
+    b.add_argument("--resamples", type=_count(1), default=2000, help="bootstrap resamples (default: %(default)s)")
+    _add_ray(b)
 
     r = sub.add_parser("report", help="rebuild summary tables and plots from an episodes.csv",
                        description="Re-aggregate an episodes.csv written by evaluate/benchmark (no rollouts): "
@@ -126,56 +243,52 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--reference", default=None, help="label of the reference policy (default: nmpc if present)")
     r.add_argument("--title", default="Benchmark", help="markdown title")
-    r.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (default: %(default)s)")
-    r.add_argument("--pool", action="append", default=[], metavar="LABEL=P1,P2,...",
-                   help="add a policy made of several policies' episodes (e.g. one config's training seeds), "
-                        "repeatable")
+    r.add_argument("--resamples", type=_count(1), default=2000, help="bootstrap resamples (default: %(default)s)")
+    r.add_argument("--pool", action="append", default=None, metavar="LABEL=P1,P2,...", type=_pool_item,
+                   dest="pools", help="add a policy made of several policies' episodes (e.g. one config's training "
+                   "seeds), repeatable")
 
     s = sub.add_parser("sweep", help="train over seeds/configs with Ray Tune (optional extra 'ray')",
-                       description="Grid of seeds (and optional config values) trained with Ray Tune; each trial "
-                       "is one `uavpe train` run under --out.")
+                       description="Grid of seeds (and optional config values) trained with Ray Tune, one CPU per "
+                       "trial, on a local Ray or a cluster (--ray); each trial is one `uavpe train` run under "
+                       "--out.")
     s.add_argument("--algo", choices=ALGOS, default="ppo")
     s.add_argument("--residual", action="store_true")
     s.add_argument("--base", choices=BASE_POLICIES, default="nmpc")
     s.add_argument("--env", default="UAVPerception/Follow-v0")
-    s.add_argument("--seeds", default="0,1", help="seeds of the grid (default: %(default)s)")
-    s.add_argument("--timesteps", type=int, default=100_000)
-    s.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
+    s.add_argument("--seeds", type=_seeds, default="0,1", help="seeds of the grid (default: %(default)s)")
+    s.add_argument("--timesteps", type=_count(1), default=100_000)
+    s.add_argument("--grid", action="append", metavar="FIELD=V1,V2", type=_grid_item, dest="grids",
                    help="grid over a config field, e.g. --grid ppo.learning_rate=1e-4,3e-4 (repeatable)")
-    s.add_argument("--num-cpus", type=int, default=2, help="CPUs Ray may use (default: %(default)s)")
+    s.add_argument("--set", action="append", type=_set_item, metavar="FIELD=VALUE", dest="overrides",
+                   help="override a config field in every trial (repeatable)")
     s.add_argument("--out", required=True)
+    _add_ray(s)
     return parser
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from .config import default_config
+    from .envs import env_spec_kwargs
     from .train import train
 
     algo = args.algo or ("sac" if args.residual else "ppo")
-    overrides = _parse_set(args.set)
-    overrides.update(total_timesteps=args.timesteps, seed=args.seed, out=args.out,
-                     progress_bar=not args.no_progress)
-    if args.n_envs is not None:
-        overrides["env__n_envs"] = args.n_envs
-    if args.eval_freq is not None:
-        overrides["eval_freq"] = args.eval_freq
-    if args.eval_episodes is not None:
-        overrides["eval_episodes"] = args.eval_episodes
+    overrides = {k.replace(".", "__"): v for k, v in _unique(args.overrides, "--set").items()}
+    flags = {"env__n_envs": args.n_envs, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes,
+             "env__hover_band": args.hover_band, "residual__scale": args.residual_scale,
+             "env__max_episode_steps": args.max_episode_steps, "init_model": args.init_model}
+    overrides.update({k: v for k, v in flags.items() if v is not None})
     if args.no_hover_band:
         overrides["env__hover_band"] = None
-    elif args.hover_band is not None:
-        overrides["env__hover_band"] = args.hover_band
-    if args.residual_scale is not None:
-        overrides["residual__scale"] = args.residual_scale
-    if args.max_episode_steps is not None:
-        overrides["env__max_episode_steps"] = args.max_episode_steps
-    if args.init_model is not None:
-        overrides["init_model"] = args.init_model
+    overrides.update(total_timesteps=args.timesteps, seed=args.seed, out=args.out, progress_bar=not args.no_progress)
     cfg = default_config(algo, args.env, residual=args.residual, base=args.base, **overrides)
     cfg.env.env_kwargs.update(_env_kwargs(args))
-    from .envs import env_spec_kwargs
-
-    env_spec_kwargs(cfg.env.env_id)
+    env_spec_kwargs(cfg.env.env_id, cfg.env.env_kwargs)
+    if cfg.init_model is not None and not Path(cfg.init_model).is_file():
+        raise ValueError(f"--init-model must be a saved model .zip (no file at {cfg.init_model})")
+    if cfg.planned_timesteps != cfg.total_timesteps:
+        print(f"training {cfg.planned_timesteps} env steps: {cfg.total_timesteps} rounded up to whole rollouts of "
+              f"{cfg.rollout_steps}", file=sys.stderr)
     result = train(cfg)
     print(f"saved {result.final_model} ({result.timesteps} steps, {result.wall_time:.0f} s)"
           + (f"; best {result.best_model}" if result.best_model else ""))
@@ -183,11 +296,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from .benchmark import parse_seeds
+    from .agents import check_policy_spec
+    from .envs import env_spec_kwargs
     from .evaluate import evaluate, summarize
     from .report import summary_markdown, write_episodes_csv, write_summary
 
-    episodes = evaluate(args.policy, args.envs, parse_seeds(args.seeds), env_kwargs=_env_kwargs(args),
+    check_policy_spec(args.policy)
+    for env_id in args.envs:
+        env_spec_kwargs(env_id, _env_kwargs(args))
+    episodes = evaluate(args.policy, args.envs, args.seeds, env_kwargs=_env_kwargs(args),
                         max_steps=args.max_steps, progress=True)
     summary = summarize(episodes)
     out = Path(args.out)
@@ -198,21 +315,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from .benchmark import parse_policy_specs, parse_seeds, run_benchmark
+    from .benchmark import run_benchmark
     from .report import summary_markdown
 
-    runs = {}
-    for item in args.run or []:
-        label, sep, d = item.partition("=")
-        if not sep:
-            raise ValueError(f"--run must look like LABEL=RUN_DIR (got {item!r})")
-        runs[label] = d
-    policies = parse_policy_specs(args.policies)
+    policies = _unique(args.policies, "--policy")
+    runs = _unique(args.runs, "--run")
     if args.reference is not None and args.reference not in policies:
         raise ValueError(f"--reference must be one of the policy labels {list(policies)} (got {args.reference!r})")
-    _, summary = run_benchmark(policies, args.envs, parse_seeds(args.seeds), args.out, reference=args.reference,
+    ray_options = _ray_options(args) if args.ray is not None else None
+    if ray_options is None and args.num_cpus is not None:
+        raise ValueError("--num-cpus is for a local Ray: give --ray too")
+    _, summary = run_benchmark(policies, args.envs, args.seeds, args.out, reference=args.reference,
                                env_kwargs=_env_kwargs(args), run_dirs=runs or None, max_steps=args.max_steps,
-                               n_resamples=args.resamples)
+                               n_resamples=args.resamples, ray_options=ray_options)
     print(summary_markdown(summary))
     return 0
 
@@ -225,11 +340,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if not path.is_file():
         raise ValueError(f"--episodes must be an episodes.csv file (no file at {path})")
     episodes = episodes_from_rows(read_episodes_csv(path))
-    for spec in args.pool:
-        label, sep, members = spec.partition("=")
-        if not sep or not label:
-            raise ValueError(f"--pool must look like LABEL=P1,P2 (got {spec!r})")
-        episodes += pool_policies(episodes, label, [m for m in members.split(",") if m])
+    for label, members in _unique(args.pools, "--pool").items():
+        episodes += pool_policies(episodes, label, members)
     reference = args.reference
     if reference is None and any(e.policy == "nmpc" for e in episodes):
         reference = "nmpc"
@@ -241,17 +353,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .benchmark import parse_seeds
     from .sweep import run_sweep
 
-    grid = {}
-    for item in args.grid or []:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ValueError(f"--grid must look like field.path=v1,v2 (got {item!r})")
-        grid[key] = [json.loads(v) if v.strip()[:1] in "-0123456789[{tfn\"" else v for v in raw.split(",")]
-    results = run_sweep(args.algo, args.env, parse_seeds(args.seeds), args.timesteps, args.out, grid=grid,
-                        residual=args.residual, base=args.base, num_cpus=args.num_cpus)
+    fixed = {k.replace(".", "__"): v for k, v in _unique(args.overrides, "--set").items()}
+    results = run_sweep(args.algo, args.env, args.seeds, args.timesteps, args.out, grid=_unique(args.grids, "--grid"),
+                        residual=args.residual, base=args.base, ray_options=_ray_options(args), **fixed)
     for r in results:
         print(json.dumps(r))
     return 0
@@ -262,7 +368,11 @@ COMMANDS = {"train": _cmd_train, "evaluate": _cmd_evaluate, "benchmark": _cmd_be
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``uavpe`` console script."""
+    """Entry point of the ``uavpe`` console script.
+
+    Bad input (an unknown field, a value of the wrong type or out of range, a missing file) ends
+    with one line naming it and exit code 2; a missing optional dependency with one line and 1.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command in ("evaluate", "benchmark"):
@@ -273,6 +383,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return COMMANDS[args.command](args)
     except ValueError as exc:
         parser.exit(2, f"uavpe {args.command}: error: {exc}\n")
+    except MissingExtraError as exc:
+        parser.exit(1, f"uavpe {args.command}: error: {exc}\n")
     return 1
 
 

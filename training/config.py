@@ -25,10 +25,15 @@ What makes learning work on these envs (see ``docs/training.md``):
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
+import math
+import types
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
+
+from uav_perception_env.errors import ConfigError
 
 ALGOS = ("ppo", "sac")
 NMPC_BASES: dict[str, tuple[bool, str | None]] = {
@@ -45,7 +50,76 @@ CORRECTION_SPACES = ("rotor", "collective")
 
 def _positive(name: str, value: float) -> None:
     if not (isinstance(value, int | float) and value > 0):
-        raise ValueError(f"{name} must be > 0 (got {value!r})")
+        raise ConfigError(f"{name} must be > 0 (got {value!r})")
+
+
+# -- typed fields ----------------------------------------------------------------------------
+# Every config field is checked against its annotation when the dataclass is built (so a config
+# from Python, from config.json and from the command line is validated the same way), and the
+# command line's strings are parsed by the same annotations (:func:`parse_field`).
+
+CHOICES: dict[str, tuple[str, ...]] = {}
+"""Field path -> its allowed values, for the string fields that name one of a set (filled below)."""
+
+
+def _conform(value: Any, tp: Any) -> Any:
+    """``value`` as the annotation ``tp`` (an int where a float is asked becomes a float, a list where a
+    tuple is asked a tuple); raises ``TypeError`` where it is not one."""
+    if get_origin(tp) in (Union, types.UnionType):
+        for arm in get_args(tp):
+            try:
+                return _conform(value, arm)
+            except TypeError:
+                continue
+        raise TypeError
+    if tp is Any or (isinstance(tp, type) and dataclasses.is_dataclass(tp) and isinstance(value, tp)):
+        return value
+    if tp is type(None) and value is None:
+        return None
+    if tp is bool and isinstance(value, bool):
+        return value
+    if not isinstance(value, bool):
+        if tp is int and isinstance(value, int):
+            return value
+        if tp is int and isinstance(value, float) and value.is_integer():
+            return int(value)
+        if tp is float and isinstance(value, int | float) and math.isfinite(value):
+            return float(value)
+    if tp is str and isinstance(value, str):
+        return value
+    if get_origin(tp) is tuple and isinstance(value, list | tuple):
+        item = get_args(tp)[0]
+        return tuple(_conform(v, item) for v in value)
+    if get_origin(tp) is dict and isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        return dict(value)
+    raise TypeError
+
+
+def _describe(tp: Any) -> str:
+    """What an annotation accepts, in command-line words."""
+    if get_origin(tp) in (Union, types.UnionType):
+        return " or ".join(_describe(arm) for arm in get_args(tp))
+    if get_origin(tp) is tuple:
+        return f"a list of {_describe(get_args(tp)[0]).split(' ', 1)[1]}s such as [64, 64]"
+    if get_origin(tp) is dict:
+        return 'a JSON object such as {"max_obstacles": 4}'
+    return {bool: "a bool (true or false)", int: "an integer", float: "a number", str: "a string",
+            type(None): "null"}.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def _validate_fields(obj: Any) -> None:
+    """Check (and conform) every field of a config dataclass against its annotation and ``CHOICES``."""
+    hints = get_type_hints(type(obj))
+    prefix = f"{obj.SECTION}." if obj.SECTION else ""
+    for f in dataclasses.fields(obj):
+        path, value = prefix + f.name, getattr(obj, f.name)
+        try:
+            conformed = _conform(value, hints[f.name])
+        except TypeError:
+            raise ConfigError(f"{path} must be {_describe(hints[f.name])} (got {value!r})") from None
+        if path in CHOICES and conformed not in CHOICES[path]:
+            raise ConfigError(f"{path} must be one of {CHOICES[path]} (got {value!r})")
+        object.__setattr__(obj, f.name, conformed)
 
 
 @dataclass
@@ -67,6 +141,8 @@ class EnvConfig:
             not price; 0 trains on the env's reward unchanged. Evaluation always uses the env's reward.
     """
 
+    SECTION: ClassVar[str] = "env"
+
     env_id: str = "UAVPerception/Follow-v0"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     hover_band: float | None = 0.3
@@ -77,19 +153,34 @@ class EnvConfig:
     constraint_penalty: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.constraint_penalty, int | float) and self.constraint_penalty >= 0):
-            raise ValueError(f"constraint_penalty must be >= 0 (got {self.constraint_penalty!r})")
+        _validate_fields(self)
+        if self.constraint_penalty < 0:
+            raise ConfigError(f"env.constraint_penalty must be >= 0 (got {self.constraint_penalty!r})")
         if self.hover_band is not None and not 0 < self.hover_band <= 2:
-            raise ValueError(f"hover_band must be in (0, 2] or None (got {self.hover_band!r})")
+            raise ConfigError(f"env.hover_band must be in (0, 2] or null (got {self.hover_band!r})")
         if self.max_episode_steps is not None:
-            _positive("max_episode_steps", self.max_episode_steps)
-        if not (isinstance(self.n_envs, int) and self.n_envs >= 1):
-            raise ValueError(f"n_envs must be an integer >= 1 (got {self.n_envs!r})")
+            _positive("env.max_episode_steps", self.max_episode_steps)
+        if self.n_envs < 1:
+            raise ConfigError(f"env.n_envs must be an integer >= 1 (got {self.n_envs!r})")
+
+
+class _SB3Config:
+    """What PPO's and SAC's hyperparameters share: SB3 keyword arguments, the policy's in ``policy_kwargs``."""
+
+    SECTION: ClassVar[str]
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for the ``stable_baselines3`` algorithm."""
+        kw = asdict(self)
+        policy_kwargs = {"log_std_init": kw.pop("log_std_init"), "net_arch": list(kw.pop("net_arch"))}
+        return {**kw, "policy_kwargs": policy_kwargs}
 
 
 @dataclass
-class PPOConfig:
+class PPOConfig(_SB3Config):
     """PPO hyperparameters (SB3 names). Tuned for the 8-world batch env on a 2-core CPU."""
+
+    SECTION: ClassVar[str] = "ppo"
 
     learning_rate: float = 3e-4
     n_steps: int = 512
@@ -105,19 +196,19 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (128, 128)
 
     def __post_init__(self) -> None:
+        _validate_fields(self)
         for name in ("learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "clip_range"):
-            _positive(name, getattr(self, name))
-
-    def sb3_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for ``stable_baselines3.PPO``."""
-        kw = asdict(self)
-        policy_kwargs = {"log_std_init": kw.pop("log_std_init"), "net_arch": list(kw.pop("net_arch"))}
-        return {**kw, "policy_kwargs": policy_kwargs}
+            _positive(f"ppo.{name}", getattr(self, name))
 
 
 @dataclass
-class SACConfig:
-    """SAC hyperparameters (SB3 names). ``gradient_steps`` per ``train_freq`` env-steps of all worlds."""
+class SACConfig(_SB3Config):
+    """SAC hyperparameters (SB3 names). ``gradient_steps`` per ``train_freq`` env-steps of all worlds.
+
+    ``ent_coef``: a number > 0 (fixed), ``"auto"`` (learned, from 1) or ``"auto_<v>"`` (learned, from v).
+    """
+
+    SECTION: ClassVar[str] = "sac"
 
     learning_rate: float = 3e-4
     buffer_size: int = 300_000
@@ -132,16 +223,26 @@ class SACConfig:
     net_arch: tuple[int, ...] = (256, 256)
 
     def __post_init__(self) -> None:
+        _validate_fields(self)
         for name in ("learning_rate", "buffer_size", "batch_size", "tau", "gamma", "train_freq", "gradient_steps"):
-            _positive(name, getattr(self, name))
+            _positive(f"sac.{name}", getattr(self, name))
         if self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be >= 0 (got {self.learning_starts!r})")
+            raise ConfigError(f"sac.learning_starts must be >= 0 (got {self.learning_starts!r})")
+        if not _valid_ent_coef(self.ent_coef):
+            raise ConfigError(f"sac.ent_coef must be a number > 0, 'auto' or 'auto_<number > 0>' "
+                              f"(got {self.ent_coef!r})")
 
-    def sb3_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for ``stable_baselines3.SAC``."""
-        kw = asdict(self)
-        policy_kwargs = {"log_std_init": kw.pop("log_std_init"), "net_arch": list(kw.pop("net_arch"))}
-        return {**kw, "policy_kwargs": policy_kwargs}
+
+def _valid_ent_coef(value: str | float) -> bool:
+    if isinstance(value, float):
+        return value > 0
+    if value == "auto":
+        return True
+    head, _, tail = value.partition("_")
+    try:
+        return head == "auto" and float(tail) > 0
+    except ValueError:
+        return False
 
 
 @dataclass
@@ -185,6 +286,8 @@ class ResidualConfig:
             every rotor), see :mod:`training.residual`.
     """
 
+    SECTION: ClassVar[str] = "residual"
+
     enabled: bool = False
     base: str = "nmpc"
     scale: float = 0.03
@@ -198,22 +301,19 @@ class ResidualConfig:
     space: str = "rotor"
 
     def __post_init__(self) -> None:
-        if self.base not in BASE_POLICIES:
-            raise ValueError(f"residual base must be one of {BASE_POLICIES} (got {self.base!r})")
+        _validate_fields(self)
         if not 0 < self.scale <= 2:
-            raise ValueError(f"residual scale must be in (0, 2] (got {self.scale!r})")
-        if not (isinstance(self.time_constant, int | float) and self.time_constant > 0):
-            raise ValueError(f"residual time_constant must be > 0 s (got {self.time_constant!r})")
+            raise ConfigError(f"residual.scale must be in (0, 2] (got {self.scale!r})")
+        if self.time_constant <= 0:
+            raise ConfigError(f"residual.time_constant must be > 0 s (got {self.time_constant!r})")
         for name in ("correction_penalty", "violation_penalty", "shield_margin"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and value >= 0):
-                raise ValueError(f"residual {name} must be >= 0 (got {value!r})")
-        if self.space not in CORRECTION_SPACES:
-            raise ValueError(f"residual space must be one of {CORRECTION_SPACES} (got {self.space!r})")
-        if not (isinstance(self.actor_delay, int) and self.actor_delay >= 0):
-            raise ValueError(f"residual actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
-        if not (isinstance(self.actor_lr_scale, int | float) and 0 < self.actor_lr_scale <= 1):
-            raise ValueError(f"residual actor_lr_scale must be in (0, 1] (got {self.actor_lr_scale!r})")
+            if value < 0:
+                raise ConfigError(f"residual.{name} must be >= 0 (got {value!r})")
+        if self.actor_delay < 0:
+            raise ConfigError(f"residual.actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
+        if not 0 < self.actor_lr_scale <= 1:
+            raise ConfigError(f"residual.actor_lr_scale must be in (0, 1] (got {self.actor_lr_scale!r})")
 
 
 @dataclass
@@ -254,21 +354,38 @@ class TrainConfig:
     device: str = "cpu"
     init_model: str | None = None
 
+    SECTION: ClassVar[str] = ""
+
     def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo must be one of {ALGOS} (got {self.algo!r})")
+        _validate_fields(self)
         _positive("total_timesteps", self.total_timesteps)
-        if self.eval_freq < 0 or self.checkpoint_freq < 0:
-            raise ValueError(f"eval_freq and checkpoint_freq must be >= 0 (got {self.eval_freq}, "
-                             f"{self.checkpoint_freq})")
+        for name in ("eval_freq", "checkpoint_freq", "seed"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be an integer >= 0 (got {getattr(self, name)!r})")
         _positive("eval_episodes", self.eval_episodes)
         _positive("torch_threads", self.torch_threads)
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0 (got {self.seed!r})")
+        if self.total_timesteps < self.rollout_steps:
+            raise ConfigError(
+                f"total_timesteps must be at least one rollout of {self.rollout_steps} env steps "
+                + (f"(ppo.n_steps {self.ppo.n_steps} x env.n_envs {self.env.n_envs})" if self.algo == "ppo" else
+                   f"(sac.train_freq {self.sac.train_freq} x env.n_envs {self.env.n_envs})")
+                + f" (got {self.total_timesteps}); raise it or lower those")
 
     @property
     def algo_config(self) -> PPOConfig | SACConfig:
         return self.ppo if self.algo == "ppo" else self.sac
+
+    @property
+    def rollout_steps(self) -> int:
+        """Env steps (all worlds) between two of the algorithm's stops: PPO collects ``n_steps`` per
+        world before an update, SAC ``train_freq`` steps per world."""
+        per_world = self.ppo.n_steps if self.algo == "ppo" else self.sac.train_freq
+        return per_world * self.env.n_envs
+
+    @property
+    def planned_timesteps(self) -> int:
+        """The env steps ``learn`` will take: ``total_timesteps`` rounded up to whole rollouts."""
+        return -(-self.total_timesteps // self.rollout_steps) * self.rollout_steps
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -278,16 +395,20 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        parts = {"env": EnvConfig, "ppo": PPOConfig, "sac": SACConfig, "residual": ResidualConfig}
+        """The config of a :meth:`to_dict` (e.g. a run's ``config.json``), validated as any other."""
         kwargs = {}
         for key, value in data.items():
-            if key in parts:
-                sub = dict(value)
-                if "net_arch" in sub:
-                    sub["net_arch"] = tuple(sub["net_arch"])
-                kwargs[key] = parts[key](**sub)
-            else:
+            if key in SECTIONS:
+                if not isinstance(value, dict):
+                    raise ConfigError(f"{key} must be a JSON object of its fields (got {value!r})")
+                for name in value:
+                    if f"{key}.{name}" not in FIELDS:
+                        raise _unknown_field(f"{key}.{name}")
+                kwargs[key] = SECTIONS[key](**value)
+            elif key in FIELDS:
                 kwargs[key] = value
+            else:
+                raise _unknown_field(key)
         return cls(**kwargs)
 
     @classmethod
@@ -296,6 +417,61 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)
+
+
+SECTIONS: dict[str, type] = {"env": EnvConfig, "ppo": PPOConfig, "sac": SACConfig, "residual": ResidualConfig}
+"""The parts of a :class:`TrainConfig`, by field name."""
+
+
+def _field_types() -> dict[str, Any]:
+    hints = get_type_hints(TrainConfig)
+    out = {name: tp for name, tp in hints.items() if name not in SECTIONS and name != "SECTION"}
+    for section, cls in SECTIONS.items():
+        out.update({f"{section}.{f.name}": get_type_hints(cls)[f.name] for f in dataclasses.fields(cls)})
+    return out
+
+
+FIELDS: dict[str, Any] = _field_types()
+"""Every settable field path (``"total_timesteps"``, ``"sac.batch_size"``, ...) -> its annotation."""
+CHOICES.update({"algo": ALGOS, "residual.base": BASE_POLICIES, "residual.space": CORRECTION_SPACES})
+
+
+def _unknown_field(path: str) -> ConfigError:
+    section = path.partition(".")[0]
+    if section in SECTIONS:
+        known = [p for p in FIELDS if p.startswith(section + ".")]
+    else:
+        known = [p for p in FIELDS if "." not in p] + [f"{s}.<field>" for s in SECTIONS]
+    close = difflib.get_close_matches(path, list(FIELDS), n=3)
+    hint = f"; did you mean {' or '.join(close)}?" if close else ""
+    return ConfigError(f"unknown config field {path!r}{hint} (fields: {', '.join(known)})")
+
+
+def parse_field(path: str, text: str) -> Any:
+    """A command-line string as the value of the field ``path``, by its annotation.
+
+    ``true``/``false``, numbers, ``null`` (or ``none``) and JSON lists/objects are read as JSON; a
+    string field takes the text as it is. Raises :class:`ConfigError` naming the field, the type
+    and the allowed values.
+    """
+    if path not in FIELDS:
+        raise _unknown_field(path)
+    tp = FIELDS[path]
+    candidates = [text]
+    word = text.strip().lower()
+    try:
+        candidates.insert(0, json.loads("null" if word == "none" else word if word in ("true", "false") else text))
+    except json.JSONDecodeError:
+        pass
+    for value in candidates:
+        try:
+            value = _conform(value, tp)
+        except TypeError:
+            continue
+        if path in CHOICES and value not in CHOICES[path]:
+            raise ConfigError(f"{path} must be one of {CHOICES[path]} (got {text!r})")
+        return value
+    raise ConfigError(f"{path} must be {_describe(tp)} (got {text!r})")
 
 
 # Per-(algo, env) overrides of the defaults above. Keys are dataclass field paths.
@@ -327,13 +503,10 @@ ENV_OVERRIDES: dict[tuple[str, str], dict[str, Any]] = {
 
 
 def _set_path(cfg: TrainConfig, path: str, value: Any) -> None:
-    obj: Any = cfg
-    parts = path.split(".")
-    for p in parts[:-1]:
-        obj = getattr(obj, p)
-    if not hasattr(obj, parts[-1]):
-        raise ValueError(f"unknown config field {path!r}")
-    setattr(obj, parts[-1], value)
+    if path not in FIELDS:
+        raise _unknown_field(path)
+    section, _, name = path.rpartition(".")
+    setattr(getattr(cfg, section) if section else cfg, name, value)
 
 
 def default_config(algo: str = "ppo", env_id: str = "UAVPerception/Follow-v0", residual: bool = False,
@@ -341,7 +514,8 @@ def default_config(algo: str = "ppo", env_id: str = "UAVPerception/Follow-v0", r
     """The tuned configuration for ``algo`` on ``env_id`` (residual on ``base`` if ``residual``).
 
     ``overrides`` are field paths with dots replaced by double underscores, e.g.
-    ``default_config("sac", total_timesteps=1000, sac__batch_size=64)``.
+    ``default_config("sac", total_timesteps=1000, sac__batch_size=64)``. Raises :class:`ConfigError`
+    for an unknown field or a value of the wrong type or range.
     """
     cfg = TrainConfig(algo=algo, env=EnvConfig(env_id=env_id), residual=ResidualConfig(enabled=residual, base=base))
     for key in (("*",), (env_id,), ("residual",) if residual else ()):

@@ -83,7 +83,7 @@ def run_episode(env: gym.Env, policy: BasePolicy, seed: int, label: str = "polic
                 max_steps: int | None = None) -> EpisodeMetrics:
     """Play one episode of ``policy`` on ``env`` reset with ``seed`` and reduce its step infos."""
     obs, info = env.reset(seed=seed)
-    policy.reset(info)
+    policy.reset({**info, "episode_seed": int(seed)})
     scenario = info["scenario"]
     total, steps = 0.0, 0
     in_view = dist_err = effort = 0.0

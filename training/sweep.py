@@ -2,8 +2,8 @@
 
 Each trial is one :func:`training.train.train` run built from :func:`training.config.default_config`
 with the trial's seed and grid values, written to ``<out>/<trial name>``; it reports the final
-mean evaluation return. Locally ``num_cpus`` bounds the parallel trials (one CPU each); on a
-cluster, ``ray.init(address="auto")`` before calling :func:`run_sweep` spreads them.
+mean evaluation return. Trials take one CPU each, on a local Ray or a cluster
+(:class:`training.distributed.RayOptions`).
 """
 
 from __future__ import annotations
@@ -14,6 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from uav_perception_env.errors import ConfigError
+
+from .distributed import RayOptions, import_ray, ray_session
 
 
 def trial_name(seed: int, values: dict[str, Any]) -> str:
@@ -48,7 +52,7 @@ def _tune_trial(params: dict[str, Any]) -> None:
 
 def run_sweep(algo: str, env_id: str, seeds: Sequence[int], timesteps: int, out: str | Path,
               grid: dict[str, Sequence[Any]] | None = None, residual: bool = False, base: str = "nmpc",
-              num_cpus: int = 2, **fixed: Any) -> list[dict[str, Any]]:
+              ray_options: RayOptions | None = None, **fixed: Any) -> list[dict[str, Any]]:
     """Train every (seed, grid point) with Ray Tune; returns one result dict per trial.
 
     Args:
@@ -57,38 +61,34 @@ def run_sweep(algo: str, env_id: str, seeds: Sequence[int], timesteps: int, out:
         timesteps: training steps per trial.
         out: parent directory of the trials.
         grid: config field path -> values, e.g. ``{"ppo.learning_rate": [1e-4, 3e-4]}``.
-        num_cpus: CPUs for a local Ray (ignored if Ray is already initialised).
+        ray_options: where Ray runs (default: ``$RAY_ADDRESS`` if set, else a local Ray on all CPUs);
+            ignored if Ray is already initialised.
         fixed: further overrides for every trial (``eval_freq=...``).
     """
-    try:
-        import ray
-        from ray import tune
-    except ImportError as exc:  # the optional extra
-        raise ImportError("uavpe sweep needs Ray Tune: pip install 'uav-perception-env[ray]'") from exc
+    import_ray()
+    from ray import tune
+
     if not seeds:
-        raise ValueError("seeds must name at least one seed")
-    if num_cpus < 1:
-        raise ValueError(f"num_cpus must be >= 1 (got {num_cpus})")
+        raise ConfigError("seeds must name at least one seed")
     grid = dict(grid or {})
+    for key, values in grid.items():
+        if not values:
+            raise ConfigError(f"grid {key} must list at least one value")
+    keys = sorted(grid)
+    points = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(grid[k] for k in keys))]
     from .config import default_config
 
     # Fail on a bad field or value before any trial starts.
-    default_config(algo, env_id, residual=residual, base=base, total_timesteps=timesteps,
-                   **{k.replace(".", "__"): v for k, v in fixed.items()},
-                   **{k.replace(".", "__"): v[0] for k, v in grid.items()})
-    keys = sorted(grid)
-    points = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(grid[k] for k in keys))]
+    for point in points:
+        default_config(algo, env_id, residual=residual, base=base, total_timesteps=timesteps,
+                       **{k.replace(".", "__"): v for k, v in {**fixed, **point}.items()})
     param_space = {
         "algo": algo, "env_id": env_id, "residual": residual, "base": base, "timesteps": timesteps,
         "out": str(Path(out).resolve()), "fixed": dict(fixed),
         "seed": tune.grid_search(list(seeds)),
         "values": tune.grid_search(points),
     }
-    started = False
-    if not ray.is_initialized():
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
+    with ray_session(ray_options or RayOptions()):
         trainable = tune.with_resources(_tune_trial, {"cpu": 1})
         tuner = tune.Tuner(trainable, param_space=param_space,
                            run_config=tune.RunConfig(storage_path=str(Path(out).resolve() / "_ray"), name="sweep",
@@ -101,6 +101,3 @@ def run_sweep(algo: str, env_id: str, seeds: Sequence[int], timesteps: int, out:
             rows.append({k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.metrics.items()
                          if k in ("seed", "out", "final_eval_return", "wall_time", "timesteps") or k in keys})
         return sorted(rows, key=lambda row: (row["out"]))
-    finally:
-        if started:
-            ray.shutdown()

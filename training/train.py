@@ -213,7 +213,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
                                             name_prefix="model", save_vecnormalize=True))
     if cfg.progress_bar:
-        callbacks.append(TqdmCallback(cfg.total_timesteps))
+        callbacks.append(TqdmCallback(cfg.planned_timesteps))
 
     t0 = time.perf_counter()
     model.learn(total_timesteps=cfg.total_timesteps, callback=CallbackList(callbacks),
@@ -234,11 +234,19 @@ def train(cfg: TrainConfig) -> TrainResult:
                        timesteps=int(model.num_timesteps))
 
 
+def evaluations_path(run_dir: str | Path, what: str = "run_dir") -> Path:
+    """``<run>/eval/evaluations.npz``, or a ``ValueError`` saying why it is not there."""
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise ValueError(f"{what} must be a training run directory (no directory at {run})")
+    path = run / "eval" / "evaluations.npz"
+    if not path.is_file():
+        raise ValueError(f"{what} has no periodic evaluations (no {path}); train it with eval_freq > 0")
+    return path
+
+
 def learning_curve(run_dir: str | Path) -> dict[str, np.ndarray]:
     """Timesteps and the mean/std evaluation return from ``<run>/eval/evaluations.npz``."""
-    path = Path(run_dir) / "eval" / "evaluations.npz"
-    if not path.exists():
-        raise FileNotFoundError(f"no evaluations at {path}; train with eval_freq > 0")
-    data = np.load(path)
+    data = np.load(evaluations_path(run_dir))
     results = data["results"]
     return {"timesteps": data["timesteps"], "mean": results.mean(axis=1), "std": results.std(axis=1)}

@@ -1,4 +1,5 @@
-"""The ``uavpe`` command line: --help of every subcommand, errors, a tiny train then evaluate."""
+"""The ``uavpe`` command line: --help of every subcommand, a tiny train then evaluate (errors:
+``test_cli_errors.py``)."""
 
 import json
 import subprocess
@@ -22,37 +23,19 @@ def test_console_script_help():
     assert "train" in out.stdout and "benchmark" in out.stdout
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["train", "--env", "UAVPerception/Nope-v0", "--out", "x", "--timesteps", "10"], "env_id must be a registered id"),
-    (["train", "--timesteps", "0", "--out", "x"], "total_timesteps must be > 0"),
-    (["train", "--hover-band", "5", "--out", "x"], "hover_band must be in"),
-    (["train", "--set", "sac.batch_size", "--out", "x"], "--set must look like"),
-    (["evaluate", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--seeds", "a:b", "--out", "x"],
-     "seeds must look like"),
-    (["benchmark", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--reference", "nmpc",
-      "--out", "x"], "--reference must be one of"),
-    (["report", "--episodes", "missing.csv", "--out", "x"], "--episodes must be an episodes.csv file"),
-    (["evaluate", "--policy", "geometric", "--env", "UAVPerception/Follow-v0", "--env-kwargs", "[1]", "--out", "x"],
-     "--env-kwargs must be a JSON object"),
-])
-def test_bad_input_is_a_clear_error(argv, message, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
-    assert message in capsys.readouterr().err
-
-
 def test_train_then_evaluate_then_benchmark(tmp_path, capsys):
     run = tmp_path / "run"
-    code = main(["train", "--algo", "ppo", "--env", "UAVPerception/Follow-v0", "--timesteps", "256", "--seed", "0",
+    code = main(["train", "--algo", "ppo", "--env", "UAVPerception/Follow-v0", "--timesteps", "200", "--seed", "0",
                  "--out", str(run), "--n-envs", "2", "--eval-freq", "128", "--eval-episodes", "1",
                  "--max-episode-steps", "50", "--set", "ppo.n_steps=64", "--set", "ppo.batch_size=64",
                  "--set", "ppo.net_arch=[16,16]", "--no-progress"])
     assert code == 0
     assert (run / "final_model.zip").exists() and (run / "vecnormalize.pkl").exists()
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["ppo"]["n_steps"] == 64 and cfg["env"]["n_envs"] == 2 and cfg["total_timesteps"] == 256
+    assert cfg["ppo"]["n_steps"] == 64 and cfg["env"]["n_envs"] == 2 and cfg["total_timesteps"] == 200
+    # PPO learns in whole rollouts of 64 x 2 steps: 200 is rounded up to 256, and says so.
+    captured = capsys.readouterr()
+    assert "training 256 env steps" in captured.err and "(256 steps" in captured.out
     ev = tmp_path / "eval"
     assert main(["evaluate", "--policy", str(run / "final_model.zip"), "--env", "UAVPerception/Follow-v0",
                  "--seeds", "0,1", "--out", str(ev), "--max-steps", "30"]) == 0
