@@ -33,6 +33,7 @@ from uav_perception_env.simulator import WorldBatch
 from uav_perception_env.spaces import action_space, observation_space, rate_action
 
 from .config import EnvConfig, TrainConfig
+from .monitor import BatchEpisodeMetrics, EpisodeMetricsWrapper
 
 EVAL_SEED_OFFSET = 10_000
 
@@ -131,6 +132,7 @@ class BatchVecEnv(VecEnv):
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(num_envs)]
         self._actions = np.zeros((num_envs, self.platform.num_rotors))
         self._all = np.ones(num_envs, dtype=np.bool_)
+        self.episode_metrics = BatchEpisodeMetrics(num_envs)
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -139,6 +141,7 @@ class BatchVecEnv(VecEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._reset_seeds()
         world = self._world
+        self.episode_metrics.clear()
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
         world.observe(self._all, self._rngs)
@@ -159,6 +162,7 @@ class BatchVecEnv(VecEnv):
         world.action[:] = self._actions
         world.active[:] = True
         world.step(self._rngs)
+        self.episode_metrics.update(world)
         obs = world.obs.copy()
         rewards = world.reward.astype(np.float32)
         if self.constraint_penalty > 0:
@@ -177,6 +181,7 @@ class BatchVecEnv(VecEnv):
             for b in done_idx:
                 infos[b]["terminal_observation"] = obs[b].copy()
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
+                infos[b]["episode_metrics"] = self.episode_metrics.pop(world, b)
                 world.reset_world(b, self._rngs[b])
             world.observe(dones, self._rngs)
             obs[done_idx] = world.obs[done_idx]
@@ -206,8 +211,9 @@ def _residual_env_fn(cfg: TrainConfig, evaluation: bool = False) -> Callable[[],
         res = cfg.residual
         shaping = {} if evaluation else {"correction_penalty": res.correction_penalty,
                                          "violation_penalty": res.violation_penalty}
-        return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant,
-                               space=res.space, shield_margin=res.shield_margin, **shaping)
+        return EpisodeMetricsWrapper(ResidualWrapper(
+            env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant, space=res.space,
+            shield_margin=res.shield_margin, **shaping))
 
     return _init
 

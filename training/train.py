@@ -11,7 +11,8 @@ block, ``make_vec_env``, the agent, the callbacks, ``learn``, save. The output d
 ``best_vecnormalize.pkl`` the statistics it was evaluated with
 ``checkpoints/``          ``model_<steps>_steps.zip`` and ``model_vecnormalize_<steps>_steps.pkl``
 ``eval/evaluations.npz``  the periodic evaluations (timesteps, results, ep_lengths): learning curves
-``tb/``                   TensorBoard logs
+``tb/``                   TensorBoard logs: SB3's scalars, the env's metrics (``env/...``, ``eval/...``,
+                          :mod:`training.monitor`)
 ========================  ====================================================================
 """
 
@@ -27,12 +28,13 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecNormalize
 
 from .config import TrainConfig
 from .envs import make_vec_env
+from .monitor import EnvMetricsCallback, MetricsEvalCallback
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 
@@ -200,15 +202,15 @@ def train(cfg: TrainConfig) -> TrainResult:
     model = build_agent(cfg, venv)
 
     n_envs = venv.num_envs
-    callbacks: list[BaseCallback] = []
+    callbacks: list[BaseCallback] = [EnvMetricsCallback()]
     eval_env = None
     if cfg.eval_freq > 0:
         eval_env = make_vec_env(cfg, evaluation=True)
         on_best = SaveVecNormalizeCallback(out / "best_vecnormalize.pkl") if isinstance(venv, VecNormalize) else None
-        callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
-                                      eval_freq=max(cfg.eval_freq // n_envs, 1), log_path=str(out / "eval"),
-                                      best_model_save_path=str(out), deterministic=True,
-                                      callback_on_new_best=on_best, verbose=0))
+        callbacks.append(MetricsEvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
+                                             eval_freq=max(cfg.eval_freq // n_envs, 1), log_path=str(out / "eval"),
+                                             best_model_save_path=str(out), deterministic=True,
+                                             callback_on_new_best=on_best, verbose=0))
     if cfg.checkpoint_freq > 0:
         callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
                                             name_prefix="model", save_vecnormalize=True))
