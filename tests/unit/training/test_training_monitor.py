@@ -43,7 +43,7 @@ def test_episode_metrics_are_the_evaluations(make_policy):
 
 
 def test_batch_env_episode_metrics_equal_the_single_envs():
-    n, limit = 3, 25
+    n, limit = 3, 40
     venv = BatchVecEnv(ENV, n, max_episode_steps=limit)
     venv.seed(5)
     venv.reset()
@@ -54,6 +54,7 @@ def test_batch_env_episode_metrics_equal_the_single_envs():
     ended = {"terminated": 0, "truncated": 0}
     for _ in range(3 * limit):
         actions = rng.uniform(-0.3, 0.4, (n, 4)).astype(np.float32)
+        actions[0] = -1.0  # world 0 falls and crashes; the others fly to the time limit
         _, _, dones, infos = venv.step(actions)
         for i, e in enumerate(singles):
             _, _, term, trunc, info = e.step(actions[i])
