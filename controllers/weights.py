@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from uav_perception_env.errors import ConfigError
+from uav_perception_env.named import resolve_named
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,4 @@ WEIGHT_PRESETS = {"follower": follower, "follower_view": follower_view, "trackin
 
 def get_weights(weights: str | NMPCWeights) -> NMPCWeights:
     """A preset by name (``"follower"``, ``"follower_view"``, ``"tracking"``) or the given weights."""
-    if isinstance(weights, NMPCWeights):
-        return weights
-    if isinstance(weights, str) and weights in WEIGHT_PRESETS:
-        return WEIGHT_PRESETS[weights]()
-    raise ConfigError(f"weights must be an NMPCWeights or one of {sorted(WEIGHT_PRESETS)} (got {weights!r})")
+    return resolve_named(weights, NMPCWeights, "weights", WEIGHT_PRESETS)

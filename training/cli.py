@@ -339,7 +339,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
     path = Path(args.episodes)
     if not path.is_file():
         raise ValueError(f"--episodes must be an episodes.csv file (no file at {path})")
-    episodes = episodes_from_rows(read_episodes_csv(path))
+    try:
+        episodes = episodes_from_rows(read_episodes_csv(path))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"--episodes must be an episodes.csv written by evaluate or benchmark ({path}: "
+                         f"{type(exc).__name__}: {exc})") from None
     for label, members in _unique(args.pools, "--pool").items():
         episodes += pool_policies(episodes, label, members)
     reference = args.reference

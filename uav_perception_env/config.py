@@ -6,6 +6,7 @@ from typing import Any
 
 from .camera import Camera
 from .errors import ConfigError
+from .named import resolve_named
 from .platform import Platform
 from .presets import get_platform
 from .realism import ROBUSTNESS, Realism
@@ -13,23 +14,7 @@ from .rewards import RewardWeights
 from .scenarios import Scenario, get_scenario
 from .simulator import SimulationConfig
 
-REALISM_PRESETS = {"none": Realism(), "robustness": ROBUSTNESS}
-
-
-def _from(value: Any, cls: type, name: str, presets: dict | None = None):
-    if value is None:
-        return cls()
-    if isinstance(value, cls):
-        return value
-    if isinstance(value, dict):
-        try:
-            return cls(**value)
-        except TypeError as exc:
-            raise ConfigError(f"{name}: {exc}") from exc
-    if presets is not None and isinstance(value, str) and value in presets:
-        return presets[value]
-    allowed = f"a {cls.__name__}, a dict of its fields" + (f" or one of {sorted(presets)}" if presets else "")
-    raise ConfigError(f"{name} must be {allowed} (got {value!r})")
+REALISM_PRESETS = {"none": Realism, "robustness": lambda: ROBUSTNESS}
 
 
 def resolve(scenario: str | Scenario, platform: str | Platform, camera: Camera | dict | None,
@@ -38,9 +23,9 @@ def resolve(scenario: str | Scenario, platform: str | Platform, camera: Camera |
     """Validate and build every part of an env's configuration."""
     scenario_obj = get_scenario(scenario)
     platform_obj = get_platform(platform)
-    camera_obj = _from(camera, Camera, "camera")
-    realism_obj = _from(realism, Realism, "realism", REALISM_PRESETS)
-    weights = _from(reward_weights, RewardWeights, "reward_weights")
+    camera_obj = resolve_named(camera, Camera, "camera", fields=True, none_is_default=True)
+    realism_obj = resolve_named(realism, Realism, "realism", REALISM_PRESETS, fields=True, none_is_default=True)
+    weights = resolve_named(reward_weights, RewardWeights, "reward_weights", fields=True, none_is_default=True)
     allowed = set(SimulationConfig.__dataclass_fields__) - {"reward_weights"}
     unknown = sorted(set(sim_options) - allowed)
     if unknown:

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .errors import ConfigError
+from .named import resolve_named
 from .platform import Platform
 
 # Table 5.1 (Bicego et al., 2020).
@@ -96,8 +96,4 @@ PRESETS: dict[str, Callable[[], Platform]] = {
 
 def get_platform(platform: str | Platform) -> Platform:
     """Return a preset by name, or ``platform`` itself if it already is a :class:`Platform`."""
-    if isinstance(platform, Platform):
-        return platform
-    if isinstance(platform, str) and platform in PRESETS:
-        return PRESETS[platform]()
-    raise ConfigError(f"platform must be a Platform or one of {sorted(PRESETS)} (got {platform!r})")
+    return resolve_named(platform, Platform, "platform", PRESETS)

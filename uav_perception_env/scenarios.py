@@ -13,6 +13,7 @@ import numpy as np
 
 from .errors import ConfigError, require
 from .motion import BodyPath, constant_velocity, waypoints
+from .named import resolve_named
 
 TASKS = ("follow", "track")
 MAX_OBSTACLE_DRAWS = 20
@@ -249,9 +250,5 @@ SCENARIOS = {
 
 def get_scenario(scenario: str | Scenario) -> Scenario:
     """A scenario by name (see ``SCENARIOS``) or the given :class:`Scenario`."""
-    if isinstance(scenario, Scenario):
-        return scenario
-    if isinstance(scenario, str) and scenario in SCENARIOS:
-        return SCENARIOS[scenario]()
-    raise ConfigError(f"scenario must be a Scenario or one of {sorted(SCENARIOS)} (got {scenario!r})")
+    return resolve_named(scenario, Scenario, "scenario", SCENARIOS)
 

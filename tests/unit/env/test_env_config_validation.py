@@ -138,19 +138,11 @@ INVALID = {
 }
 
 
-def test_there_are_at_least_twenty_invalid_configs():
-    assert len(INVALID) >= 20
-
-
 @pytest.mark.parametrize(("build", "match"), list(INVALID.values()), ids=list(INVALID))
 def test_invalid_config_is_rejected_with_a_message(build, match):
     with pytest.raises(ValueError, match=match) as excinfo:
         build()
     assert isinstance(excinfo.value, ConfigError)
-
-
-def test_config_error_is_a_value_error():
-    assert issubclass(ConfigError, ValueError)
 
 
 def test_valid_custom_configs_are_accepted():

@@ -3,6 +3,7 @@ before any work is done (in-process: ``main(argv)``)."""
 
 import pytest
 
+from training import benchmark as benchmark_module
 from training import evaluate as evaluate_module
 from training.cli import build_parser, main
 
@@ -48,6 +49,8 @@ BAD = [
      "argument --num-cpus: must be an integer >= 1"),
     (["report", "--episodes", "missing.csv", "--out", "x"], "--episodes must be an episodes.csv file"),
     (["report", "--episodes", "missing.csv", "--pool", "p", "--out", "x"], "argument --pool: must look like"),
+    (["report", "--episodes", "not_episodes.csv", "--out", "x"],
+     "--episodes must be an episodes.csv written by evaluate or benchmark"),
     (["sweep", "--grid", "ppo.learning_rate=1e-4,fast", "--out", "s"],
      "ppo.learning_rate must be a number (got 'fast')"),
     (["sweep", "--algo", "sac", "--residual", "--grid", "residual.base=nmpc,pid", "--out", "s"],
@@ -59,12 +62,13 @@ BAD = [
 @pytest.mark.parametrize("argv, message", BAD, ids=[" ".join(argv[:4]) for argv, _ in BAD])
 def test_bad_invocation_is_one_line_and_exit_code_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "not_episodes.csv").write_text("a,b\n1,2\n")
 
     def no_rollouts(*args, **kwargs):
         raise AssertionError("bad input must be refused before any rollout")
 
     monkeypatch.setattr(evaluate_module, "evaluate", no_rollouts)
-    monkeypatch.setattr("training.benchmark.evaluate", no_rollouts)
+    monkeypatch.setattr(benchmark_module, "evaluate", no_rollouts)
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
@@ -72,13 +76,13 @@ def test_bad_invocation_is_one_line_and_exit_code_2(argv, message, capsys, tmp_p
     assert message in err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"uavpe {argv[0]}: error: ")
-    assert not list(tmp_path.iterdir()), "nothing is written for a refused invocation"
+    assert [p.name for p in tmp_path.iterdir()] == ["not_episodes.csv"], "a refused invocation writes nothing"
 
 
 def test_benchmark_refuses_a_run_without_evaluations_before_its_rollouts(tmp_path, capsys, monkeypatch):
     run = tmp_path / "run"
     (run / "eval").mkdir(parents=True)  # a run trained with eval_freq 0 has no evaluations.npz
-    monkeypatch.setattr("training.benchmark.evaluate", lambda *a, **k: pytest.fail("rollouts ran"))
+    monkeypatch.setattr(benchmark_module, "evaluate", lambda *a, **k: pytest.fail("rollouts ran"))
     with pytest.raises(SystemExit) as exc:
         main(["benchmark", "--policy", "geometric", *FOLLOW, "--run", f"r={run}", "--out", str(tmp_path / "b")])
     assert exc.value.code == 2

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
 from training_test_utils import tiny_config
 
 from training.agents import AgentPolicy, make_policy, resolve_model_path
@@ -19,7 +20,9 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_train_save_load_identical_actions(tmp_path, case):
+def test_train_save_load_identical_actions(tmp_path, case, monkeypatch):
+    # The residual agent's worker processes, in this process: the same envs, without 15 s of spawning.
+    monkeypatch.setattr("training.envs.SubprocVecEnv", lambda env_fns, start_method: DummyVecEnv(env_fns))
     cfg = tiny_config(out=tmp_path / case, **CASES[case])
     result = train(cfg)
     for name in ("final_model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "config.json",
@@ -27,7 +30,7 @@ def test_train_save_load_identical_actions(tmp_path, case):
         assert (tmp_path / case / name).exists(), name
     assert list((tmp_path / case / "checkpoints").glob("model_*_steps.zip"))
     assert list((tmp_path / case / "tb").iterdir())
-    assert result.timesteps >= cfg.total_timesteps
+    assert result.timesteps == cfg.planned_timesteps == cfg.total_timesteps
 
     env = make_env(cfg.env.env_id)
     a = AgentPolicy(result.final_model, env)
@@ -72,10 +75,10 @@ def test_train_save_load_identical_actions(tmp_path, case):
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_seeded_training_is_deterministic(tmp_path, algo):
-    runs = [train(tiny_config(algo, tmp_path / f"r{i}", eval_freq=0, checkpoint_freq=0, seed=7)) for i in range(3)]
+    runs = [train(tiny_config(algo, tmp_path / f"r{i}", eval_freq=0, checkpoint_freq=0, seed=7)) for i in range(2)]
     cls = ALGORITHMS[algo]
     params = [torch.cat([p.detach().flatten() for p in cls.load(r.final_model, device="cpu").policy.parameters()])
-              for r in runs[:2]]
+              for r in runs]
     assert torch.equal(params[0], params[1])
     other = train(tiny_config(algo, tmp_path / "other", eval_freq=0, checkpoint_freq=0, seed=8))
     p_other = torch.cat([p.detach().flatten() for p in cls.load(other.final_model, device="cpu").policy.parameters()])
