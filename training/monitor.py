@@ -21,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 from uav_perception_env import kernels as K
-from uav_perception_env.info import batch_info
+from uav_perception_env.info import VIOLATION_TOLERANCE
 
 EPISODE_METRICS = ("in_view_fraction", "distance_error", "violation_fraction", "terminated", "collision")
 """The keys of ``info["episode_metrics"]``; ``distance_error`` is NaN in a tracking task."""
@@ -58,17 +58,29 @@ class EpisodeMetricsWrapper(gym.Wrapper):
 
 class BatchEpisodeMetrics:
     """Running sums over the worlds of a ``WorldBatch``: :meth:`update` after every step, :meth:`pop`
-    for a world whose episode ended (before it is reset)."""
+    for a world whose episode ended (before it is reset).
+
+    :meth:`update` reads the kernel's metric rows itself instead of building the vector env's whole
+    ``info`` (:func:`uav_perception_env.info.batch_info`), which made a step of 8 worlds 1.3x slower (this: 1.03x);
+    the violation rule (bounds passed by more than ``VIOLATION_TOLERANCE``) is that of the env's
+    ``info``, held equal by ``tests/unit/training/test_training_monitor.py``.
+    """
 
     def __init__(self, num_worlds: int) -> None:
         self.sums = np.zeros((4, num_worlds))  # steps, in view, distance error, violations
 
     def update(self, world) -> None:
-        info = batch_info(world)
+        m, w = world.metrics, world.world
+        closest = m[K.M_TARGET_DIST]
+        if world.obstacle_distances.shape[1]:  # an empty obstacle slot is inf
+            closest = np.minimum(closest, world.obstacle_distances.min(axis=1))
+        violated = closest < w[:, K.W_D_MIN] * (1.0 - VIOLATION_TOLERANCE)
+        violated |= m[K.M_SPEED] > world.platform.max_speed * (1.0 + VIOLATION_TOLERANCE)
+        violated |= m[K.M_BODY_RATE] > world.platform.max_body_rate * (1.0 + VIOLATION_TOLERANCE)
         self.sums[0] += 1.0
-        self.sums[1] += info["target_in_fov"]
-        self.sums[2] += np.abs(info["target_distance"] - world.world[:, K.W_D_TARGET])
-        self.sums[3] += info["obstacle_violation"] | info["speed_violation"] | info["body_rate_violation"]
+        self.sums[1] += m[K.M_IN_FOV] > 0.5
+        self.sums[2] += np.abs(m[K.M_TARGET_DIST] - w[:, K.W_D_TARGET])
+        self.sums[3] += violated
 
     def pop(self, world, b: int) -> dict[str, float]:
         """World ``b``'s episode metrics; its sums restart from zero."""

@@ -42,16 +42,29 @@ def test_episode_metrics_are_the_evaluations(make_policy):
     assert list(info["episode_metrics"]) == list(EPISODE_METRICS)
 
 
-def test_batch_env_episode_metrics_equal_the_single_envs():
+def _parked_target() -> dict:
+    """Follow-v0 with the target parked 0.4 m ahead, inside d_min = 0.5: the obstacle constraint is violated."""
+    from dataclasses import replace
+
+    from uav_perception_env import get_scenario, static
+
+    return {"scenario": replace(get_scenario("follow"), target=static([0.4, 0.0, 1.0]))}
+
+
+@pytest.mark.parametrize("env_id, env_kwargs", [(ENV, {}), ("UAVPerception/Follow-v0", "parked")],
+                         ids=["obstacles_random", "parked_target"])
+def test_batch_env_episode_metrics_equal_the_single_envs(env_id, env_kwargs):
+    env_kwargs = _parked_target() if env_kwargs == "parked" else env_kwargs
     n, limit = 3, 40
-    venv = BatchVecEnv(ENV, n, max_episode_steps=limit)
+    venv = BatchVecEnv(env_id, n, env_kwargs, max_episode_steps=limit)
     venv.seed(5)
     venv.reset()
-    singles = [EpisodeMetricsWrapper(gym.make(ENV, max_episode_steps=limit)) for _ in range(n)]
+    singles = [EpisodeMetricsWrapper(gym.make(env_id, max_episode_steps=limit, **env_kwargs)) for _ in range(n)]
     for i, e in enumerate(singles):
         e.reset(seed=5 + i)
     rng = np.random.default_rng(1)
     ended = {"terminated": 0, "truncated": 0}
+    violations = []
     for _ in range(3 * limit):
         actions = rng.uniform(-0.3, 0.4, (n, 4)).astype(np.float32)
         actions[0] = -1.0  # world 0 falls and crashes; the others fly to the time limit
@@ -62,10 +75,13 @@ def test_batch_env_episode_metrics_equal_the_single_envs():
             if term or trunc:
                 _close(infos[i]["episode_metrics"], info["episode_metrics"])
                 ended["terminated" if term else "truncated"] += 1
+                violations.append(info["episode_metrics"]["violation_fraction"])
                 e.reset()
             else:
                 assert "episode_metrics" not in infos[i]
     assert ended["terminated"] > 0 and ended["truncated"] > 0
+    if "scenario" in env_kwargs:
+        assert max(violations) > 0.5
 
 
 def test_training_logs_the_env_metrics_to_tensorboard(tmp_path):
