@@ -2,7 +2,7 @@
 
 The symbolic right-hand side is obtained by calling
 :func:`uav_perception_env.dynamics.multirotor_rhs` with CasADi SX symbols, so the plant and
-the controller integrate one model (DESIGN.md, "One model, written once"). The shooting
+the controller integrate one model (docs/design.md, "One model, written once"). The shooting
 intervals use ERK4 on the NMPC's own grid (``dt = 0.015 s``), finer-than-predicted plant
 integration stays in the env.
 """

@@ -1,6 +1,6 @@
 """The multirotor platform: one frozen dataclass and the allocation it implies.
 
-Conventions (DESIGN.md): rotor ``k`` spins at ``Omega_k >= 0`` Hz, produces thrust
+Conventions (docs/design.md): rotor ``k`` spins at ``Omega_k >= 0`` Hz, produces thrust
 ``f_k = c_f Omega_k^2 z_k`` along its unit axis ``z_k`` and drag torque
 ``tau_k = -sigma_k c_tau Omega_k^2 z_k`` (``sigma_k = +1`` for CCW, ``-1`` for CW).
 With ``gamma_k = Omega_k^2`` the body force and torque are ``F_c gamma`` and ``M_c gamma``

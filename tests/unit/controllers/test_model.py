@@ -1,4 +1,4 @@
-"""The NMPC's model is the simulator's model (DESIGN.md, one model)."""
+"""The NMPC's model is the simulator's model (docs/design.md, "One model, written once")."""
 
 import numpy as np
 import pytest
