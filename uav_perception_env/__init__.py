@@ -1,8 +1,10 @@
 """uav-perception-env: Gymnasium envs for multirotors that keep a target in view.
 
-Importing the package registers the ids (``UAVPerception/Follow-v0`` and friends).
+Importing the package registers the ids (``UAVPerception/Follow-v0`` and friends). It does not
+import CasADi (the NMPC in ``controllers`` does).
 """
 
+from . import _numba_cache  # noqa: F401  (first: the kernels' shared numba cache, before any kernel is defined)
 from .autopilot import AutopilotGains, multirotor_flight
 from .camera import Camera
 from .env import UAVPerceptionEnv

@@ -15,7 +15,7 @@ from .platform import Platform
 from .realism import Realism
 from .rewards import RewardWeights
 from .scenarios import Scenario
-from .simulator import WorldBatch
+from .simulator import CONTROL_PERIOD, WorldBatch
 from .spaces import action_space, observation_space
 
 
@@ -50,21 +50,21 @@ class UAVPerceptionEnv(gym.Env):
 
     | field | size | unit | bounds |
     |---|---|---|---|
-    | position | 3 | m | unbounded |
+    | position | 3 | m | +-E (E: largest arena coordinate + 10 m) |
     | quaternion (w, x, y, z) | 4 | - | [-1, 1] |
-    | velocity | 3 | m/s | unbounded |
-    | body_rates | 3 | rad/s | unbounded |
+    | velocity | 3 | m/s | +-100 |
+    | body_rates | 3 | rad/s | +-100 |
     | rotor_rates | K | Hz | [Omega_min, Omega_max] |
-    | target_rel_position | 3 | m | unbounded |
-    | target_velocity | 3 | m/s | unbounded |
-    | target_camera (target in camera frame) | 3 | m | unbounded |
-    | obstacle_rel_positions | 3 L_max | m | unbounded |
-    | obstacle_velocities | 3 L_max | m/s | unbounded |
+    | target_rel_position | 3 | m | +-2 sqrt(3) E |
+    | target_velocity | 3 | m/s | +-100 |
+    | target_camera (target in camera frame) | 3 | m | +-2 sqrt(3) E |
+    | obstacle_rel_positions | 3 L_max | m | +-2 sqrt(3) E |
+    | obstacle_velocities | 3 L_max | m/s | +-100 |
     | obstacle_mask | L_max | - | {0, 1} |
-    | reference_rel_positions (preview 0, 0.25, 0.5 s) | 9 | m | unbounded |
-    | reference_velocity | 3 | m/s | unbounded |
+    | reference_rel_positions (preview 0, 0.25, 0.5 s) | 9 | m | +-2 sqrt(3) E |
+    | reference_velocity | 3 | m/s | +-100 |
     | has_reference | 1 | - | {0, 1} |
-    | time | 1 | s | >= 0 |
+    | time | 1 | s | [0, 1e4] |
 
     ## Rewards
     The sum of named terms (:class:`~uav_perception_env.rewards.RewardWeights`): tracking,
@@ -92,7 +92,7 @@ class UAVPerceptionEnv(gym.Env):
     - v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1.0 / CONTROL_PERIOD}  # per instance: its period
 
     def __init__(self, scenario: str | Scenario = "follow", platform: str | Platform = "quad_x",
                  camera: Camera | dict | None = None, realism: Realism | dict | str | None = None,
@@ -104,6 +104,8 @@ class UAVPerceptionEnv(gym.Env):
         self.scenario, self.platform, self.camera, self.realism, self.sim_config = resolve(
             scenario, platform, camera, realism, reward_weights, **sim_options)
         self.render_mode = render_mode
+        # one frame per control step: RecordVideo then plays an episode in real time
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.sim_config.control_period}
         self._world = WorldBatch(self.platform, self.camera, self.scenario, self.realism, self.sim_config, 1)
         self.observation_layout = self._world.layout
         self.action_space = action_space(self.platform)
@@ -178,7 +180,7 @@ class UAVPerceptionEnv(gym.Env):
         if self._renderer is None:
             from .render import TrajectoryRenderer
 
-            self._renderer = TrajectoryRenderer(self.camera)
+            self._renderer = TrajectoryRenderer(self.camera, self.sim_config.control_period)
         return self._renderer
 
     def _record(self) -> None:

@@ -55,10 +55,6 @@ ACTION_MODE_RATE, ACTION_MODE_ACCELERATION = 0, 1
 (M_IN_FOV, M_COS_BETA, M_TARGET_DIST, M_TRACK_ERR, M_MIN_OBS_DIST, M_FOV_H, M_FOV_V, M_SPEED, M_BODY_RATE,
  M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_COS_TILT) = range(14)
 METRICS_SIZE = 14
-METRIC_NAMES = ("target_in_fov", "cos_beta_tgt", "target_distance", "tracking_error", "min_obstacle_distance",
-                "fov_horizontal_residual", "fov_vertical_residual", "speed", "max_body_rate",
-                "rotor_rate_saturations", "rotor_acceleration_saturations", "action_clipped",
-                "control_effort", "cos_tilt")
 # reward terms (order of RewardWeights)
 R_TRACK, R_TGT_DIST, R_IN_VIEW, R_CENTER, R_OBSTACLE, R_EFFORT, R_ALIVE, R_TERMINATION = range(8)
 REWARD_SIZE = 8

@@ -16,8 +16,10 @@ Block layout (one block = ``LANES`` worlds, C order, flat ``float64`` buffers):
 
 The state rows are updated in place, ``substeps`` times. The generated module also holds
 ``step_blocks`` (:func:`generate_step_source`), the simulator's one compiled call per shard. Its
-source depends on K and on the kernels' sources; it is written to a content-addressed file next
-to numba's cache, so numba's ``cache=True`` applies and a changed model or kernel gives a new file.
+source depends on K, on the sources it is generated from and on the kernels' sources; it is written
+to a file named by a digest of those (:func:`source_key`), so numba's ``cache=True`` applies and a
+changed model or kernel gives a new file. CasADi is imported only to generate a missing file: an
+env whose file exists never loads it.
 """
 
 from __future__ import annotations
@@ -28,14 +30,18 @@ import sys
 import tempfile
 import threading
 from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 from numba.extending import register_jitable
 
 from .dynamics import multirotor_rhs
 from .state import GAMMA_START, state_size
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 LANES = 16
 """Worlds per block: the compiled loop runs 2 AVX-512 vectors of 8 doubles per operation (8 lanes,
@@ -43,9 +49,18 @@ one vector, measured 3.5x slower: LLVM then keeps the loop scalar)."""
 
 NUMBA_OPTIONS = "cache=True, nogil=True, error_model='numpy', fastmath={'contract', 'arcp'}"
 
-_BINARY = {ca.OP_ADD: "{} + {}", ca.OP_SUB: "{} - {}", ca.OP_MUL: "{} * {}", ca.OP_DIV: "{} / {}"}
-_UNARY = {ca.OP_NEG: "-{}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {}", ca.OP_SQRT: "math.sqrt({})",
-          ca.OP_INV: "1.0 / {}", ca.OP_ASSIGN: "{}"}
+_GENERATOR_SOURCES = ("lane_integrator.py", "dynamics.py", "geometry.py", "state.py")
+"""The modules the generated source is traced from (with the kernels' digest and CasADi's version, its key)."""
+
+
+def _operators():
+    """numba text of CasADi's binary and unary operations (CasADi imported here, on generation only)."""
+    import casadi as ca
+
+    binary = {ca.OP_ADD: "{} + {}", ca.OP_SUB: "{} - {}", ca.OP_MUL: "{} * {}", ca.OP_DIV: "{} / {}"}
+    unary = {ca.OP_NEG: "-{}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {}", ca.OP_SQRT: "math.sqrt({})",
+             ca.OP_INV: "1.0 / {}", ca.OP_ASSIGN: "{}"}
+    return ca, binary, unary
 
 
 @register_jitable
@@ -86,6 +101,8 @@ class LaneLayout:
 def substep_function(num_rotors: int) -> ca.Function:
     """``F(x, u, mass, gravity, J, J_inv, F_c, M_c, f_ext, dt) -> x_next``: one RK4 substep of
     :func:`multirotor_rhs` with u held, then q / ||q|| (the simulator's integration, section 5.1)."""
+    import casadi as ca
+
     k, nx = num_rotors, state_size(num_rotors)
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", k)
     mass, gravity = ca.SX.sym("mass"), ca.SX.sym("gravity")
@@ -127,6 +144,7 @@ def generate_source(num_rotors: int) -> str:
     Every CasADi instruction becomes one scalar statement inside a loop over the ``LANES`` worlds
     of a block; the loads of a lane all precede its stores, so the state is updated in place.
     """
+    ca, binary, unary = _operators()
     f = substep_function(num_rotors)
     layout = LaneLayout(num_rotors)
     offsets = [0, layout.u, layout.mass, layout.gravity, layout.inertia, layout.inertia_inv, layout.force_matrix,
@@ -149,10 +167,10 @@ def generate_source(num_rotors: int) -> str:
             stores.append(f"lanes[base + {o[1] * LANES} + j] = out{o[1]}")
         elif op == ca.OP_CONST:
             body.append(f"w{o[0]} = {float(f.instruction_constant(n))!r}")
-        elif op in _BINARY:
-            body.append(f"w{o[0]} = " + _BINARY[op].format(f"w{a[0]}", f"w{a[1]}"))
-        elif op in _UNARY:
-            body.append(f"w{o[0]} = " + _UNARY[op].format(f"w{a[0]}"))
+        elif op in binary:
+            body.append(f"w{o[0]} = " + binary[op].format(f"w{a[0]}", f"w{a[1]}"))
+        elif op in unary:
+            body.append(f"w{o[0]} = " + unary[op].format(f"w{a[0]}"))
         else:
             raise ValueError(f"the lane integrator translates +, -, *, / and sqrt; the model's CasADi graph uses "
                              f"operation code {op} (see casadi.OP_*)")
@@ -230,20 +248,33 @@ def _source_dir() -> Path:
         return fallback
 
 
+def source_key(num_rotors: int, kernels_digest: str) -> str:
+    """Digest of everything :func:`generate_step_source` reads: K, the kernels' digest, the sources it
+    traces (``_GENERATOR_SOURCES``) and CasADi's version (its graph's instruction order)."""
+    try:
+        casadi_version = version("casadi")
+    except PackageNotFoundError:  # a source build of CasADi without metadata: its module knows
+        import casadi
+
+        casadi_version = casadi.__version__
+    here = Path(__file__).resolve().parent
+    text = b"".join((here / name).read_bytes() for name in _GENERATOR_SOURCES)
+    key = f"{num_rotors}:{kernels_digest}:{casadi_version}:".encode() + text
+    return hashlib.sha256(key).hexdigest()[:16]
+
+
 def lane_integrator(num_rotors: int):
     """The generated module for K rotors (imported once per process): ``integrate_lanes`` and
-    ``step_blocks``."""
+    ``step_blocks``; its source is generated (CasADi imported) only when its file is missing."""
     from . import kernels
 
     with _lock:
         if num_rotors not in _compiled:
-            source = generate_step_source(num_rotors, kernels.SOURCES_DIGEST)
-            digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-            name = f"lane_integrator_k{num_rotors}_{digest}"
+            name = f"lane_integrator_k{num_rotors}_{source_key(num_rotors, kernels.SOURCES_DIGEST)}"
             path = _source_dir() / f"{name}.py"
-            if not path.exists() or path.read_text() != source:
+            if not path.exists():
                 tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
-                tmp.write_text(source)
+                tmp.write_text(generate_step_source(num_rotors, kernels.SOURCES_DIGEST))
                 tmp.replace(path)
             spec = importlib.util.spec_from_file_location(name, path)
             module = importlib.util.module_from_spec(spec)

@@ -148,9 +148,3 @@ def waypoints(points, times, *, end_velocity_zero: bool = True) -> BodyPath:
     if not end_velocity_zero:
         vel[-1] = (pts[-1] - pts[-2]) / (ts[-1] - ts[-2])
     return BodyPath(ts, pts, vel)
-
-
-def predict_constant_velocity(position: np.ndarray, velocity: np.ndarray,
-                              horizon_times: np.ndarray) -> np.ndarray:
-    """Constant-velocity prediction p + v t for t in ``horizon_times``: (len, 3)."""
-    return np.asarray(position)[None, :] + np.asarray(horizon_times)[:, None] * np.asarray(velocity)[None, :]

@@ -54,10 +54,6 @@ class Realism:
             value = getattr(self, name)
             require(np.isfinite(value) and value >= 0, f"Realism.{name}", "finite and >= 0", value)
 
-    @property
-    def is_nominal(self) -> bool:
-        return self == Realism()
-
     def sample_platform(self, platform: Platform, rng: np.random.Generator) -> Platform:
         """The plant's platform for one episode (the nominal one when nothing is perturbed)."""
         if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0):
@@ -79,14 +75,6 @@ class Realism:
             wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS] = rng.uniform(*self.gust_frequency, (NUM_GUSTS, 3))
             wind[1 + 2 * NUM_GUSTS :] = rng.uniform(0, 2 * np.pi, (NUM_GUSTS, 3))
         return wind
-
-
-def wind_force_at(wind: np.ndarray, t: float) -> np.ndarray:
-    """World-frame wind force [N] at time t for parameters from :meth:`Realism.sample_wind`."""
-    amp = wind[1 : 1 + NUM_GUSTS]
-    freq = wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS]
-    phase = wind[1 + 2 * NUM_GUSTS :]
-    return wind[0] + np.sum(amp * np.sin(2 * np.pi * freq * t + phase), axis=0)
 
 
 ROBUSTNESS = Realism(

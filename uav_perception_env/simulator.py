@@ -17,6 +17,7 @@ import numpy as np
 from numba.core.errors import NumbaIRAssumptionWarning
 
 from . import kernels as K
+from ._numba_cache import compile_notice
 from .camera import Camera
 from .errors import ConfigError, require
 from .lane_integrator import LANES, LaneLayout, lane_integrator
@@ -81,7 +82,8 @@ class SimulationConfig:
 
 
 def _call(kernel, *args) -> None:
-    """Call a compiled kernel; its first compilation runs with numba's pedantic IR warning muted.
+    """Call a compiled kernel; its first compilation runs with numba's pedantic IR warning muted,
+    and says on stderr that it is compiling (:func:`~uav_perception_env._numba_cache.compile_notice`).
 
     Inlining the model into the kernel trips numba's internal ``NumbaIRAssumptionWarning``
     (an SSA self-check numba itself calls harmless); users should not see it.
@@ -89,7 +91,7 @@ def _call(kernel, *args) -> None:
     if kernel.overloads:  # a plain dict lookup; ``signatures`` rebuilds a list of hashed types per call
         kernel(*args)
         return
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), compile_notice(f"the simulator kernel {kernel.__name__.removesuffix('_impl')}"):
         warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
         kernel(*args)
 

@@ -13,8 +13,6 @@ gamma      K      squared rotor rates Omega_k^2            Hz^2
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .platform import Platform
@@ -48,24 +46,3 @@ def hover_state(platform: Platform, position: np.ndarray, yaw: float = 0.0) -> n
     x[QUAT] = yaw_quaternion(yaw)
     x[gamma_slice(platform.num_rotors)] = platform.hover_gamma
     return x
-
-
-@dataclass(frozen=True)
-class MultirotorState:
-    """Named view of one state vector (copies, for reading and plotting)."""
-
-    position: np.ndarray
-    quaternion: np.ndarray
-    velocity: np.ndarray
-    body_rates: np.ndarray
-    gamma: np.ndarray
-
-    @classmethod
-    def from_vector(cls, x: np.ndarray) -> MultirotorState:
-        x = np.asarray(x, dtype=np.float64)
-        return cls(x[POS].copy(), x[QUAT].copy(), x[VEL].copy(), x[RATE].copy(), x[GAMMA_START:].copy())
-
-    @property
-    def omega(self) -> np.ndarray:
-        """Rotor rates Omega = sqrt(gamma) [Hz]."""
-        return np.sqrt(np.maximum(self.gamma, 0.0))

@@ -43,6 +43,8 @@ def test_truncation_follows_the_scenario_duration_for_any_control_period():
 def test_gymnasium_check_env_warnings_as_errors(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # check_env also makes the env in human mode: under Agg that warns, once, by design
+        warnings.filterwarnings("ignore", message="render_mode='human' shows nothing")
         env = gym.make(env_id)
         assert isinstance(env.unwrapped, UAVPerceptionEnv)
         gym_check_env(env.unwrapped)

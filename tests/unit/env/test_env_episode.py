@@ -254,13 +254,37 @@ def test_padding_stays_zero_under_observation_noise(env_id):
 
 
 @pytest.mark.parametrize("env_id", NOMINAL_IDS)
-def test_observation_layout_names_every_entry_once(env_id):
-    layout = gym.make(env_id).unwrapped.observation_layout
-    covered = np.zeros(layout.size, dtype=int)
-    for sl in layout.slices.values():
-        covered[sl] += 1
-    assert np.all(covered == 1)
-    assert layout.size == sum(layout.fields.values())
+def test_each_named_observation_field_holds_its_quantity(env_id):
+    """After 30 steps of a noise-free episode every named slice equals the quantity it names, computed
+    from the plant state and the scenario's paths (world-frame differences, rotor rates sqrt(gamma))."""
+    env = gym.make(env_id).unwrapped
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(hover_action(env.platform))
+    f = env.observation_layout.unpack(obs.astype(float))
+    x, scenario = env.state, env.episode_scenario
+    t = 30 * env.sim_config.control_period
+    tol = {"atol": 1e-4, "rtol": 1e-5}  # float32 observation
+    np.testing.assert_allclose(f["position"], x[:3], **tol)
+    np.testing.assert_allclose(f["quaternion"], x[3:7], **tol)
+    np.testing.assert_allclose(f["velocity"], x[7:10], **tol)
+    np.testing.assert_allclose(f["body_rates"], x[10:13], **tol)
+    np.testing.assert_allclose(f["rotor_rates"], np.sqrt(x[13:]), **tol)
+    target_p, target_v = scenario.target.state(t)[:2]
+    np.testing.assert_allclose(f["target_rel_position"], target_p - x[:3], **tol)
+    np.testing.assert_allclose(f["target_velocity"], target_v, **tol)
+    present = len(scenario.obstacles)
+    np.testing.assert_array_equal(f["obstacle_mask"][:present], 1.0)
+    np.testing.assert_array_equal(f["obstacle_mask"][present:], 0.0)
+    for j, obstacle in enumerate(scenario.obstacles):
+        p, v = obstacle.state(t)[:2]
+        np.testing.assert_allclose(f["obstacle_rel_positions"][j], p - x[:3], **tol)
+        np.testing.assert_allclose(f["obstacle_velocities"][j], v, **tol)
+    assert f["has_reference"][0] == float(scenario.reference is not None)
+    if scenario.reference is not None:
+        np.testing.assert_allclose(f["reference_rel_positions"][0], scenario.reference.state(t)[0] - x[:3], **tol)
+    assert f["time"][0] == pytest.approx(t)
+    env.close()
 
 
 def test_own_state_from_the_observation_is_the_plant_state():
