@@ -32,6 +32,7 @@ from uav_perception_env.errors import ConfigError, require
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
+from uav_perception_env.simulator import CONTROL_PERIOD
 from uav_perception_env.spaces import rate_action
 
 
@@ -108,7 +109,7 @@ class GeometricBaseline:
     """
 
     def __init__(self, platform: Platform, camera: Camera, layout: ObservationLayout, scenario: Scenario,
-                 control_period: float = 0.015, action_mode: str = "rate",
+                 control_period: float = CONTROL_PERIOD, action_mode: str = "rate",
                  gains: GeometricGains | None = None) -> None:
         require(action_mode in ("rate", "acceleration"), "action_mode", "'rate' or 'acceleration'", action_mode)
         require(control_period > 0, "control_period", "> 0 s", control_period)

@@ -22,6 +22,7 @@ import numpy as np
 from uav_perception_env.camera import Camera, point_in_camera
 from uav_perception_env.errors import ConfigError
 from uav_perception_env.platform import Platform
+from uav_perception_env.simulator import CONTROL_PERIOD
 from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL, state_size
 
 from .model import MODEL_ERROR_SIZE, continuous_dynamics, erk4
@@ -66,7 +67,7 @@ class OCPOptions:
     """
 
     horizon: int = 50
-    dt: float = 0.015
+    dt: float = CONTROL_PERIOD
     num_obstacles: int = 2
     weights: NMPCWeights | str = "follower"
     obstacle_form: str = "norm"
@@ -324,10 +325,6 @@ class PerceptionOCP:
     def nh(self) -> int:
         return int(self.constraints.shape[0])
 
-    @property
-    def nr(self) -> int:
-        return int(self.residual.shape[0])
-
     # -- CasADi functions ---------------------------------------------------------------
     def stage_functions(self) -> dict[str, ca.Function]:
         """Value functions: dynamics F(x, w, p), residual r(x, p), constraints h(x, w, p)."""
@@ -347,12 +344,3 @@ class PerceptionOCP:
         """1/2 ||eta_N - eta~_N||_{W_N}^2 (eq. 4.28-4.29)."""
         r = ca.substitute(self.residual, ca.vertcat(self.x, self.p), ca.vertcat(x, p))
         return 0.5 * ca.sumsqr(r)
-
-    def problem_key(self) -> str:
-        """A string that identifies the symbolic problem (for the code-generation cache)."""
-        pf, cam, opts = self.platform, self.camera, self.options
-        parts = [repr(opts), pf.name, pf.mass, pf.gravity, pf.inertia.tolist(), pf.force_matrix.tolist(),
-                 pf.torque_matrix.tolist(), pf.omega_min, pf.omega_max, pf.omega_dot_min, pf.omega_dot_max,
-                 cam.offset.tolist(), cam.quaternion.tolist(), cam.fov_horizontal, cam.fov_vertical,
-                 NORM_EPS, FRACTION_EPS, ca.__version__]
-        return repr(parts)

@@ -25,6 +25,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
+from uav_perception_env.simulator import CONTROL_PERIOD
 from uav_perception_env.spaces import rate_action
 from uav_perception_env.state import GAMMA_START
 
@@ -75,7 +76,7 @@ class NMPCConfig:
     initial_iterations: int = 10
     reinitialise_after: int = 5
     action_mode: str = "rate"
-    control_period: float = 0.015
+    control_period: float = CONTROL_PERIOD
     disturbance_observer: bool = False
     disturbance_time_constant: float = 0.5
 

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from uav_perception_env.simulator import CONTROL_PERIOD
+
 
 @dataclass
 class EpisodeRecord:
@@ -34,7 +36,7 @@ class EpisodeRecord:
     truncated: bool = False
     termination_reason: str = ""
     scenario: Any = None
-    dt: float = 0.015
+    dt: float = CONTROL_PERIOD
     slack_names: tuple[str, ...] = ()
 
     def arrays(self) -> dict[str, np.ndarray]:

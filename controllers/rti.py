@@ -243,11 +243,6 @@ class RTISolver:
         lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
         return float(np.sum(lin["cost"]) + lin["costN"])
 
-    def constraint_values(self) -> np.ndarray:
-        """h(x_i, w_i, p_i) <= 0 at the current guess, (N, n_h)."""
-        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
-        return lin["h"].copy()
-
     def dynamics_defect(self) -> float:
         lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
         return float(np.max(np.abs(self.xs[1:] - lin["x_next"])))

@@ -45,9 +45,9 @@ def main(argv=None) -> dict:
         env.close()
         cam = env.unwrapped.camera
         title = f"Follow-v0, {form} FoV constraint"
-        plots.trajectory_3d(rec, cam, out / f"trajectory_3d_{form}.png", title)
-        plots.trajectory_2d(rec, cam, out / f"trajectory_2d_{form}.png", title)
-        plots.slacks(rec, out / f"slacks_{form}.png", title + ": slacks")
+        plots.trajectory_3d(rec, cam, out / f"trajectory_3d_{form}.png", f"fig. 5.1: {title}")
+        plots.trajectory_2d(rec, cam, out / f"trajectory_2d_{form}.png", f"fig. 5.2: {title}, top view")
+        plots.slacks(rec, out / f"slacks_{form}.png", f"fig. 5.3: {title}, slacks")
         m = rec.metrics()
         s = rec.arrays()["slacks"]
         m["max_fov_slack"] = float(np.max(s[:, :2])) if s.size else float("nan")

@@ -9,6 +9,8 @@ metrics.json and metrics.md.
 from __future__ import annotations
 
 import argparse
+import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -30,25 +32,36 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def say(message: str) -> None:
+    """Progress on stderr (the metrics table goes to stdout)."""
+    print(f"nmpc_rollout: {message}", file=sys.stderr, flush=True)
+
+
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    start = time.perf_counter()
     env = gym.make(args.env_id, platform=args.platform)
+    say("building the NMPC (CasADi model, generated C compiled with gcc on the first run, then cached) ...")
     policy = NMPCPolicy.from_env(env, horizon=args.horizon)
+    say(f"NMPC ready after {time.perf_counter() - start:.1f} s; running the episode "
+        f"(the simulator's kernels compile on the first run) ...")
     rec = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
     env.close()
+    say(f"{len(rec.positions)} steps after {time.perf_counter() - start:.1f} s; writing the figures to {args.out}")
     camera = env.unwrapped.camera
     d_min = rec.scenario.d_min
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    title = f"{args.env_id} ({args.platform})"
-    plots.trajectory_3d(rec, camera, out / "trajectory_3d.png", title)
-    plots.trajectory_2d(rec, camera, out / "trajectory_2d.png", title)
-    plots.distances(rec, out / "distances.png", d_min)
-    plots.rotor_rates(rec, out / "rotor_rates.png")
-    plots.slacks(rec, out / "slacks.png", "slack variables (first stage)")
+    title = f"{args.env_id.split('/')[-1]} ({args.platform})"
+    plots.trajectory_3d(rec, camera, out / "trajectory_3d.png", f"fig. 5.4: {title}, among obstacles")
+    plots.trajectory_2d(rec, camera, out / "trajectory_2d.png", f"fig. 5.4: {title}, top view")
+    plots.distances(rec, out / "distances.png", d_min, f"fig. 5.5: {title}, distances to the obstacles and the target")
+    plots.rotor_rates(rec, out / "rotor_rates.png", env.unwrapped.platform,
+                      f"fig. 5.6: {title}, rotor rates and their derivatives")
+    plots.slacks(rec, out / "slacks.png", f"{title}: slack variables of the first stage")
     metrics = {"env_id": args.env_id, "platform": args.platform, "seed": args.seed, "horizon": args.horizon,
                "d_min": d_min, **rec.metrics()}
-    plots.write_metrics(out, metrics, f"NMPC rollout: {title}")
+    plots.write_metrics(out, metrics, f"NMPC rollout: {args.env_id} ({args.platform})")
     print((out / "metrics.md").read_text())
     return metrics
 

@@ -40,10 +40,11 @@ def main(argv=None) -> dict:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     title = f"TrackTrajectory-v0 ({args.platform})"
-    plots.trajectory_3d(rec, cam, out / "trajectory_3d.png", title)
-    plots.trajectory_2d(rec, cam, out / "trajectory_2d.png", title)
-    plots.state_vs_reference(rec, out / "state_vs_reference.png")
-    plots.distances(rec, out / "distances.png", rec.scenario.d_min)
+    plots.trajectory_3d(rec, cam, out / "trajectory_3d.png", f"fig. 5.7: tracking with the target in view, {title}")
+    plots.trajectory_2d(rec, cam, out / "trajectory_2d.png", f"fig. 5.7: {title}, top view")
+    plots.state_vs_reference(rec, out / "state_vs_reference.png",
+                             f"fig. 5.8: state vs reference and predictions, {title}")
+    plots.distances(rec, out / "distances.png", rec.scenario.d_min, f"distance to the other UAV, {title}")
     m = rec.metrics()
     m["distance_to_goal"] = float(np.linalg.norm(np.asarray(rec.positions[-1]) - np.array([4.0, 2.0, 0.0])))
     plots.write_metrics(out, m, f"NMPC trajectory tracking: {title}")
