@@ -132,7 +132,8 @@ class TrajectoryRenderer:
             a["obstacles"] = [ax.plot([], [], [], color=COLORS["obstacle"], lw=1.2,
                                       label="obstacle" if j == 0 else None)[0] for j in range(obstacles.shape[1])]
             a["obstacles_now"] = ax.plot([], [], [], "o", color=COLORS["obstacle"], ms=7)[0]
-            a["reference"] = ax.plot([], [], [], ":", color=COLORS["reference"], label="reference")[0]
+            a["reference"] = ax.plot([], [], [], ":", color=COLORS["reference"],
+                                     label="reference" if len(reference) else None)[0]
             ax.set_xlabel("x [m]")
             ax.set_ylabel("y [m]")
             ax.set_zlabel("z [m]")
