@@ -4,10 +4,12 @@
 configuration. The modules: :mod:`.model` (CasADi model from the simulator's dynamics),
 :mod:`.ocp` (output, weights, constraints), :mod:`.linearization`, :mod:`.qp_structure`,
 :mod:`.qp` and :mod:`.riccati` (QP backends), :mod:`.rti` (RTI/SQP), :mod:`.ipopt` (IPOPT reference),
-:mod:`.prediction`, :mod:`.policy`, :mod:`.disturbance` (the model-error estimate of the offset-free
+:mod:`.prediction`, :mod:`.policy`, :mod:`.batch` (one NMPC per world of a vector env, over threads),
+:mod:`.disturbance` (the model-error estimate of the offset-free
 option, ``NMPCConfig(disturbance_observer=True)``, and of the residual agent's observation).
 """
 
+from .batch import BatchNMPCPolicy
 from .ocp import OCPOptions, PerceptionOCP
 from .policy import FallbackRung, NMPCConfig, NMPCPolicy
 from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPStatus
@@ -15,6 +17,6 @@ from .riccati import RiccatiSettings
 from .rti import RTIOptions, RTISolver
 from .weights import NMPCWeights, follower, follower_view, tracking
 
-__all__ = ["FallbackRung", "HPIPMSettings", "NMPCConfig", "NMPCPolicy", "NMPCWeights", "OCPOptions", "OSQPSettings",
-           "PIQPSettings", "PerceptionOCP", "QPStatus", "RTIOptions", "RTISolver", "RiccatiSettings", "follower",
-           "follower_view", "tracking"]
+__all__ = ["BatchNMPCPolicy", "FallbackRung", "HPIPMSettings", "NMPCConfig", "NMPCPolicy", "NMPCWeights",
+           "OCPOptions", "OSQPSettings", "PIQPSettings", "PerceptionOCP", "QPStatus", "RTIOptions", "RTISolver",
+           "RiccatiSettings", "follower", "follower_view", "tracking"]

@@ -155,7 +155,14 @@ class NMPCPolicy:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """The rotor-level action for ``observation`` (and ``None`` as the recurrent state)."""
+        """The rotor-level action for ``observation`` (and ``None`` as the recurrent state).
+
+        A batch of one, shape (1, obs_dim), gives actions (1, K) (stable-baselines3's ``evaluate_policy``).
+        """
+        if np.ndim(observation) == 2 and np.shape(observation)[0] == 1:
+            start = None if episode_start is None else bool(np.any(episode_start))
+            action, _ = self.predict(np.asarray(observation)[0], state, start, deterministic)
+            return action[None], None
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset({"scenario": self.scenario})
         t_start = time.perf_counter()

@@ -1,0 +1,94 @@
+"""Solves per second of BatchNMPCPolicy over threads against NMPCPolicy objects called one after another.
+
+    python bench/batch_nmpc.py                          # B = 16 worlds, 2 threads, 150 steps
+    python bench/batch_nmpc.py --num-worlds 4 --threads 1 2 4
+
+Both run side by side in one process on the same vector-env trajectory: at every step the
+same observations go to B sequential ``NMPCPolicy`` objects (the baseline: one NMPC's
+throughput) and to the batch at each thread count; the batch's actions step the env and are
+checked equal to the baseline's. Solves per second = B x steps / the wall time of ``predict``
+(the env's step is not counted). The first step of an episode (extra SQP iterations) is skipped.
+The machine may be shared: a ratio needs as many free cores as threads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import uav_perception_env  # noqa: F401
+from controllers import BatchNMPCPolicy, NMPCPolicy
+from controllers.batch import world_info
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env-id", default="UAVPerception/FollowObstacles-v0")
+    parser.add_argument("--num-worlds", type=int, default=16)
+    parser.add_argument("--threads", type=int, nargs="+", default=[2])
+    parser.add_argument("--horizon", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=150)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="write the result as JSON")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    vec = gym.make_vec(args.env_id, num_envs=args.num_worlds, vectorization_mode="vector_entry_point")
+    sequential = [NMPCPolicy.from_env(vec, horizon=args.horizon) for _ in range(args.num_worlds)]
+    batches = {t: BatchNMPCPolicy.from_env(vec, threads=t, horizon=args.horizon) for t in args.threads}
+    obs, infos = vec.reset(seed=args.seed)
+    for i, p in enumerate(sequential):
+        p.reset(world_info(infos, i))
+    for b in batches.values():
+        b.reset(infos)
+    wall = {"sequential": 0.0, **{t: 0.0 for t in batches}}
+    done = np.zeros(args.num_worlds, dtype=bool)
+    timed = 0
+    for step in range(args.steps):
+        t0 = time.perf_counter()
+        ref = np.stack([p.predict(obs[i], episode_start=done[i])[0] for i, p in enumerate(sequential)])
+        t1 = time.perf_counter()
+        if step > 0:
+            wall["sequential"] += t1 - t0
+        for t, b in batches.items():
+            t0 = time.perf_counter()
+            actions, _ = b.predict(obs, episode_start=done)
+            t1 = time.perf_counter()
+            if step > 0:
+                wall[t] += t1 - t0
+            if not np.array_equal(actions, ref):
+                raise AssertionError(f"batch over {t} threads differs from the sequential policies at step {step}")
+        timed += step > 0
+        obs, _, terminated, truncated, infos = vec.step(ref)
+        done = terminated | truncated
+    vec.close()
+    solves = args.num_worlds * timed
+    rate = {k: solves / v for k, v in wall.items()}
+    result = {"env_id": args.env_id, "num_worlds": args.num_worlds, "horizon": args.horizon, "steps": timed,
+              "cpu_count": os.cpu_count(), "solves_per_second": {str(k): v for k, v in rate.items()},
+              "speedup": {str(t): rate[t] / rate["sequential"] for t in batches}}
+    print(f"{args.env_id} B={args.num_worlds} N={args.horizon} steps={timed} cpus={os.cpu_count()}")
+    print("| policy | threads | solves/s | ms per solve | speedup |")
+    print("|---|---|---|---|---|")
+    print(f"| {args.num_worlds} x NMPCPolicy, one after another | 1 | {rate['sequential']:.0f} | "
+          f"{1e3 / rate['sequential']:.2f} | 1.00 |")
+    for t in batches:
+        print(f"| BatchNMPCPolicy | {t} | {rate[t]:.0f} | {1e3 / rate[t]:.2f} | {rate[t] / rate['sequential']:.2f} |")
+    for b in batches.values():
+        b.close()
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()
