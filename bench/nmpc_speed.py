@@ -6,7 +6,9 @@
 Times are measured from Python around ``NMPCPolicy.predict`` (everything: observation
 parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
 parameters and initial guess) every ``--ipopt-every`` steps of the same run; the ratio uses
-the medians. The machine may be shared: run it a couple of times.
+the medians. The Python share is the part of a step outside the compiled C (the stage-QP
+linearisation, the QP solver, the model step in ``shift``), timed around those calls; p99/median
+measures the tail. The machine may be shared: run it a couple of times.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform as host
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,6 +32,39 @@ def stats(values_ms: list[float]) -> dict:
     return {"median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95)),
             "p99_ms": float(np.percentile(v, 99)), "max_ms": float(np.max(v)), "mean_ms": float(np.mean(v)),
             "count": int(v.size)}
+
+
+class CTimer:
+    """Accumulates the wall time spent inside compiled calls (ctypes functions wrapped in place)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def wrap(self, owner: object, attr: str) -> None:
+        fun = getattr(owner, attr)
+
+        def timed(*args):
+            t0 = time.perf_counter()
+            out = fun(*args)
+            self.seconds += time.perf_counter() - t0
+            return out
+
+        setattr(owner, attr, timed)
+
+
+def compiled_calls(policy: NMPCPolicy) -> CTimer:
+    """Time every compiled call of the policy's solver (none where it runs CasADi's virtual machine)."""
+    timer = CTimer()
+    solver = policy.solver
+    natives = [getattr(solver, "_F_native", None), getattr(solver.linearizer, "_native", None)]
+    if getattr(solver, "stage", None) is not None:
+        natives.append(solver.stage._native)
+    for native in natives:
+        if native is not None:
+            timer.wrap(native, "_fun")
+    if hasattr(solver.backend, "_fun"):
+        timer.wrap(solver.backend, "_fun")
+    return timer
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -56,11 +92,13 @@ def main(argv=None) -> dict:
     policy.reset(info)
     phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
                                       "qp_update": [], "qp": []}
-    ipopt_ms, ipopt_ok, qp_iters = [], [], []
+    ipopt_ms, ipopt_ok, qp_iters, python_ms = [], [], [], []
+    timer = compiled_calls(policy)
     step = 0
     while True:
         guess = (policy.solver.xs.copy(), policy.solver.ws.copy())
         first = step == 0
+        c_before = timer.seconds
         action, _ = policy.predict(obs)
         li = policy.last_info
         if not first:  # the first step runs extra SQP iterations from a hover guess
@@ -68,6 +106,7 @@ def main(argv=None) -> dict:
                 if k in li["times"]:
                     phases[k].append(li["times"][k] * 1e3)
             qp_iters.append(li["qp_iterations"])
+            python_ms.append((li["times"]["total"] - (timer.seconds - c_before)) * 1e3)
         if not first and step % args.ipopt_every == 0:
             x0 = policy.layout.own_state(obs)
             res = ipopt.solve(x0, li["parameters"], guess[0], guess[1])
@@ -82,7 +121,9 @@ def main(argv=None) -> dict:
     result = {
         "env_id": args.env_id, "platform": args.platform, "horizon": args.horizon, "qp_backend": args.qp_backend,
         "obstacle_slots": policy.ocp.options.num_obstacles, "steps": step, "host": host.node(),
-        "rti": rti,
+        "rti": rti, "python": stats(python_ms),
+        "python_share": float(np.sum(python_ms) / np.sum(phases["total"])),
+        "p99_over_median": rti["p99_ms"] / rti["median_ms"],
         "phases": {k: stats(v) for k, v in phases.items() if v and k != "total"},
         "qp_iterations": stats(qp_iters) if qp_iters else {},
         "ipopt": {**stats(ipopt_ms), "success_fraction": float(np.mean(ipopt_ok))},
@@ -90,6 +131,7 @@ def main(argv=None) -> dict:
     }
     result["ipopt_over_rti_median"] = result["ipopt"]["median_ms"] / rti["median_ms"]
     rows = [("RTI step (total, from Python)", rti)] + [(f"  {k}", v) for k, v in result["phases"].items()]
+    rows.append(("  Python (outside compiled calls)", result["python"]))
     rows.append(("IPOPT (same OCP, same run)", result["ipopt"]))
     print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} kinematic={args.kinematic} "
           f"steps={step}")
@@ -98,7 +140,8 @@ def main(argv=None) -> dict:
     for name, s in rows:
         print(f"| {name:34s} | {s['median_ms']:.2f} | {s['p95_ms']:.2f} | {s['p99_ms']:.2f} | {s['max_ms']:.2f} |")
     print(f"IPOPT / RTI (medians): {result['ipopt_over_rti_median']:.1f}x; "
-          f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}")
+          f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}; "
+          f"Python share {100 * result['python_share']:.1f} %; p99/median {result['p99_over_median']:.2f}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .codegen import compile_native
+from .codegen import NativeFunction, compile_native
 from .ocp import PerceptionOCP
 
 STAGE_OUTPUTS = ("x_next", "A", "B", "g", "H", "h", "Hx", "Hw", "cost")
@@ -37,6 +37,15 @@ class Pattern:
         return int(self.rows.size)
 
 
+def gauss_newton_terms(ocp: PerceptionOCP) -> dict[str, ca.SX]:
+    """Symbolic stage terms: A, B (eq. 3.21), the Gauss-Newton H = J^T J and g = J^T r, h and its Jacobians."""
+    x, w = ocp.x, ocp.w
+    J = ca.jacobian(ocp.residual, x)
+    h = ocp.constraints
+    return {"A": ca.jacobian(ocp.x_next, x), "B": ca.jacobian(ocp.x_next, w[: ocp.nu]), "H": ca.mtimes(J.T, J),
+            "g": ca.mtimes(J.T, ocp.residual), "h": h, "Hx": ca.jacobian(h, x), "Hw": ca.jacobian(h, w)}
+
+
 class Linearizer:
     """Evaluates the stage and terminal linearisations over the horizon (compiled by default)."""
 
@@ -44,15 +53,8 @@ class Linearizer:
         self.ocp = ocp
         n = ocp.options.horizon
         x, w, p = ocp.x, ocp.w, ocp.p
-        u = w[: ocp.nu]
-        A = ca.jacobian(ocp.x_next, x)
-        B = ca.jacobian(ocp.x_next, u)
-        J = ca.jacobian(ocp.residual, x)
-        H = ca.triu(ca.mtimes(J.T, J))
-        g = ca.mtimes(J.T, ocp.residual)
-        h = ocp.constraints
-        Hx = ca.jacobian(h, x)
-        Hw = ca.jacobian(h, w)
+        t = gauss_newton_terms(ocp)
+        A, B, H, g, h, Hx, Hw = t["A"], t["B"], ca.triu(t["H"]), t["g"], t["h"], t["Hx"], t["Hw"]
         cost = 0.5 * ca.sumsqr(ocp.residual) + 0.5 * ca.sum1(ocp.input_weights() * w**2)
         self.patterns = {"A": Pattern.of(A.sparsity()), "B": Pattern.of(B.sparsity()),
                          "H": Pattern.of(H.sparsity()), "Hx": Pattern.of(Hx.sparsity()),
@@ -73,14 +75,23 @@ class Linearizer:
         self._in = [np.zeros((ocp.nx, n), order="F"), np.zeros((ocp.nw, n), order="F"),
                     np.zeros((ocp.np, n), order="F"), np.zeros(ocp.nx), np.zeros(ocp.np)]
         self._out = [np.zeros(s, order="F") for s in self._shapes]
-        self._native = compile_native(both) if compiled else None
-        if self._native is not None:
-            self._native.bind(self._in, self._out)
+        # compiled on first use: the Riccati path of the RTI reads the stage QP instead (StageLinearizer)
+        self._want_native = compiled
+        self._native: NativeFunction | None = None
+
+    def _load_native(self) -> NativeFunction | None:
+        if self._want_native and self._native is None:
+            self._native = compile_native(self.function)
+            if self._native is None:
+                self._want_native = False
+            else:
+                self._native.bind(self._in, self._out)
+        return self._native
 
     @property
     def compiled(self) -> bool:
-        """True when evaluation runs the gcc-compiled library."""
-        return self._native is not None
+        """True when evaluation runs the gcc-compiled library (compiled here if not yet)."""
+        return self._load_native() is not None
 
     def evaluate(self, xs: np.ndarray, ws: np.ndarray, ps: np.ndarray) -> dict[str, np.ndarray]:
         """Linearise along ``xs`` (N+1, n_x), ``ws`` (N, n_w) with parameters ``ps`` (N+1, n_p).
@@ -95,8 +106,9 @@ class Linearizer:
         self._in[2][:] = ps[:n].T
         self._in[3][:] = xs[n]
         self._in[4][:] = ps[n]
-        if self._native is not None:
-            self._native()
+        native = self._load_native()
+        if native is not None:
+            native()
         else:
             res = self.function(*self._in)
             for buf, val in zip(self._out, res, strict=True):
@@ -107,3 +119,94 @@ class Linearizer:
         out["HN"] = self._out[k + 1].reshape(-1)
         out["costN"] = float(self._out[k + 2].reshape(-1)[0])
         return out
+
+
+class StageLinearizer:
+    """The stage QP (:class:`~controllers.qp_structure.StageQP`) along a guess, in one compiled call.
+
+    Per stage the Gauss-Newton linearisation (eq. 3.20-3.22), scaled by D = (D_x, D_w) and
+    written row-major straight into the QP's arrays: A_k = D_x^-1 (dF/dx) D_x, B_k = D_x^-1 (dF/du) D_u,
+    b_k = D_x^-1 (F(x_k, u_k) - x_{k+1}), Q_k = D_x J'J D_x, q_k = D_x J'r, C_k = (dh/dx) D_x,
+    D_k = (dh/du) D_u, d_k = -h, and the boxes on u_k and x_{k+1} relative to the guess.
+    """
+
+    def __init__(self, ocp: PerceptionOCP, compiled: bool = True) -> None:
+        from .qp_structure import BOUND_LIMIT, StageQP, variable_scales
+
+        self.ocp = ocp
+        n, nx, nu, ns, nh = ocp.options.horizon, ocp.nx, ocp.nu, ocp.ns, ocp.nh
+        x, w, p = ocp.x, ocp.w, ocp.p
+        t = gauss_newton_terms(ocp)
+        dx, dw = variable_scales(ocp)
+        du = dw[:nu]
+        slack = ca.DM(t["Hw"][:, nu:]) if t["Hw"][:, nu:].is_constant() else None
+        if slack is None:
+            raise ValueError("StageLinearizer: the constraints must be affine in the slacks")
+        sidx = np.full(nh, -1, dtype=np.int32)
+        coef = np.asarray(slack.full())
+        for row in range(nh):
+            cols = np.flatnonzero(coef[row])
+            if cols.size > 1 or (cols.size == 1 and coef[row, cols[0]] != -1.0):
+                raise ValueError(f"StageLinearizer: constraint row {row} must hold one slack with coefficient -1")
+            if cols.size:
+                sidx[row] = cols[0]
+        bidx = ocp.state_bound_indices
+        self.qp = StageQP(n, nx, nu, ns, nh, sidx, bidx, dx, dw)
+        ww = ocp.input_weights()
+        self.qp.R[:] = ww[:nu] * du**2
+        self.qp.Z[:] = ww[nu:]
+        xn = ca.SX.sym("xn", nx)
+        w_lo, w_hi = ocp.input_bounds()
+        x_lo, x_hi = ocp.state_bounds()
+        row_major = lambda m: ca.vec(ca.densify(m).T)  # noqa: E731
+        outer = lambda a, b: ca.DM(np.outer(a, b))  # noqa: E731
+        u = w[:nu]
+        limit = BOUND_LIMIT
+        stage_out = [
+            row_major(t["A"] * outer(1.0 / dx, dx)), row_major(t["B"] * outer(1.0 / dx, du)),
+            (ocp.x_next - xn) / dx, row_major(ca.densify(t["H"]) * outer(dx, dx)), t["g"] * dx,
+            ww[:nu] * u * du, ww[nu:] * w[nu:],
+            row_major(t["Hx"] * outer(np.ones(nh), dx)), row_major(t["Hw"][:, :nu] * outer(np.ones(nh), du)),
+            -t["h"],
+            ca.fmax((w_lo[:nu] - u) / du, -limit), ca.fmin((w_hi[:nu] - u) / du, limit),
+            ca.fmax((x_lo - xn[bidx]) / dx[bidx], -limit), ca.fmin((x_hi - xn[bidx]) / dx[bidx], limit),
+        ]
+        terminal_out = [row_major(ca.densify(t["H"]) * outer(dx, dx)), t["g"] * dx]
+        # the sum of every entry, in C: non-finite exactly when some entry is (one check, no GIL held)
+        total = lambda outs: ca.sum1(ca.vertcat(*outs))  # noqa: E731
+        stage = ca.Function("uavpe_stage_qp", [x, w, p, xn], [*stage_out, total(stage_out)])
+        terminal = ca.Function("uavpe_terminal_qp", [x, p], [*terminal_out, total(terminal_out)])
+        XS, WS, PS = ca.MX.sym("XS", nx, n + 1), ca.MX.sym("WS", ocp.nw, n), ca.MX.sym("PS", ocp.np, n + 1)
+        outs = list(stage.map(n, "serial")(XS[:, :n], WS, PS[:, :n], XS[:, 1:])) + list(
+            terminal(XS[:, n], PS[:, n]))
+        self.function = ca.Function("uavpe_stage_qp_horizon", [XS, WS, PS], outs)
+        qp = self.qp
+        per_stage = ("A", "B", "b", "Q", "q", "r", "z", "C", "D", "d", "lbu", "ubu", "lbx", "ubx")
+        self._check = np.zeros(n + 1)
+        self._out = ([getattr(qp, k)[:n].reshape(n, -1).T for k in per_stage] + [self._check[:n].reshape(1, n)]
+                     + [qp.Q[n].reshape(-1), qp.q[n], self._check[n:]])
+        # inputs in the guess's own (N+1, n_x) layout: its transpose is the Fortran (n_x, N+1) CasADi reads
+        self._xs, self._ws, self._ps = np.zeros((n + 1, nx)), np.zeros((n, ocp.nw)), np.zeros((n + 1, ocp.np))
+        self._native = compile_native(self.function) if compiled else None
+        if self._native is not None:
+            self._native.bind([self._xs.T, self._ws.T, self._ps.T], self._out)
+
+    @property
+    def compiled(self) -> bool:
+        return self._native is not None
+
+    def evaluate(self, xs: np.ndarray, ws: np.ndarray, ps: np.ndarray) -> bool:
+        """Fill :attr:`qp` for the guess ``xs`` (N+1, n_x), ``ws`` (N, n_w), parameters ``ps`` (N+1, n_p).
+
+        Returns whether every entry of the stage QP is finite.
+        """
+        np.copyto(self._xs, xs)
+        np.copyto(self._ws, ws)
+        np.copyto(self._ps, ps)
+        if self._native is not None:
+            self._native()
+        else:
+            res = self.function(self._xs.T, self._ws.T, self._ps.T)
+            for buf, val in zip(self._out, res, strict=True):
+                buf[...] = val.full().reshape(buf.shape, order="F")
+        return bool(np.isfinite(np.add.reduce(self._check)))

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import enum
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 import osqp
@@ -108,6 +110,8 @@ class OSQPBackend:
     """OSQP with a fixed sparsity: ``setup`` once, then ``update`` values and ``solve`` warm-started."""
 
     name = "osqp"
+    input_form = "sparse"
+    returns_duals = True
 
     def __init__(self, settings: OSQPSettings | None = None) -> None:
         self.settings = settings if settings is not None else OSQPSettings()
@@ -265,6 +269,8 @@ class PIQPBackend(StoredQPData):
     """
 
     name = "piqp"
+    input_form = "sparse"
+    returns_duals = True
 
     def __init__(self, settings: PIQPSettings | None = None) -> None:
         self.settings = settings if settings is not None else PIQPSettings()
@@ -368,6 +374,8 @@ class HPIPMBackend:
     """
 
     name = "hpipm"
+    input_form = "sparse"
+    returns_duals = True
 
     def __init__(self, settings: HPIPMSettings | None = None) -> None:
         self.settings = settings if settings is not None else HPIPMSettings()
@@ -458,22 +466,50 @@ class HPIPMBackend:
         return QPResult(status, z, y, iters, prim, time.perf_counter() - t0, ret)
 
 
-def _riccati_backend():
+class QPBackend(Protocol):
+    """What the RTI needs of a QP backend.
+
+    ``input_form`` is ``"stage"`` (``setup(qp: StageQP)``, then ``solve()`` reads the stage QP in
+    place) or ``"sparse"`` (``setup(P, q, A, l, u, structure)``, ``update(...)``,
+    ``solve(z0, y0)`` on the flattened QP of :class:`~controllers.qp_structure.SparseQP`).
+    ``returns_duals``: whether ``QPResult.y`` holds the QP's multipliers (the RTI keeps and
+    shifts them as the next warm start only then).
+    """
+
+    name: str
+    input_form: str
+    returns_duals: bool
+
+    def setup(self, *args: Any) -> None: ...
+
+    def solve(self, *args: Any) -> QPResult: ...
+
+
+def _riccati_class() -> type:
     from .riccati import RiccatiBackend
 
-    return RiccatiBackend()
+    return RiccatiBackend
 
 
-QP_BACKENDS = {"osqp": OSQPBackend, "piqp": PIQPBackend, "hpipm": HPIPMBackend, "riccati": _riccati_backend}
+QP_BACKENDS: dict[str, Callable[[], type]] = {
+    "osqp": lambda: OSQPBackend, "piqp": lambda: PIQPBackend, "hpipm": lambda: HPIPMBackend,
+    "riccati": _riccati_class,
+}
+"""Backend classes by name (each built with its settings dataclass, ``RTIOptions.<name>``)."""
 
 
-def make_backend(backend: str | object) -> object:
-    """A backend instance by name, or the given object (it must have setup/update/solve)."""
+def make_backend(backend: str | object, settings: object | None = None) -> QPBackend:
+    """A backend instance by name (with ``settings``), or the given object (checked against the protocol)."""
     if isinstance(backend, str):
         if backend not in QP_BACKENDS:
             raise ConfigError(f"qp_backend must be one of {sorted(QP_BACKENDS)} or a backend object (got {backend!r})")
-        return QP_BACKENDS[backend]()
-    for attr in ("setup", "update", "solve"):
+        return QP_BACKENDS[backend]()(settings)
+    for attr in ("setup", "solve"):
         if not callable(getattr(backend, attr, None)):
             raise ConfigError(f"qp_backend object must define {attr}() (got {type(backend).__name__})")
+    form = getattr(backend, "input_form", "sparse")
+    if form not in ("sparse", "stage"):
+        raise ConfigError(f"qp_backend.input_form must be 'sparse' or 'stage' (got {form!r})")
+    if form == "sparse" and not callable(getattr(backend, "update", None)):
+        raise ConfigError(f"a sparse qp_backend object must define update() (got {type(backend).__name__})")
     return backend

@@ -10,17 +10,92 @@ once; every step only permutes value vectors.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
 
 from uav_perception_env.state import GAMMA_START
 
-from .linearization import Linearizer
 from .ocp import PerceptionOCP
 from .qp import RowStructure
 
+if TYPE_CHECKING:
+    from .linearization import Linearizer
+
 INF = 1e20
 GAMMA_SCALE = 1e3  # Hz^2
+BOUND_LIMIT = 1e10  # a stage-QP bound at or beyond this is absent (the Riccati solver's BIG is 1e9)
+
+
+def variable_scales(ocp: PerceptionOCP) -> tuple[np.ndarray, np.ndarray]:
+    """Scales D_x (n_x), D_w (n_w) of the QP variables: delta = D z (gamma by 1e3, u by ``control_scale``)."""
+    dx = np.ones(ocp.nx)
+    dx[GAMMA_START:] = GAMMA_SCALE
+    dw = np.ones(ocp.nw)
+    dw[: ocp.nu] = ocp.options.control_scale
+    return dx, dw
+
+
+class StageQP:
+    """The RTI's QP stage by stage, in scaled variables (the layout of acados's ``AcadosOcpQp``).
+
+        min  sum_k 1/2 x_k'Q_k x_k + q_k'x_k + 1/2 u_k'R_k u_k + r_k'u_k + 1/2 s_k'Z_k s_k + z_k's_k
+             + 1/2 x_N'Q_N x_N + q_N'x_N
+        s.t. x_0 = x0,  x_{k+1} = A_k x_k + B_k u_k + b_k                     (eq. 3.15)
+             C_k x_k + D_k u_k - s_k[sidx] <= d_k                              (eq. 3.16, 4.15, 4.20)
+             lbu_k <= u_k <= ubu_k,  lbx_k <= x_{k+1}[idxbx] <= ubx_k
+
+    with R_k, Z_k diagonal (stored as vectors) and no x-u cross term (the Gauss-Newton Hessian of
+    the output cost has none). Rows with ``sidx < 0`` have no slack; bounds at or beyond
+    ``BOUND_LIMIT`` are absent. Every array is a C-ordered view of one buffer, so one sum checks
+    them all for finiteness; matrices are row-major per stage. Dimensions are checked once here.
+    """
+
+    FIELDS = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "d", "lbu", "ubu", "lbx", "ubx")
+
+    def __init__(self, N: int, nx: int, nu: int, ns: int, ng: int, sidx: np.ndarray, idxbx: np.ndarray,
+                 scale_x: np.ndarray, scale_w: np.ndarray) -> None:
+        for name, v in (("N", N), ("nx", nx), ("nu", nu)):
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"StageQP.{name} must be an integer >= 1 (got {v!r})")
+        for name, v in (("ns", ns), ("ng", ng)):
+            if not (isinstance(v, int) and v >= 0):
+                raise ValueError(f"StageQP.{name} must be an integer >= 0 (got {v!r})")
+        sidx = np.ascontiguousarray(sidx, dtype=np.int32)
+        idxbx = np.ascontiguousarray(idxbx, dtype=np.int32)
+        if sidx.shape != (ng,) or np.any(sidx >= ns) or np.any(sidx < -1):
+            raise ValueError(f"StageQP.sidx must have shape ({ng},) with entries in [-1, {ns}) (got {sidx!r})")
+        if idxbx.ndim != 1 or np.any(idxbx < 0) or np.any(idxbx >= nx) or np.unique(idxbx).size != idxbx.size:
+            raise ValueError(f"StageQP.idxbx must hold distinct state indices in [0, {nx}) (got {idxbx!r})")
+        if np.shape(scale_x) != (nx,) or np.shape(scale_w) != (nu + ns,):
+            raise ValueError(f"StageQP scales must have shapes ({nx},), ({nu + ns},)")
+        self.N, self.nx, self.nu, self.ns, self.ng, self.nbx = N, nx, nu, ns, ng, int(idxbx.size)
+        self.sidx, self.idxbx = sidx, idxbx
+        self.scale_x = np.asarray(scale_x, dtype=float)
+        self.scale_u = np.asarray(scale_w, dtype=float)[:nu]
+        self.scale_s = np.asarray(scale_w, dtype=float)[nu:]
+        nbx = self.nbx
+        shapes = {"A": (N, nx, nx), "B": (N, nx, nu), "b": (N, nx), "Q": (N + 1, nx, nx), "q": (N + 1, nx),
+                  "R": (N, nu), "r": (N, nu), "Z": (N, ns), "z": (N, ns), "C": (N, ng, nx), "D": (N, ng, nu),
+                  "d": (N, ng), "lbu": (N, nu), "ubu": (N, nu), "lbx": (N, nbx), "ubx": (N, nbx)}
+        self.shapes = shapes
+        self.data = np.zeros(sum(int(np.prod(v)) for v in shapes.values()))
+        start = 0
+        for name in self.FIELDS:
+            size = int(np.prod(shapes[name]))
+            setattr(self, name, self.data[start:start + size].reshape(shapes[name]))
+            start += size
+        self.x0 = np.zeros(nx)
+
+    def finite(self) -> bool:
+        """True when every entry is finite (a NaN or inf anywhere makes the sum non-finite)."""
+        return bool(np.isfinite(np.add.reduce(self.data)))
+
+    def set_initial_state(self, x0: np.ndarray, x_guess: np.ndarray) -> None:
+        """The x0 row (the only x0-dependent data, the feedback phase): x_0 = D_x^-1 (x0 - x_guess_0)."""
+        np.subtract(x0, x_guess, out=self.x0)
+        self.x0 /= self.scale_x
 
 
 def _csc_map(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -54,11 +129,7 @@ class SparseQP:
         r0 = nx + stages * self.ms
         self.x_index = (np.arange(n + 1) * (nx + nw))[:, None] + np.arange(nx)[None, :]
         self.w_index = ow[:, None] + np.arange(nw)[None, :]
-        # variable scaling D
-        dx = np.ones(nx)
-        dx[GAMMA_START:] = GAMMA_SCALE
-        dw = np.ones(nw)
-        dw[: ocp.nu] = ocp.options.control_scale
+        dx, dw = variable_scales(ocp)
         self.scale = np.ones(self.nv)
         self.scale[self.x_index] = dx
         self.scale[self.w_index] = dw

@@ -21,20 +21,10 @@ import numpy as np
 
 from uav_perception_env.errors import ConfigError
 
-from .codegen import compiler_available
-from .linearization import Linearizer
+from .codegen import compile_native, compiler_available
+from .linearization import Linearizer, StageLinearizer
 from .ocp import PerceptionOCP
-from .qp import (
-    HPIPMBackend,
-    HPIPMSettings,
-    OSQPBackend,
-    OSQPSettings,
-    PIQPBackend,
-    PIQPSettings,
-    QPResult,
-    QPStatus,
-    make_backend,
-)
+from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPResult, QPStatus, make_backend
 from .qp_structure import SparseQP
 from .riccati import RiccatiSettings
 
@@ -47,7 +37,7 @@ class RTIOptions:
         qp_backend: ``"auto"`` (``"riccati"`` where gcc is available, else ``"piqp"``),
             ``"riccati"`` (this package's Riccati interior point, :mod:`controllers.riccati`),
             ``"piqp"`` (sparse proximal interior point), ``"hpipm"`` (through CasADi), ``"osqp"``
-            (ADMM, warm-started) or a backend object with ``setup``/``update``/``solve``.
+            (ADMM, warm-started) or a backend object (:class:`~controllers.qp.QPBackend`).
         osqp, piqp, hpipm, riccati: settings of those backends.
         compiled: evaluate the linearisation from gcc-compiled C (cached), else CasADi's VM.
         accept_primal_residual: an iteration-capped QP solution is applied if its primal
@@ -83,7 +73,12 @@ class StepInfo:
 
 
 class RTISolver:
-    """RTI for a :class:`PerceptionOCP`: holds the guess (xs, ws), the parameters and the QP."""
+    """RTI for a :class:`PerceptionOCP`: holds the guess (xs, ws), the parameters and the QP.
+
+    A ``"stage"`` backend (the Riccati solver) reads the :class:`~controllers.qp_structure.StageQP`
+    that :class:`~controllers.linearization.StageLinearizer` writes in one compiled call; a
+    ``"sparse"`` one (OSQP, PIQP, HPIPM) gets the flattened QP of :class:`SparseQP`.
+    """
 
     def __init__(self, ocp: PerceptionOCP, options: RTIOptions | None = None) -> None:
         self.ocp = ocp
@@ -92,31 +87,45 @@ class RTISolver:
         if backend == "auto":
             backend = "riccati" if compiler_available() else "piqp"
         self.backend_name = backend if isinstance(backend, str) else type(backend).__name__
-        if backend == "osqp":
-            self.backend = OSQPBackend(self.options.osqp)
-        elif backend == "piqp":
-            self.backend = PIQPBackend(self.options.piqp)
-        elif backend == "hpipm":
-            self.backend = HPIPMBackend(self.options.hpipm)
-        elif backend == "riccati":
-            from .riccati import RiccatiBackend
-
-            self.backend = RiccatiBackend(self.options.riccati)
-        else:
-            self.backend = make_backend(backend)
+        settings = getattr(self.options, backend, None) if isinstance(backend, str) else None
+        self.backend = make_backend(backend, settings)
+        self.stagewise = getattr(self.backend, "input_form", "sparse") == "stage"
+        self.returns_duals = bool(getattr(self.backend, "returns_duals", True))
         self.linearizer = Linearizer(ocp, compiled=self.options.compiled)
-        self.qp = SparseQP(ocp, self.linearizer)
+        if self.stagewise:
+            self.stage = StageLinearizer(ocp, compiled=self.options.compiled)
+            self.backend.setup(self.stage.qp)
+            self.qp = None
+        else:
+            self.stage = None
+            self.qp = SparseQP(ocp, self.linearizer)
         n = ocp.options.horizon
         self.N = n
         self.xs = np.zeros((n + 1, ocp.nx))
         self.ws = np.zeros((n, ocp.nw))
         self.ps = np.zeros((n + 1, ocp.np))
         self._F = ocp.stage_functions()["F"]
+        self._F_in = [np.zeros(ocp.nx), np.zeros(ocp.nw), np.zeros(ocp.np)]
+        self._F_out = [np.zeros(ocp.nx)]
+        self._F_native = compile_native(self._F) if self.options.compiled else None
+        if self._F_native is not None:
+            self._F_native.bind(self._F_in, self._F_out)
         self._is_setup = False
         self._prepared = False
+        self._finite = False
         self._y: np.ndarray | None = None
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self.last_lin: dict | None = None
+
+    def _step_model(self, x: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """x_{i+1} = F(x_i, w_i, p_i) (eq. 3.14), compiled where a compiler is available."""
+        if self._F_native is None:
+            return np.asarray(self._F(x, w, p)).ravel()
+        self._F_in[0][:] = x
+        self._F_in[1][:] = w
+        self._F_in[2][:] = p
+        self._F_native()
+        return self._F_out[0].copy()
 
     # -- guess ------------------------------------------------------------------------
     def initialize(self, x0: np.ndarray, ws: np.ndarray | None = None) -> None:
@@ -125,7 +134,7 @@ class RTISolver:
         self.ws[:] = 0.0 if ws is None else ws
         self.xs[0] = x0
         for i in range(self.N):
-            self.xs[i + 1] = np.asarray(self._F(self.xs[i], self.ws[i], self.ps[i])).ravel()
+            self.xs[i + 1] = self._step_model(self.xs[i], self.ws[i], self.ps[i])
         self._y = None
         self._prepared = False
 
@@ -141,8 +150,8 @@ class RTISolver:
         """Shift the guess one interval (u_{N-1} repeated, x_N propagated) and the duals."""
         self.xs[:-1] = self.xs[1:]
         self.ws[:-1] = self.ws[1:]
-        x_last = np.asarray(self._F(self.xs[-2], self.ws[-1], self.ps[-2])).ravel()
-        self.xs[-1] = x_last if np.all(np.isfinite(x_last)) else self.xs[-2]
+        x_last = self._step_model(self.xs[-2], self.ws[-1], self.ps[-2])
+        self.xs[-1] = x_last if np.isfinite(np.add.reduce(x_last)) else self.xs[-2]
         if self._y is not None:
             self._y = self.qp.shift_duals(self._y)
         self._prepared = False
@@ -151,6 +160,11 @@ class RTISolver:
     def prepare(self) -> dict:
         """Preparation phase: linearise and load the QP (before x0 is known). Returns times."""
         t0 = time.perf_counter()
+        if self.stagewise:
+            self._finite = self.stage.evaluate(self.xs, self.ws, self.ps)
+            t1 = time.perf_counter()
+            self._prepared = True
+            return {"linearization": t1 - t0, "qp_update": 0.0, "preparation": t1 - t0}
         lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
         t1 = time.perf_counter()
         Px, Ax, q, lo, hi = self.qp.assemble(lin, self.xs, self.ws)
@@ -173,6 +187,30 @@ class RTISolver:
         self._prepared = True
         return {"linearization": t1 - t0, "qp_update": t2 - t1, "preparation": t2 - t0}
 
+    def _solve_qp(self, x0: np.ndarray) -> QPResult:
+        if self.stagewise:
+            self.stage.qp.set_initial_state(x0, self.xs[0])
+            return self.backend.solve()
+        lo, hi = self._bounds
+        d0 = x0 - self.xs[0]
+        lo[: self.qp.nx] = d0
+        hi[: self.qp.nx] = d0
+        self.backend.update(l=lo, u=hi)
+        y0 = self._y if self._y is not None and self._y.shape == (self.qp.m,) else np.zeros(self.qp.m)
+        return self.backend.solve(np.zeros(self.qp.nv), y0)
+
+    def _deltas(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dx (N+1, n_x), dw (N, n_w)) of a scaled QP solution."""
+        if not self.stagewise:
+            return self.qp.unscale(z)
+        qp = self.stage.qp
+        n, nx, nu = self.N, qp.nx, qp.nu
+        dx = z[: (n + 1) * nx].reshape(n + 1, nx) * qp.scale_x
+        dw = np.empty((n, nu + qp.ns))
+        dw[:, :nu] = z[(n + 1) * nx:(n + 1) * nx + n * nu].reshape(n, nu) * qp.scale_u
+        dw[:, nu:] = z[(n + 1) * nx + n * nu:].reshape(n, qp.ns) * qp.scale_s
+        return dx, dw
+
     def feedback(self, x0: np.ndarray) -> StepInfo:
         """Feedback phase: embed x0, solve the QP, apply the full step if accepted."""
         if not self._prepared:
@@ -180,30 +218,24 @@ class RTISolver:
         t0 = time.perf_counter()
         self._prepared = False
         x0 = np.asarray(x0, dtype=float)
-        if not (self._finite and np.all(np.isfinite(x0))):
+        if not (self._finite and np.isfinite(np.add.reduce(x0))):
             return StepInfo(QPStatus.NON_FINITE, False, times={"feedback": time.perf_counter() - t0, "qp": 0.0},
                             message="non-finite linearisation or state")
-        lo, hi = self._bounds
-        d0 = x0 - self.xs[0]
-        lo[: self.qp.nx] = d0
-        hi[: self.qp.nx] = d0
         try:
-            self.backend.update(l=lo, u=hi)
-            y0 = self._y if self._y is not None and self._y.shape == (self.qp.m,) else np.zeros(self.qp.m)
-            res: QPResult = self.backend.solve(np.zeros(self.qp.nv), y0)
+            res: QPResult = self._solve_qp(x0)
         except Exception as exc:  # a backend must not take the controller down
-            res = QPResult(QPStatus.ERROR, np.full(self.qp.nv, np.nan), np.full(self.qp.m, np.nan),
+            res = QPResult(QPStatus.ERROR, np.full(1, np.nan), np.full(1, np.nan),
                            message=f"{type(exc).__name__}: {exc}")
         accepted = res.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE) or (
             res.status.usable and res.primal_residual <= self.options.accept_primal_residual)
-        if accepted and not (np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
+        if accepted and not np.isfinite(np.add.reduce(res.z) + np.add.reduce(res.y)):
             res.status, accepted = QPStatus.NON_FINITE, False
         step_norm = float("nan")
         if accepted:
-            dx, dw = self.qp.unscale(res.z)
+            dx, dw = self._deltas(res.z)
             self.xs += dx
             self.ws += dw
-            self._y = res.y.copy()
+            self._y = res.y.copy() if self.returns_duals and not self.stagewise else None
             step_norm = float(np.max(np.abs(res.z)))
         else:
             self._y = None
