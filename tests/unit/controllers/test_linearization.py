@@ -64,14 +64,14 @@ def test_stage_qp_equals_the_sparse_qp_block_by_block():
         np.testing.assert_allclose(qp.C[k], A[r + nx:r + nx + nh, c:c + nx], **close)
         np.testing.assert_allclose(qp.D[k], A[r + nx:r + nx + nh, c + nx:c + nx + nu], **close)
         np.testing.assert_allclose(qp.d[k], hi[r + nx:r + nx + nh], **close)
-        slack = A[r + nx:r + nx + nh, c + nx + nu:c + ocp.nw]
+        slack = A[r + nx:r + nx + nh, c + nx + nu:c + nx + ocp.nw]
         expected = np.zeros_like(slack)
         rows = np.flatnonzero(qp.sidx >= 0)
         expected[rows, qp.sidx[rows]] = -1.0
         np.testing.assert_array_equal(slack, expected)
         np.testing.assert_allclose(qp.Q[k], P[c:c + nx, c:c + nx], **close)
         np.testing.assert_allclose(qp.R[k], np.diag(P)[c + nx:c + nx + nu], **close)
-        np.testing.assert_allclose(qp.Z[k], np.diag(P)[c + nx + nu:c + ocp.nw], **close)
+        np.testing.assert_allclose(qp.Z[k], np.diag(P)[c + nx + nu:c + nx + ocp.nw], **close)
         np.testing.assert_allclose(qp.q[k], q[c:c + nx], **close)
         np.testing.assert_allclose(qp.r[k], q[c + nx:c + nx + nu], **close)
         rb = r + nx + nh
