@@ -155,6 +155,9 @@ class StageLinearizer:
         ww = ocp.input_weights()
         self.qp.R[:] = ww[:nu] * du**2
         self.qp.Z[:] = ww[nu:]
+        mask = lambda m: np.asarray(ca.DM(m.sparsity(), 1).full(), dtype=bool)  # noqa: E731
+        self.patterns = {"A": mask(t["A"]), "B": mask(t["B"]), "Q": mask(t["H"]), "C": mask(t["Hx"]),
+                         "D": mask(t["Hw"][:, :nu])}
         xn = ca.SX.sym("xn", nx)
         w_lo, w_hi = ocp.input_bounds()
         x_lo, x_hi = ocp.state_bounds()
@@ -168,7 +171,7 @@ class StageLinearizer:
             ww[:nu] * u * du, ww[nu:] * w[nu:],
             row_major(t["Hx"] * outer(np.ones(nh), dx)), row_major(t["Hw"][:, :nu] * outer(np.ones(nh), du)),
             -t["h"],
-            ca.fmax((w_lo[:nu] - u) / du, -limit), ca.fmin((w_hi[:nu] - u) / du, limit),
+            ca.fmax((w_lo[:nu] - u) / du, -limit), ca.fmin((w_hi[:nu] - u) / du, limit), (w_lo[nu:] - w[nu:]) / dw[nu:],
             ca.fmax((x_lo - xn[bidx]) / dx[bidx], -limit), ca.fmin((x_hi - xn[bidx]) / dx[bidx], limit),
         ]
         terminal_out = [row_major(ca.densify(t["H"]) * outer(dx, dx)), t["g"] * dx]
@@ -181,7 +184,7 @@ class StageLinearizer:
             terminal(XS[:, n], PS[:, n]))
         self.function = ca.Function("uavpe_stage_qp_horizon", [XS, WS, PS], outs)
         qp = self.qp
-        per_stage = ("A", "B", "b", "Q", "q", "r", "z", "C", "D", "d", "lbu", "ubu", "lbx", "ubx")
+        per_stage = ("A", "B", "b", "Q", "q", "r", "z", "C", "D", "d", "lbu", "ubu", "lbs", "lbx", "ubx")
         self._check = np.zeros(n + 1)
         self._out = ([getattr(qp, k)[:n].reshape(n, -1).T for k in per_stage] + [self._check[:n].reshape(1, n)]
                      + [qp.Q[n].reshape(-1), qp.q[n], self._check[n:]])

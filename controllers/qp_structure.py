@@ -1,16 +1,14 @@
-"""The RTI's sparse QP in the deltas (dx_0, dw_0, ..., dx_N), with a fixed sparsity pattern.
+"""The RTI's QP: stage by stage (:class:`StageQP`, what every backend is fed) and flattened.
 
-Rows: dx_0 = x0 - x_0 (the only x0-dependent row, set in the feedback phase), then per
-stage i: the linearised dynamics (eq. 3.15), the linearised stage constraints h <= 0
-(eq. 3.16, 4.15, 4.20, Omega_dot bounds), the box on w_i and the box on x_{i+1}. Variables
-are scaled (gamma by 1e3, gamma_dot by ``control_scale``) so OSQP sees numbers near one.
-The index maps from the linearisation's nonzeros to the CSC data of P and A are computed
-once; every step only permutes value vectors.
+:class:`StageQP` holds the QP in the deltas of the guess, per stage (eq. 3.15-3.16 with the
+Gauss-Newton cost), in scaled variables (gamma by 1e3, gamma_dot by ``control_scale``), in one
+buffer. :class:`SparseQP` is the adapter for the general sparse solvers (OSQP, PIQP, HPIPM through
+CasADi): one matrix over z = (x_0, w_0, ..., x_N) with a fixed pattern, whose values are taken
+from the stage QP's buffer by index maps computed once. Rows: x_0 = x0 (set in the feedback
+phase), then per stage the dynamics, the stage constraints, the box on w_i and the box on x_{i+1}.
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -19,9 +17,6 @@ from uav_perception_env.state import GAMMA_START
 
 from .ocp import PerceptionOCP
 from .qp import RowStructure
-
-if TYPE_CHECKING:
-    from .linearization import Linearizer
 
 INF = 1e20
 GAMMA_SCALE = 1e3  # Hz^2
@@ -46,13 +41,15 @@ class StageQP:
              C_k x_k + D_k u_k - s_k[sidx] <= d_k                              (eq. 3.16, 4.15, 4.20)
              lbu_k <= u_k <= ubu_k,  lbx_k <= x_{k+1}[idxbx] <= ubx_k
 
-    with R_k, Z_k diagonal (stored as vectors) and no x-u cross term (the Gauss-Newton Hessian of
-    the output cost has none). Rows with ``sidx < 0`` have no slack; bounds at or beyond
+    and s_k >= lbs_k (the guess's slack plus its delta stays >= 0; the Riccati backend drops this
+    bound, redundant with the cost Z s^2), with R_k, Z_k diagonal (stored as vectors) and no x-u
+    cross term (the Gauss-Newton Hessian of the output cost has none). Rows with ``sidx < 0``
+    have no slack; bounds at or beyond
     ``BOUND_LIMIT`` are absent. Every array is a C-ordered view of one buffer, so one sum checks
     them all for finiteness; matrices are row-major per stage. Dimensions are checked once here.
     """
 
-    FIELDS = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "d", "lbu", "ubu", "lbx", "ubx")
+    FIELDS = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "d", "lbu", "ubu", "lbs", "lbx", "ubx")
 
     def __init__(self, N: int, nx: int, nu: int, ns: int, ng: int, sidx: np.ndarray, idxbx: np.ndarray,
                  scale_x: np.ndarray, scale_w: np.ndarray) -> None:
@@ -78,7 +75,7 @@ class StageQP:
         nbx = self.nbx
         shapes = {"A": (N, nx, nx), "B": (N, nx, nu), "b": (N, nx), "Q": (N + 1, nx, nx), "q": (N + 1, nx),
                   "R": (N, nu), "r": (N, nu), "Z": (N, ns), "z": (N, ns), "C": (N, ng, nx), "D": (N, ng, nu),
-                  "d": (N, ng), "lbu": (N, nu), "ubu": (N, nu), "lbx": (N, nbx), "ubx": (N, nbx)}
+                  "d": (N, ng), "lbu": (N, nu), "ubu": (N, nu), "lbs": (N, ns), "lbx": (N, nbx), "ubx": (N, nbx)}
         self.shapes = shapes
         self.data = np.zeros(sum(int(np.prod(v)) for v in shapes.values()))
         start = 0
@@ -97,6 +94,16 @@ class StageQP:
         np.subtract(x0, x_guess, out=self.x0)
         self.x0 /= self.scale_x
 
+    def deltas(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dx (N+1, n_x), dw (N, n_w)) of a solution z = (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}), unscaled."""
+        n, nx, nu, ns = self.N, self.nx, self.nu, self.ns
+        ix, iu = (n + 1) * nx, (n + 1) * nx + n * nu
+        dx = z[:ix].reshape(n + 1, nx) * self.scale_x
+        dw = np.empty((n, nu + ns))
+        dw[:, :nu] = z[ix:iu].reshape(n, nu) * self.scale_u
+        dw[:, nu:] = z[iu:].reshape(n, ns) * self.scale_s
+        return dx, dw
+
 
 def _csc_map(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
     """The CSC pattern of the COO entries and the permutation taking COO values to CSC data."""
@@ -110,132 +117,117 @@ def _csc_map(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tupl
 
 
 class SparseQP:
-    """Index bookkeeping and value assembly of the OCP-structured QP."""
+    """The stage QP as one sparse QP, min 1/2 z'Pz + q'z s.t. l <= Az <= u (P upper triangular, CSC).
 
-    def __init__(self, ocp: PerceptionOCP, linearizer: Linearizer) -> None:
-        self.ocp = ocp
-        n, nx, nw, nh = ocp.options.horizon, ocp.nx, ocp.nw, ocp.nh
-        self.N, self.nx, self.nw, self.nh = n, nx, nw, nh
-        self.bidx = ocp.state_bound_indices
-        self.nbx = self.bidx.size
-        self.ms = nx + nh + nw + self.nbx
+    ``patterns`` are the structural nonzeros (boolean masks) of A_k (n_x, n_x), B_k (n_x, n_u),
+    Q_k (n_x, n_x), C_k (n_h, n_x) and D_k (n_h, n_u); the pattern of P and A is fixed by them.
+    """
+
+    def __init__(self, qp: StageQP, patterns: dict[str, np.ndarray]) -> None:
+        self.stage = qp
+        n, nx, nu, ns, nh, nbx = qp.N, qp.nx, qp.nu, qp.ns, qp.ng, qp.nbx
+        nw = nu + ns
+        self.N, self.nx, self.nw, self.nh, self.nbx = n, nx, nw, nh, nbx
+        self.ms = nx + nh + nw + nbx
         self.nv = n * (nx + nw) + nx
         self.m = nx + n * self.ms
-        pat = linearizer.patterns
-        self.patterns = pat
+        self.scale = np.ones(self.nv)
         stages = np.arange(n)
         ox = stages * (nx + nw)
-        ow = ox + nx
         r0 = nx + stages * self.ms
+        self.r0 = r0
         self.x_index = (np.arange(n + 1) * (nx + nw))[:, None] + np.arange(nx)[None, :]
-        self.w_index = ow[:, None] + np.arange(nw)[None, :]
-        dx, dw = variable_scales(ocp)
-        self.scale = np.ones(self.nv)
-        self.scale[self.x_index] = dx
-        self.scale[self.w_index] = dw
+        self.w_index = (ox + nx)[:, None] + np.arange(nw)[None, :]
+        offsets, start = {}, 0
+        for name in StageQP.FIELDS:
+            offsets[name] = start
+            start += int(np.prod(qp.shapes[name]))
+        # entries: (rows, cols, source index into the stage buffer or -1, constant where -1)
+        rows, cols, src, const = [], [], [], []
 
-        def block(p, roff, coff):
-            return (roff[:, None] + p.rows[None, :]).ravel(), (coff[:, None] + p.cols[None, :]).ravel()
+        def add(r, c, s=None, v=0.0):
+            rows.append(np.ravel(r))
+            cols.append(np.ravel(c))
+            src.append(np.full(np.size(r), -1) if s is None else np.ravel(s))
+            const.append(np.full(np.size(r), v))
+
+        def block(name, mask, roff, coff, ncols):
+            i, j = np.nonzero(mask)
+            k = stages[:, None]
+            add(roff[:, None] + i, coff[:, None] + j, offsets[name] + k * mask.size + i * ncols + j)
 
         eye_x = np.arange(nx)
-        eye_w = np.arange(nw)
-        segs = [
-            ("init", eye_x, eye_x, np.ones(nx)),
-            ("A", *block(pat["A"], r0, ox), None),
-            ("B", *block(pat["B"], r0, ow), None),
-            ("next", (r0[:, None] + eye_x).ravel(), (ox[:, None] + nx + nw + eye_x).ravel(), -np.ones(n * nx)),
-            ("Hx", *block(pat["Hx"], r0 + nx, ox), None),
-            ("Hw", *block(pat["Hw"], r0 + nx, ow), None),
-            ("wb", (r0[:, None] + nx + nh + eye_w).ravel(), (ow[:, None] + eye_w).ravel(), np.ones(n * nw)),
-            ("xb", (r0[:, None] + nx + nh + nw + np.arange(self.nbx)).ravel(),
-             (ox[:, None] + nx + nw + self.bidx[None, :]).ravel(), np.ones(n * self.nbx)),
-        ]
-        rows, cols, self._a_slices = [], [], {}
-        self._a_values = np.zeros(sum(s[1].size for s in segs))
-        start = 0
-        for name, r, c, const in segs:
-            rows.append(r)
-            cols.append(c)
-            self._a_slices[name] = slice(start, start + r.size)
-            if const is not None:
-                self._a_values[start:start + r.size] = const
-            start += r.size
+        add(eye_x, eye_x, v=1.0)
+        block("A", patterns["A"], r0, ox, nx)
+        block("B", patterns["B"], r0, ox + nx, nu)
+        add(r0[:, None] + eye_x, (ox + nx + nw)[:, None] + eye_x, v=-1.0)
+        block("C", patterns["C"], r0 + nx, ox, nx)
+        block("D", patterns["D"], r0 + nx, ox + nx, nu)
+        soft = np.flatnonzero(qp.sidx >= 0)
+        add(r0[:, None] + nx + soft, (ox + nx + nu)[:, None] + qp.sidx[soft], v=-1.0)
+        add(r0[:, None] + nx + nh + np.arange(nw), (ox + nx)[:, None] + np.arange(nw), v=1.0)
+        add(r0[:, None] + nx + nh + nw + np.arange(nbx), (ox + nx + nw)[:, None] + qp.idxbx, v=1.0)
         rows, cols = np.concatenate(rows), np.concatenate(cols)
-        self.A_pattern, self._a_perm = _csc_map(rows, cols, (self.m, self.nv))
-        # row scaling: dynamics row j of stage i divided by the scale of x_{i+1}[j], so the -I block stays -I
-        self.row_scale = np.ones(self.m)
-        self.row_scale[(r0[:, None] + eye_x).ravel()] = 1.0 / np.tile(dx, n)
-        self._a_scale = (self.scale[cols] * self.row_scale[rows])[self._a_perm]
-        # P: Gauss-Newton blocks on x (stages and terminal), constant diagonal on w
-        hp = pat["H"]
+        self.A_pattern, perm = _csc_map(rows, cols, (self.m, self.nv))
+        self._a_src, self._a_const = np.concatenate(src)[perm], np.concatenate(const)[perm]
+        self._a_from = np.flatnonzero(self._a_src >= 0)
+        # P: upper triangle of Q_k (k = 0..N), diagonals R_k and Z_k
+        iq, jq = np.nonzero(np.triu(patterns["Q"]))
+        k1 = np.arange(n + 1)[:, None]
         oxn = np.arange(n + 1) * (nx + nw)
-        prow = [(oxn[:, None] + hp.rows[None, :]).ravel(), self.w_index.ravel()]
-        pcol = [(oxn[:, None] + hp.cols[None, :]).ravel(), self.w_index.ravel()]
-        self.w_weights = ocp.input_weights()
-        self._p_values = np.zeros(prow[0].size + prow[1].size)
-        self._p_h = slice(0, prow[0].size)
-        self._p_values[prow[0].size:] = np.tile(self.w_weights, n)
-        prow, pcol = np.concatenate(prow), np.concatenate(pcol)
-        self.P_pattern, self._p_perm = _csc_map(prow, pcol, (self.nv, self.nv))
-        self._p_scale = (self.scale[prow] * self.scale[pcol])[self._p_perm]
-        # row blocks
-        self.r0 = r0
-        self.x_lo, self.x_hi = ocp.state_bounds()
-        self.w_lo, self.w_hi = ocp.input_bounds()
-        self.q = np.zeros(self.nv)
-        self.l = np.zeros(self.m)
-        self.u = np.zeros(self.m)
+        prow = [(oxn[:, None] + iq).ravel(), self.w_index[:, :nu].ravel(), self.w_index[:, nu:].ravel()]
+        pcol = [(oxn[:, None] + jq).ravel(), *prow[1:]]
+        psrc = [(offsets["Q"] + k1 * nx * nx + iq * nx + jq).ravel(), offsets["R"] + np.arange(n * nu),
+                offsets["Z"] + np.arange(n * ns)]
+        self.P_pattern, pperm = _csc_map(np.concatenate(prow), np.concatenate(pcol), (self.nv, self.nv))
+        self._p_src = np.concatenate(psrc)[pperm]
+        self._q_rows = np.r_[self.x_index.ravel(), self.w_index[:, :nu].ravel(), self.w_index[:, nu:].ravel()]
+        self._q_src = np.r_[offsets["q"] + np.arange((n + 1) * nx), offsets["r"] + np.arange(n * nu),
+                            offsets["z"] + np.arange(n * ns)]
         self._rows_dyn = (r0[:, None] + eye_x).ravel()
         self._rows_h = (r0[:, None] + nx + np.arange(nh)).ravel()
-        self._rows_wb = (r0[:, None] + nx + nh + eye_w).ravel()
-        self._rows_xb = (r0[:, None] + nx + nh + nw + np.arange(self.nbx)).ravel()
+        self._rows_wb = (r0[:, None] + nx + nh + np.arange(nw)).ravel()
+        self._rows_xb = (r0[:, None] + nx + nh + nw + np.arange(nbx)).ravel()
+        self._rows_u = (r0[:, None] + nx + nh + np.arange(nu)).ravel()
+        self._rows_s = (r0[:, None] + nx + nh + nu + np.arange(ns)).ravel()
+        self.l = np.zeros(self.m)
+        self.u = np.zeros(self.m)
+        self.l[self._rows_h] = -INF
+        self.u[self._rows_s] = INF
 
-    def assemble(self, lin: dict[str, np.ndarray], xs: np.ndarray, ws: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(Px, Ax, q, l, u) in scaled variables; the x0 rows hold a zero placeholder."""
-        n = self.N
-        av = self._a_values
-        s = self._a_slices
-        av[s["A"]] = lin["A"].ravel()
-        av[s["B"]] = lin["B"].ravel()
-        av[s["Hx"]] = lin["Hx"].ravel()
-        av[s["Hw"]] = lin["Hw"].ravel()
-        Ax = av[self._a_perm] * self._a_scale
-        pv = self._p_values
-        pv[self._p_h] = np.concatenate([lin["H"].ravel(), lin["HN"]])
-        Px = pv[self._p_perm] * self._p_scale
-        q = self.q
-        q[self.x_index[:n]] = lin["g"]
-        q[self.x_index[n]] = lin["gN"]
-        q[self.w_index] = self.w_weights * ws
-        qs = q * self.scale
+    def assemble(self) -> tuple[np.ndarray, ...]:
+        """(Px, Ax, q, l, u) from the stage QP's current values; the x0 rows hold a zero placeholder."""
+        qp = self.stage
+        data = qp.data
+        Ax = self._a_const.copy()
+        Ax[self._a_from] = data[self._a_src[self._a_from]]
+        Px = data[self._p_src]
+        q = np.zeros(self.nv)
+        q[self._q_rows] = data[self._q_src]
         lo, hi = self.l, self.u
         lo[: self.nx] = 0.0
         hi[: self.nx] = 0.0
-        defect = (xs[1:] - lin["x_next"]).ravel()
-        lo[self._rows_dyn] = defect
-        hi[self._rows_dyn] = defect
-        lo[self._rows_h] = -INF
-        hi[self._rows_h] = -lin["h"].ravel()
-        lo[self._rows_wb] = np.maximum((self.w_lo - ws).ravel(), -INF)
-        hi[self._rows_wb] = np.minimum((self.w_hi - ws).ravel(), INF)
-        xb = xs[1:, self.bidx]
-        lo[self._rows_xb] = (self.x_lo - xb).ravel()
-        hi[self._rows_xb] = (self.x_hi - xb).ravel()
-        lo[self._rows_dyn] *= self.row_scale[self._rows_dyn]
-        hi[self._rows_dyn] *= self.row_scale[self._rows_dyn]
-        return Px, Ax, qs, lo, hi
+        lo[self._rows_dyn] = -qp.b.ravel()
+        hi[self._rows_dyn] = lo[self._rows_dyn]
+        hi[self._rows_h] = qp.d.ravel()
+        lo[self._rows_u] = qp.lbu.ravel()
+        hi[self._rows_u] = qp.ubu.ravel()
+        lo[self._rows_s] = qp.lbs.ravel()
+        lo[self._rows_xb] = qp.lbx.ravel()
+        hi[self._rows_xb] = qp.ubx.ravel()
+        return Px, Ax, q, lo, hi
 
     def row_structure(self) -> RowStructure:
         """Equality rows (x0, dynamics), inequality rows (h) and bound rows (w and x boxes)."""
         return RowStructure(np.r_[np.arange(self.nx), self._rows_dyn], self._rows_h.copy(),
                             np.sort(np.r_[self._rows_wb, self._rows_xb]), initial=np.arange(self.nx),
                             dynamics=self._rows_dyn.copy(), stages=(self.N, self.nx, self.nw, self.nh),
-                            num_controls=self.ocp.nu)
+                            num_controls=self.stage.nu)
 
-    def unscale(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Deltas (dx (N+1, n_x), dw (N, n_w)) from a scaled QP solution."""
-        dz = z * self.scale
-        return dz[self.x_index], dz[self.w_index]
+    def stage_solution(self, z: np.ndarray) -> np.ndarray:
+        """z in the stage order (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) of :meth:`StageQP.deltas`."""
+        nu = self.stage.nu
+        return np.r_[z[self.x_index].ravel(), z[self.w_index[:, :nu]].ravel(), z[self.w_index[:, nu:]].ravel()]
 
     def shift_duals(self, y: np.ndarray) -> np.ndarray:
         """Duals of the next problem from this one's (stage blocks moved one step earlier)."""

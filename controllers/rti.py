@@ -91,14 +91,13 @@ class RTISolver:
         self.backend = make_backend(backend, settings)
         self.stagewise = getattr(self.backend, "input_form", "sparse") == "stage"
         self.returns_duals = bool(getattr(self.backend, "returns_duals", True))
-        self.linearizer = Linearizer(ocp, compiled=self.options.compiled)
+        self.linearizer = Linearizer(ocp, compiled=self.options.compiled)  # diagnostics (objective, h)
+        self.stage = StageLinearizer(ocp, compiled=self.options.compiled)
         if self.stagewise:
-            self.stage = StageLinearizer(ocp, compiled=self.options.compiled)
             self.backend.setup(self.stage.qp)
             self.qp = None
         else:
-            self.stage = None
-            self.qp = SparseQP(ocp, self.linearizer)
+            self.qp = SparseQP(self.stage.qp, self.stage.patterns)
         n = ocp.options.horizon
         self.N = n
         self.xs = np.zeros((n + 1, ocp.nx))
@@ -115,7 +114,6 @@ class RTISolver:
         self._finite = False
         self._y: np.ndarray | None = None
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
-        self.last_lin: dict | None = None
 
     def _step_model(self, x: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """x_{i+1} = F(x_i, w_i, p_i) (eq. 3.14), compiled where a compiler is available."""
@@ -160,18 +158,13 @@ class RTISolver:
     def prepare(self) -> dict:
         """Preparation phase: linearise and load the QP (before x0 is known). Returns times."""
         t0 = time.perf_counter()
-        if self.stagewise:
-            self._finite = self.stage.evaluate(self.xs, self.ws, self.ps)
-            t1 = time.perf_counter()
-            self._prepared = True
-            return {"linearization": t1 - t0, "qp_update": 0.0, "preparation": t1 - t0}
-        lin = self.linearizer.evaluate(self.xs, self.ws, self.ps)
+        self._finite = self.stage.evaluate(self.xs, self.ws, self.ps)
         t1 = time.perf_counter()
-        Px, Ax, q, lo, hi = self.qp.assemble(lin, self.xs, self.ws)
-        finite = bool(np.all(np.isfinite(Px)) and np.all(np.isfinite(Ax)) and np.all(np.isfinite(q))
-                      and np.all(np.isfinite(lo[self.qp.nx:])) and np.all(np.isfinite(hi[self.qp.nx:])))
-        self._finite = finite
-        if finite:
+        self._prepared = True
+        if self.stagewise:
+            return {"linearization": t1 - t0, "qp_update": 0.0, "preparation": t1 - t0}
+        Px, Ax, q, lo, hi = self.qp.assemble()
+        if self._finite:
             if not self._is_setup:
                 P = self.qp.P_pattern.copy()
                 P.data = Px.copy()
@@ -182,34 +175,19 @@ class RTISolver:
             else:
                 self.backend.update(Px=Px, Ax=Ax, q=q)
         self._bounds = (lo, hi)
-        self.last_lin = lin
         t2 = time.perf_counter()
-        self._prepared = True
         return {"linearization": t1 - t0, "qp_update": t2 - t1, "preparation": t2 - t0}
 
     def _solve_qp(self, x0: np.ndarray) -> QPResult:
+        self.stage.qp.set_initial_state(x0, self.xs[0])
         if self.stagewise:
-            self.stage.qp.set_initial_state(x0, self.xs[0])
             return self.backend.solve()
         lo, hi = self._bounds
-        d0 = x0 - self.xs[0]
-        lo[: self.qp.nx] = d0
-        hi[: self.qp.nx] = d0
+        lo[: self.qp.nx] = self.stage.qp.x0
+        hi[: self.qp.nx] = self.stage.qp.x0
         self.backend.update(l=lo, u=hi)
         y0 = self._y if self._y is not None and self._y.shape == (self.qp.m,) else np.zeros(self.qp.m)
         return self.backend.solve(np.zeros(self.qp.nv), y0)
-
-    def _deltas(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(dx (N+1, n_x), dw (N, n_w)) of a scaled QP solution."""
-        if not self.stagewise:
-            return self.qp.unscale(z)
-        qp = self.stage.qp
-        n, nx, nu = self.N, qp.nx, qp.nu
-        dx = z[: (n + 1) * nx].reshape(n + 1, nx) * qp.scale_x
-        dw = np.empty((n, nu + qp.ns))
-        dw[:, :nu] = z[(n + 1) * nx:(n + 1) * nx + n * nu].reshape(n, nu) * qp.scale_u
-        dw[:, nu:] = z[(n + 1) * nx + n * nu:].reshape(n, qp.ns) * qp.scale_s
-        return dx, dw
 
     def feedback(self, x0: np.ndarray) -> StepInfo:
         """Feedback phase: embed x0, solve the QP, apply the full step if accepted."""
@@ -232,7 +210,8 @@ class RTISolver:
             res.status, accepted = QPStatus.NON_FINITE, False
         step_norm = float("nan")
         if accepted:
-            dx, dw = self._deltas(res.z)
+            z = res.z if self.stagewise else self.qp.stage_solution(res.z)
+            dx, dw = self.stage.qp.deltas(z)
             self.xs += dx
             self.ws += dw
             self._y = res.y.copy() if self.returns_duals and not self.stagewise else None
