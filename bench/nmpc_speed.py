@@ -56,10 +56,7 @@ def compiled_calls(policy: NMPCPolicy) -> CTimer:
     """Time every compiled call of the policy's solver (none where it runs CasADi's virtual machine)."""
     timer = CTimer()
     solver = policy.solver
-    natives = [getattr(solver, "_F_native", None), getattr(solver.linearizer, "_native", None)]
-    if getattr(solver, "stage", None) is not None:
-        natives.append(solver.stage._native)
-    for native in natives:
+    for native in (solver._F_native, solver.stage._native):
         if native is not None:
             timer.wrap(native, "_fun")
     if hasattr(solver.backend, "_fun"):

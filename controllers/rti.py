@@ -91,7 +91,7 @@ class RTISolver:
         self.backend = make_backend(backend, settings)
         self.stagewise = getattr(self.backend, "input_form", "sparse") == "stage"
         self.returns_duals = bool(getattr(self.backend, "returns_duals", True))
-        self.linearizer = Linearizer(ocp, compiled=self.options.compiled)  # diagnostics (objective, h)
+        self._linearizer: Linearizer | None = None
         self.stage = StageLinearizer(ocp, compiled=self.options.compiled)
         if self.stagewise:
             self.backend.setup(self.stage.qp)
@@ -114,6 +114,13 @@ class RTISolver:
         self._finite = False
         self._y: np.ndarray | None = None
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def linearizer(self) -> Linearizer:
+        """The unscaled linearisation (cost, h, x_next), built on first use by the diagnostics."""
+        if self._linearizer is None:
+            self._linearizer = Linearizer(self.ocp, compiled=self.options.compiled)
+        return self._linearizer
 
     def _step_model(self, x: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """x_{i+1} = F(x_i, w_i, p_i) (eq. 3.14), compiled where a compiler is available."""
