@@ -1,9 +1,13 @@
-"""QP backends behind one interface: a sparse QP with a fixed pattern, set up once, updated in place.
+"""QP backends: one protocol (:class:`QPBackend`), one lookup table (:data:`QP_BACKENDS`).
+
+A ``"stage"`` backend (the Riccati solver, :mod:`controllers.riccati`) reads the stage QP
+(:class:`~controllers.qp_structure.StageQP`) in place; the ``"sparse"`` ones here take its
+flattened form (:class:`~controllers.qp_structure.SparseQP`), set up once and updated in place:
 
     min 1/2 z^T P z + q^T z   s.t.  l <= A z <= u
 
-:class:`OSQPBackend` wraps ``osqp`` 1.x. A backend never raises on a failed solve: it returns
-a :class:`QPResult` whose :class:`QPStatus` names what happened.
+A backend never raises on a failed solve: it returns a :class:`QPResult` whose :class:`QPStatus`
+names what happened.
 """
 
 from __future__ import annotations
@@ -166,7 +170,7 @@ class RowStructure:
 
     Bound rows have one nonzero each; an interior-point backend turns them into variable bounds.
     ``initial`` (the x0 rows, one nonzero each), ``dynamics`` (rows with -I on x_{i+1}) and
-    ``stages`` = (N, n_x, n_w, n_h) describe the OCP structure for a Riccati backend.
+    ``stages`` = (N, n_x, n_w, n_h) describe the OCP structure (HPIPM's stage grouping).
     """
 
     equality: np.ndarray

@@ -45,8 +45,8 @@ class StageQP:
     bound, redundant with the cost Z s^2), with R_k, Z_k diagonal (stored as vectors) and no x-u
     cross term (the Gauss-Newton Hessian of the output cost has none). Rows with ``sidx < 0``
     have no slack; bounds at or beyond
-    ``BOUND_LIMIT`` are absent. Every array is a C-ordered view of one buffer, so one sum checks
-    them all for finiteness; matrices are row-major per stage. Dimensions are checked once here.
+    ``BOUND_LIMIT`` are absent. Every array is a C-ordered view of one buffer (the compiled
+    linearisation checks them all by one sum); matrices are row-major per stage. Dimensions are checked once here.
     """
 
     FIELDS = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "d", "lbu", "ubu", "lbs", "lbx", "ubx")
@@ -84,10 +84,6 @@ class StageQP:
             setattr(self, name, self.data[start:start + size].reshape(shapes[name]))
             start += size
         self.x0 = np.zeros(nx)
-
-    def finite(self) -> bool:
-        """True when every entry is finite (a NaN or inf anywhere makes the sum non-finite)."""
-        return bool(np.isfinite(np.add.reduce(self.data)))
 
     def set_initial_state(self, x0: np.ndarray, x_guess: np.ndarray) -> None:
         """The x0 row (the only x0-dependent data, the feedback phase): x_0 = D_x^-1 (x0 - x_guess_0)."""
@@ -131,7 +127,6 @@ class SparseQP:
         self.ms = nx + nh + nw + nbx
         self.nv = n * (nx + nw) + nx
         self.m = nx + n * self.ms
-        self.scale = np.ones(self.nv)
         stages = np.arange(n)
         ox = stages * (nx + nw)
         r0 = nx + stages * self.ms
