@@ -102,3 +102,18 @@ def test_single_policy_accepts_a_batch_of_one():
     twin.reset(info)
     np.testing.assert_array_equal(a1[0], twin.predict(obs)[0])
     env.close()
+
+
+def test_stable_baselines3_evaluate_policy_runs_both_policies():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = gym.make(ENV_ID, max_episode_steps=4)
+    single = NMPCPolicy.from_env(env, horizon=10)
+    rewards, lengths = evaluate_policy(single, env, n_eval_episodes=2, return_episode_rewards=True, warn=False)
+    assert lengths == [4, 4] and np.all(np.isfinite(rewards))
+    vec = make_vec_env(ENV_ID, n_envs=2, env_kwargs={"max_episode_steps": 4})
+    batch = BatchNMPCPolicy.from_env(vec, threads=2, horizon=10)
+    rewards, lengths = evaluate_policy(batch, vec, n_eval_episodes=2, return_episode_rewards=True, warn=False)
+    assert lengths == [4, 4] and np.all(np.isfinite(rewards))
+    vec.close()
