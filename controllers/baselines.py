@@ -26,13 +26,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from uav_perception_env.camera import Camera
 from uav_perception_env.errors import ConfigError, require
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
-from uav_perception_env.spaces import rate_action
+from uav_perception_env.simulator import ACTION_MODES
+from uav_perception_env.spaces import acceleration_action, rate_action
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,9 @@ class GeometricGains:
             require(np.isfinite(value) and value >= 0, f"GeometricGains.{name}", "finite and >= 0", value)
 
 
+ALLOCATION_PRIORITY = np.array([1.0, 10.0, 10.0, 0.1])  # thrust, roll, pitch, yaw torque (recovery allocation)
+
+
 def _rotation(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
     return np.array([
@@ -110,7 +115,7 @@ class GeometricBaseline:
     def __init__(self, platform: Platform, camera: Camera, layout: ObservationLayout, scenario: Scenario,
                  control_period: float = 0.015, action_mode: str = "rate",
                  gains: GeometricGains | None = None) -> None:
-        require(action_mode in ("rate", "acceleration"), "action_mode", "'rate' or 'acceleration'", action_mode)
+        require(action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}", action_mode)
         require(control_period > 0, "control_period", "> 0 s", control_period)
         if layout.num_rotors != platform.num_rotors:
             raise ConfigError(f"layout.num_rotors ({layout.num_rotors}) must equal platform.num_rotors "
@@ -167,15 +172,50 @@ class GeometricBaseline:
         ki = np.array([g.ki[0], g.ki[0], g.ki[1]])
         acc = kp * e_p + kd * (v_d - v) + ki * self._integral
         acc += self._repulsion(o, r_tgt, v, sc)
+        acc = self._clip_acceleration(acc)
+        yaw = float(np.arctan2(r_tgt[1], r_tgt[0])) - self._camera_yaw_offset
+        action, thrust = self._attitude_action(o, acc, yaw)
+        self.last_info = {"position_error": float(np.linalg.norm(e_p)), "thrust": thrust}
+        return action, None
+
+    def brake(self, obs: np.ndarray) -> np.ndarray:
+        """Level and brake: the attitude control of :meth:`predict` on a = -kd v (clipped), yaw held.
+
+        A recovery action from any finite attitude and speed (no target, no obstacle): it turns the
+        thrust against the velocity and gravity, the yaw kept where it is.
+        """
+        o = self.layout.unpack(np.asarray(obs, dtype=np.float64))
+        g = self.gains
+        kd = np.array([g.kd[0], g.kd[0], g.kd[1]])
+        acc = -kd * o["velocity"]
+        acc = self._clip_acceleration(acc)
+        heading = _rotation(o["quaternion"])[:, 0]
+        yaw = float(np.arctan2(heading[1], heading[0])) if np.hypot(heading[0], heading[1]) > 1e-6 else 0.0
+        return self._attitude_action(o, acc, yaw, reachable=True)[0]
+
+    def _clip_acceleration(self, acc: np.ndarray) -> np.ndarray:
+        """Horizontal norm to ``max_acceleration``, vertical to ``max_vertical_acceleration``."""
+        g = self.gains
+        acc = acc.copy()
         h = np.linalg.norm(acc[:2])
         if h > g.max_acceleration:
             acc[:2] *= g.max_acceleration / h
         acc[2] = np.clip(acc[2], -g.max_vertical_acceleration, g.max_vertical_acceleration)
+        return acc
+
+    def _attitude_action(self, o: dict, acc: np.ndarray, yaw: float,
+                         reachable: bool = False) -> tuple[np.ndarray, float]:
+        """Steps 3-4: geometric attitude control towards m (a + g e3) with body x-axis heading ``yaw``, then
+        allocation to the env's normalised action; returns (action, collective thrust [N]).
+
+        ``reachable``: allocate within the rotor rates reachable in one control period (the Omega_dot
+        bounds) by bounded least squares, roll and pitch torque first (:meth:`_reachable_allocation`),
+        instead of the pseudo-inverse clipped to the Omega bounds.
+        """
         pf = self.platform
         force_world = pf.mass * (acc + np.array([0.0, 0.0, pf.gravity]))
         force_world[2] = max(force_world[2], 0.2 * pf.mass * pf.gravity)
         rot = _rotation(o["quaternion"])
-        yaw = float(np.arctan2(r_tgt[1], r_tgt[0])) - self._camera_yaw_offset
         b3 = force_world / np.linalg.norm(force_world)
         b1c = np.array([np.cos(yaw), np.sin(yaw), 0.0])
         b2 = np.cross(b3, b1c)
@@ -186,18 +226,33 @@ class GeometricBaseline:
         torque = pf.inertia @ (-self._k_r * e_r - self._k_w * w) + np.cross(w, pf.inertia @ w)
         thrust = float(force_world @ rot[:, 2])
         wrench = np.concatenate([[0.0, 0.0, thrust], torque])
-        gamma = self._allocation_pinv @ wrench
-        gamma = np.clip(gamma, pf.omega_min**2, pf.omega_max**2)
+        if reachable:
+            gamma = self._reachable_allocation(wrench, o["rotor_rates"])
+        else:
+            gamma = np.clip(self._allocation_pinv @ wrench, pf.omega_min**2, pf.omega_max**2)
         omega_cmd = np.sqrt(gamma)
         if self.action_mode == "rate":
             action = rate_action(pf, omega_cmd)
         else:
-            omega = o["rotor_rates"]
-            omega_dot = (omega_cmd - omega) / self.control_period
-            action = np.where(omega_dot >= 0, omega_dot / pf.omega_dot_max, -omega_dot / pf.omega_dot_min)
-        action = np.clip(action, -1.0, 1.0).astype(np.float32)
-        self.last_info = {"position_error": float(np.linalg.norm(e_p)), "thrust": thrust}
-        return action, None
+            action = acceleration_action(pf, (omega_cmd - o["rotor_rates"]) / self.control_period)
+        return np.clip(action, -1.0, 1.0).astype(np.float32), thrust
+
+    def _reachable_allocation(self, wrench: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """gamma in the box reachable within one period, minimising the prioritised wrench error.
+
+        Rows (thrust, tau_x, tau_y, tau_z) of [F_c; M_c], each scaled to unit norm, weighted by
+        ``ALLOCATION_PRIORITY``: with rotors far from the hover mix (e.g. after a hard yaw), the
+        pseudo-inverse's command is reached only after the rotors' slew, and the roll and pitch
+        torque of the transit tips the vehicle over; this keeps the torque that levels it first.
+        """
+        pf = self.platform
+        omega = np.clip(np.asarray(omega, dtype=float), pf.omega_min, pf.omega_max)
+        lo = np.clip(omega + pf.omega_dot_min * self.control_period, pf.omega_min, pf.omega_max) ** 2
+        hi = np.clip(omega + pf.omega_dot_max * self.control_period, pf.omega_min, pf.omega_max) ** 2
+        rows = pf.allocation_matrix[2:]
+        scale = ALLOCATION_PRIORITY / np.linalg.norm(rows, axis=1)
+        res = lsq_linear(scale[:, None] * rows, scale * wrench[2:], bounds=(lo, hi))
+        return np.clip(res.x, lo, hi)
 
     def _repulsion(self, o: dict, r_tgt: np.ndarray, v: np.ndarray, sc: Scenario) -> np.ndarray:
         g = self.gains

@@ -8,7 +8,16 @@ reset info only. A QP that fails never raises: the fallback ladder
 2. ``hover``        - drive the rotors towards the hover rates within the Omega_dot bounds,
 3. ``reinitialise`` - hover, and restart the guess from the measured state,
 
-is recorded in :attr:`NMPCPolicy.last_info` with the QP status.
+is recorded in :attr:`NMPCPolicy.last_info` with the QP status. A solved QP whose plan leaves
+the flyable envelope (:class:`~controllers.plan_check.PlanCheck`) counts as failed, and a
+diverging plan or a measured state outside the envelope switches to
+
+4. ``recover``      - level and brake (the attitude control of
+   :meth:`~controllers.baselines.GeometricBaseline.brake`) until the state is back in the
+   recovered envelope and a plan passes the check again.
+
+A non-finite observation never reaches the QP: the shifted plan (or hover) is applied with
+the plan's prediction of the rotor rates, and ``last_info["fault"]`` says so.
 """
 
 from __future__ import annotations
@@ -25,16 +34,17 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.observation import ObservationLayout
 from uav_perception_env.platform import Platform
 from uav_perception_env.scenarios import Scenario
-from uav_perception_env.spaces import rate_action
-from uav_perception_env.state import GAMMA_START
+from uav_perception_env.simulator import ACTION_MODES
+from uav_perception_env.spaces import acceleration_action, rate_action
+from uav_perception_env.state import GAMMA_START, hover_state
 
+from .baselines import GeometricBaseline
 from .disturbance import ModelErrorObserver
 from .ocp import OCPOptions, PerceptionOCP
+from .plan_check import PlanCheck
 from .prediction import PREDICTIONS, horizon_parameters, unpack
 from .qp import QPStatus
-from .rti import RTIOptions, RTISolver
-
-ACTION_MODES = ("rate", "acceleration")
+from .rti import RTIOptions, RTISolver, StepInfo
 
 
 class FallbackRung(enum.Enum):
@@ -44,6 +54,7 @@ class FallbackRung(enum.Enum):
     SHIFTED = "shifted"
     HOVER = "hover"
     REINITIALISE = "reinitialise"
+    RECOVER = "recover"
 
 
 @dataclass(frozen=True)
@@ -66,6 +77,8 @@ class NMPCConfig:
             horizon. ``False`` (default) is the thesis's NMPC.
         disturbance_time_constant: that estimate's low-pass time constant [s] (0.5: smooth under the
             robustness preset's velocity noise; see docs/nmpc.md for the measured comparison).
+        plan_check: the flyable envelopes of the plan and the measured state that send the ladder to
+            the ``recover`` rung (:class:`~controllers.plan_check.PlanCheck`; ``enabled=False``: off).
     """
 
     ocp: OCPOptions = field(default_factory=OCPOptions)
@@ -78,6 +91,7 @@ class NMPCConfig:
     control_period: float = 0.015
     disturbance_observer: bool = False
     disturbance_time_constant: float = 0.5
+    plan_check: PlanCheck = field(default_factory=PlanCheck)
 
     def __post_init__(self) -> None:
         if self.prediction not in PREDICTIONS:
@@ -120,6 +134,8 @@ class NMPCPolicy:
         self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
                                             self.config.disturbance_time_constant)
                          if self.config.disturbance_observer else None)
+        self.recovery = GeometricBaseline(platform, camera, layout, scenario, self.config.control_period,
+                                          self.config.action_mode)
         self.last_info: dict[str, Any] = {}
         self.reset()
 
@@ -151,13 +167,34 @@ class NMPCPolicy:
         self._started = False
         self._failures = 0
         self._plan_left = 0
+        self._recovering = False
+        self.recovery.reset(info)
         self.last_info = {}
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """The rotor-level action for ``observation`` (and ``None`` as the recurrent state)."""
+        """The rotor-level action for ``observation`` (and ``None`` as the recurrent state).
+
+        ``observation`` is one observation (obs_dim,) or a batch of one (1, obs_dim), as a
+        single-env ``VecEnv`` gives it (stable-baselines3's ``evaluate_policy``); the action has
+        the matching shape (K,) or (1, K).
+        """
+        obs = np.asarray(observation)
+        batched = obs.ndim == 2
+        if batched:
+            if obs.shape[0] != 1:
+                raise ValueError(f"NMPCPolicy.predict takes one observation, (obs_dim,) or (1, obs_dim) "
+                                 f"(got {obs.shape}); one NMPCPolicy per world")
+            obs = obs[0]
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset({"scenario": self.scenario})
+        if np.all(np.isfinite(obs)):
+            action = self._predict(obs)
+        else:
+            action = self._fault_action(obs)
+        return (action[None, :] if batched else action), None
+
+    def _predict(self, observation: np.ndarray) -> np.ndarray:
         t_start = time.perf_counter()
         fields = unpack(self.layout, observation)
         x0 = self.layout.own_state(observation)
@@ -180,19 +217,34 @@ class NMPCPolicy:
         times: dict[str, float] = {}
         if iterations == 1:
             step = solver.step(x0)
-            times.update(step.times)
         else:
             step = solver.solve(x0, max_iterations=iterations, tolerance=1e-8)
-            times.update(step.times)
+        times.update(step.times)
+        accepted, plan_check = step.accepted, ""
+        check = cfg.plan_check
+        if check.enabled:
+            if accepted:
+                plan_check = check.plan.violation(self.platform, solver.xs[1:])
+                accepted = not plan_check
+            state_check = check.state.violation(self.platform, x0)
+            if state_check or plan_check:
+                self._recovering = True
+            elif self._recovering and accepted and not check.recovered.violation(self.platform, x0):
+                self._recovering = False
+            plan_check = plan_check or state_check
         rung = FallbackRung.NONE
-        if step.accepted:
+        recover_action = None
+        reinitialised = False
+        if accepted and not self._recovering:
             u0 = solver.ws[0, : self.ocp.nu].copy()
             self._failures = 0
             self._plan_left = cfg.ocp.horizon - 1
         else:
-            self._failures += 1
+            self._failures += 0 if accepted else 1
             guess_ok = bool(np.all(np.isfinite(solver.xs)) and np.all(np.isfinite(solver.ws)))
-            if not guess_ok or self._failures >= cfg.reinitialise_after:
+            if self._recovering:
+                rung = FallbackRung.RECOVER
+            elif not guess_ok or self._failures >= cfg.reinitialise_after:
                 rung = FallbackRung.REINITIALISE
             elif self._plan_left > 0:
                 rung = FallbackRung.SHIFTED
@@ -203,20 +255,55 @@ class NMPCPolicy:
                 self._plan_left -= 1
             else:
                 u0 = self._hover_input(x0)
-            if rung is FallbackRung.REINITIALISE:
+                self._plan_left = 0
+            if rung is FallbackRung.RECOVER:
+                recover_action = self.recovery.brake(observation)
+            if not accepted and (not guess_ok or self._failures >= cfg.reinitialise_after):
                 solver.initialize(x0)
                 self._failures = 0
-                self._plan_left = 0
+                reinitialised = True
         predicted = solver.xs.copy()
         slacks = solver.ws[:, self.ocp.nu:].copy()
-        action = self._action(u0, x0)
-        if step.accepted or rung is not FallbackRung.REINITIALISE:
+        action = self._action(u0, x0) if recover_action is None else recover_action
+        if not reinitialised:
             solver.shift()
         times["total"] = time.perf_counter() - t_start
+        self._record(step, accepted, rung, times, predicted=predicted, slacks=slacks, control=u0, parameters=ps,
+                     model_error=model_error, plan_check=plan_check, fault="")
+        return action
+
+    def _fault_action(self, observation: np.ndarray) -> np.ndarray:
+        """A finite action for a non-finite observation: the shifted plan (or hover) at the plan's state.
+
+        The QP and the disturbance estimate are not fed; the rotor rates the action is mapped
+        from are the plan's prediction of now (or, where the plan is not finite, the hover rates).
+        """
+        t_start = time.perf_counter()
+        solver = self.solver
+        bad = [name for name, sl in self.layout.slices.items() if not np.all(np.isfinite(observation[sl]))]
+        x_est = solver.xs[0].copy()
+        if not (self._started and np.all(np.isfinite(x_est))):
+            x_est = hover_state(self.platform, np.zeros(3))
+        self._failures += 1
+        if self._plan_left > 0 and np.all(np.isfinite(solver.ws[0])):
+            rung, u0 = FallbackRung.SHIFTED, solver.ws[0, : self.ocp.nu].copy()
+            self._plan_left -= 1
+        else:
+            rung, u0 = FallbackRung.HOVER, self._hover_input(x_est)
+        action = self._action(u0, x_est)
+        if self._started:
+            solver.shift()
+        step = StepInfo(QPStatus.NON_FINITE, False, message="non-finite observation: " + ", ".join(bad))
+        self._record(step, False, rung, {"total": time.perf_counter() - t_start}, predicted=solver.xs.copy(),
+                     slacks=solver.ws[:, self.ocp.nu:].copy(), control=u0, parameters=None, model_error=None,
+                     plan_check="", fault="non-finite observation: " + ", ".join(bad))
+        return action
+
+    def _record(self, step: StepInfo, accepted: bool, rung: FallbackRung, times: dict, **extra: Any) -> None:
         self.last_info = {
             "status": step.status.value,
             "qp_status": step.status,
-            "accepted": step.accepted,
+            "accepted": accepted,
             "fallback": rung.value,
             "fallback_rung": rung,
             "qp_iterations": step.qp_iterations,
@@ -224,13 +311,9 @@ class NMPCPolicy:
             "primal_residual": step.primal_residual,
             "message": step.message,
             "times": times,
-            "predicted_states": predicted,
-            "slacks": slacks,
-            "control": u0,
-            "parameters": ps,
-            "model_error": model_error,
+            "predicted_states": extra.pop("predicted"),
+            **extra,
         }
-        return action, None
 
     # -- helpers -------------------------------------------------------------------------
     def _hover_input(self, x0: np.ndarray) -> np.ndarray:
@@ -251,8 +334,7 @@ class NMPCPolicy:
             cmd = np.sqrt(np.clip(gamma + u0 * self.config.control_period, pf.omega_min**2, pf.omega_max**2))
             a = rate_action(pf, cmd)
         else:
-            omega_dot = u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2)))
-            a = np.where(omega_dot >= 0, omega_dot / pf.omega_dot_max, -omega_dot / pf.omega_dot_min)
+            a = acceleration_action(pf, u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2))))
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
     @property

@@ -24,6 +24,13 @@ def rate_action(platform: Platform, omega: np.ndarray) -> np.ndarray:
     return 2.0 * (np.asarray(omega, dtype=float) - platform.omega_min) / (platform.omega_max - platform.omega_min) - 1.0
 
 
+def acceleration_action(platform: Platform, omega_dot: np.ndarray) -> np.ndarray:
+    """Acceleration-mode action for rotor accelerations ``omega_dot`` [Hz/s]: omega_dot / omega_dot_max where
+    >= 0, else -omega_dot / omega_dot_min (the inverse of the plant's mapping). Not clipped."""
+    omega_dot = np.asarray(omega_dot, dtype=float)
+    return np.where(omega_dot >= 0, omega_dot / platform.omega_dot_max, -omega_dot / platform.omega_dot_min)
+
+
 def rate_command(platform: Platform, action: np.ndarray) -> np.ndarray:
     """The rotor-rate command [Hz] of a rate-mode action, the inverse of :func:`rate_action`."""
     span = platform.omega_max - platform.omega_min

@@ -1,0 +1,84 @@
+"""A flyable envelope for the NMPC's plan and for the measured state (fallback ladder, :mod:`controllers.policy`).
+
+A QP that "solves" can still return a plan that flies away: under a large model error the
+plan's own prediction leaves the region where the platform's limits hold (section 4.1.3,
+|v_j| <= v_max, |omega_j| <= omega_max) and tilts past what the follow tasks need. The
+thesis's OCP keeps those limits as constraints on x_1..x_N; the checks here read the same
+limits, relaxed by factors, on the plan (x_1..x_N) and on the measured state x_0, so that the
+ladder acts even when every QP reports ``solved``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.platform import Platform
+from uav_perception_env.state import QUAT, RATE, VEL
+
+
+def cos_tilt(x: np.ndarray) -> np.ndarray:
+    """cos of the tilt from level, R_33(q) = 1 - 2 (q_x^2 + q_y^2), of states x (..., n_x)."""
+    q = x[..., QUAT]
+    return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2) / np.maximum(np.sum(q**2, axis=-1), 1e-12)
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A box on per-axis speed and body rate (as multiples of the platform's limits) and a tilt limit.
+
+    Attributes:
+        speed_factor: |v_j| <= speed_factor * v_max.
+        body_rate_factor: |omega_j| <= body_rate_factor * omega_max.
+        max_tilt: tilt from level <= max_tilt [rad], in (0, pi].
+    """
+
+    speed_factor: float
+    body_rate_factor: float
+    max_tilt: float
+
+    def __post_init__(self) -> None:
+        for name in ("speed_factor", "body_rate_factor"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"Envelope.{name} must be finite and > 0 (got {v!r})")
+        if not (np.isfinite(self.max_tilt) and 0 < self.max_tilt <= np.pi):
+            raise ConfigError(f"Envelope.max_tilt must be in (0, pi] rad (got {self.max_tilt!r})")
+
+    def violation(self, platform: Platform, x: np.ndarray) -> str:
+        """'' if every state of x (n_x,) or (M, n_x) is inside, else which bound the first violation breaks."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        speed = np.max(np.abs(x[:, VEL]))
+        rate = np.max(np.abs(x[:, RATE]))
+        tilt = float(np.arccos(np.clip(np.min(cos_tilt(x)), -1.0, 1.0)))
+        if not np.all(np.isfinite(x)):
+            return "non-finite state"
+        if speed > self.speed_factor * platform.max_speed:
+            return f"speed {speed:.2f} m/s > {self.speed_factor * platform.max_speed:.2f}"
+        if rate > self.body_rate_factor * platform.max_body_rate:
+            return f"body rate {rate:.2f} rad/s > {self.body_rate_factor * platform.max_body_rate:.2f}"
+        if tilt > self.max_tilt:
+            return f"tilt {np.degrees(tilt):.0f} deg > {np.degrees(self.max_tilt):.0f}"
+        return ""
+
+
+@dataclass(frozen=True)
+class PlanCheck:
+    """Where the ladder acts on a solved QP (thresholds measured in docs/nmpc.md, "Robustness").
+
+    Attributes:
+        plan: the envelope of the predicted states x_1..x_N; a plan outside it is rejected like a
+            failed QP (status ``diverging_plan`` in ``last_info["plan_check"]``).
+        state: the envelope of the measured state x_0; outside it, or after a rejected plan, the
+            policy flies the recovery rung (level and brake) ...
+        recovered: ... until the measured state is back inside this (tighter) envelope and a plan
+            passes the check.
+        enabled: ``False`` turns all three checks off (the ladder of the thesis's NMPC policy).
+    """
+
+    plan: Envelope = Envelope(speed_factor=1.2, body_rate_factor=1.5, max_tilt=np.radians(50.0))
+    state: Envelope = Envelope(speed_factor=1.2, body_rate_factor=3.0, max_tilt=np.radians(60.0))
+    recovered: Envelope = Envelope(speed_factor=0.3, body_rate_factor=1.0, max_tilt=np.radians(15.0))
+    enabled: bool = True
