@@ -1,0 +1,156 @@
+"""Early ends of the NMPCs under model mismatch: per randomized id and NMPC, over scenario seeds.
+
+For each id (default: the three randomized ids, ``realism="robustness"``) and each NMPC base
+(``training.config.NMPC_BASES``: the thesis's ``nmpc`` and ``nmpc_offset_free``), one episode per
+scenario seed; counted: episodes that ended early by ``termination_reason``, the QP statuses and
+the fallback rungs over all steps, and the episodes in which the ``recover`` rung flew. Writes
+``results/nmpc_robustness/robustness.md`` (the table of docs/nmpc.md, "Robustness") and
+``episodes.csv`` (one row per episode).
+
+Usage::
+
+    python bench/nmpc_robustness.py --seeds 200:250          # the held-out count (docs/nmpc.md)
+    python bench/nmpc_robustness.py --seeds 0:5 --ids UAVPerception/FollowObstaclesRandom-v0 --no-plan-check
+    python bench/nmpc_robustness.py --seeds 200:250 --workers 8   # episodes in 8 processes
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import gymnasium as gym
+
+import uav_perception_env  # noqa: F401  (registers the ids)
+from controllers import NMPCConfig, NMPCPolicy
+from controllers.plan_check import PlanCheck
+from training.config import NMPC_BASES
+
+RANDOM_IDS = ("UAVPerception/FollowRandom-v0", "UAVPerception/FollowObstaclesRandom-v0",
+              "UAVPerception/TrackTrajectoryRandom-v0")
+DEFAULT_NMPCS = ("nmpc", "nmpc_offset_free")
+OUT = Path(__file__).resolve().parents[1] / "results" / "nmpc_robustness"
+
+
+def seed_range(text: str) -> range:
+    """``"a:b"`` -> range(a, b) (b excluded)."""
+    try:
+        lo, hi = (int(v) for v in text.split(":"))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--seeds must be 'start:stop' (got {text!r})") from exc
+    if not 0 <= lo < hi:
+        raise argparse.ArgumentTypeError(f"--seeds needs 0 <= start < stop (got {text!r})")
+    return range(lo, hi)
+
+
+def make_policy(env: gym.Env, nmpc: str, plan_check: bool) -> NMPCPolicy:
+    """The NMPC base ``nmpc`` for ``env``; ``plan_check=False`` is the ladder without the envelope checks."""
+    offset_free, weights = NMPC_BASES[nmpc]
+    config = NMPCConfig(disturbance_observer=offset_free, plan_check=replace(PlanCheck(), enabled=plan_check))
+    kw = {} if weights is None else {"weights": weights}
+    return NMPCPolicy.from_env(env, config, **kw)
+
+
+def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool) -> list[dict]:
+    """One episode per seed; a row per episode with the outcome, status and rung counts."""
+    env = gym.make(env_id)
+    policy = make_policy(env, nmpc, plan_check)
+    rows = []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        policy.reset(info)
+        statuses: collections.Counter = collections.Counter()
+        rungs: collections.Counter = collections.Counter()
+        t0 = time.perf_counter()
+        steps, terminated, reason = 0, False, ""
+        while True:
+            action, _ = policy.predict(obs)
+            statuses[policy.last_info["status"]] += 1
+            rungs[policy.last_info["fallback"]] += 1
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            if terminated or truncated:
+                reason = info.get("termination_reason", "") if terminated else ""
+                break
+        rows.append({"env_id": env_id, "nmpc": nmpc, "seed": seed, "steps": steps, "early_end": int(terminated),
+                     "reason": reason, "seconds": round(time.perf_counter() - t0, 2),
+                     "statuses": ";".join(f"{k}={v}" for k, v in sorted(statuses.items())),
+                     "fallbacks": ";".join(f"{k}={v}" for k, v in sorted(rungs.items()) if k != "none")})
+        print(" ".join(str(v) for v in rows[-1].values()), flush=True)
+    env.close()
+    return rows
+
+
+def _counts(rows: list[dict], column: str) -> collections.Counter:
+    out: collections.Counter = collections.Counter()
+    for row in rows:
+        for item in filter(None, row[column].split(";")):
+            key, value = item.split("=")
+            out[key] += int(value)
+    return out
+
+
+def table(rows: list[dict], seeds: range, plan_check: bool) -> str:
+    """Markdown: per id and NMPC, early ends (by reason), non-solved QPs, fallback steps, episodes recovered."""
+    lines = [f"Scenario seeds {seeds.start}-{seeds.stop - 1}, plan check {'on' if plan_check else 'off'}; "
+             "`python bench/nmpc_robustness.py --seeds " + f"{seeds.start}:{seeds.stop}"
+             + ("" if plan_check else " --no-plan-check") + "`", "",
+             "| id | NMPC | episodes | early ends | by reason | QP steps not `solved` | fallback steps (rung) "
+             "| episodes with `recover` |", "|---|---|---|---|---|---|---|---|"]
+    keys = list(dict.fromkeys((r["env_id"], r["nmpc"]) for r in rows))
+    for env_id, nmpc in keys:
+        group = [r for r in rows if (r["env_id"], r["nmpc"]) == (env_id, nmpc)]
+        reasons = collections.Counter(r["reason"] for r in group if r["early_end"])
+        statuses = _counts(group, "statuses")
+        total = sum(statuses.values())
+        not_solved = {k: v for k, v in statuses.items() if k != "solved"}
+        rungs = _counts(group, "fallbacks")
+        recovered = sum("recover=" in r["fallbacks"] for r in group)
+        fmt = lambda c: ", ".join(f"{k} {v}" for k, v in sorted(c.items())) or "-"  # noqa: E731
+        lines.append(f"| {env_id.split('/')[-1]} | {nmpc} | {len(group)} | {sum(r['early_end'] for r in group)} "
+                     f"| {fmt(reasons)} | {sum(not_solved.values())} of {total} ({fmt(not_solved)}) | {fmt(rungs)} "
+                     f"| {recovered} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=seed_range, default=seed_range("200:250"),
+                        help="scenario seeds start:stop (default: 200:250, the held-out ones)")
+    parser.add_argument("--ids", nargs="+", default=list(RANDOM_IDS), help="env ids (default: the randomized ids)")
+    parser.add_argument("--nmpcs", nargs="+", default=list(DEFAULT_NMPCS), choices=sorted(NMPC_BASES),
+                        help="NMPC bases (default: %(default)s)")
+    parser.add_argument("--no-plan-check", action="store_true", help="the ladder without the envelope checks")
+    parser.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
+    parser.add_argument("--out", type=Path, default=OUT, help="output folder (default: results/nmpc_robustness)")
+    args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1 (got {args.workers})")
+    plan_check = not args.no_plan_check
+    seeds = list(args.seeds)
+    groups = [[s] for s in seeds] if args.workers > 1 else [seeds]  # one env and policy per job
+    jobs = [(env_id, nmpc, g, plan_check) for env_id in args.ids for nmpc in args.nmpcs for g in groups]
+    if args.workers == 1:
+        results = [run_episodes(*job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(args.workers) as pool:
+            results = list(pool.map(run_episodes, *zip(*jobs, strict=True)))
+    rows = [row for result in results for row in result]
+    args.out.mkdir(parents=True, exist_ok=True)
+    suffix = "" if plan_check else "_no_plan_check"
+    with open(args.out / f"episodes{suffix}.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    text = table(rows, args.seeds, plan_check)
+    (args.out / f"robustness{suffix}.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
