@@ -97,9 +97,7 @@ def _counts(rows: list[dict], column: str) -> collections.Counter:
 
 def table(rows: list[dict], seeds: range, plan_check: bool) -> str:
     """Markdown: per id and NMPC, early ends (by reason), non-solved QPs, fallback steps, episodes recovered."""
-    lines = [f"Scenario seeds {seeds.start}-{seeds.stop - 1}, plan check {'on' if plan_check else 'off'}; "
-             "`python bench/nmpc_robustness.py --seeds " + f"{seeds.start}:{seeds.stop}"
-             + ("" if plan_check else " --no-plan-check") + "`", "",
+    lines = [f"Scenario seeds {seeds.start}-{seeds.stop - 1}, plan check {'on' if plan_check else 'off'}.", "",
              "| id | NMPC | episodes | early ends | by reason | QP steps not `solved` | fallback steps (rung) "
              "| episodes with `recover` |", "|---|---|---|---|---|---|---|---|"]
     keys = list(dict.fromkeys((r["env_id"], r["nmpc"]) for r in rows))

@@ -69,8 +69,13 @@ class PlanCheck:
     """Where the ladder acts on a solved QP (thresholds measured in docs/nmpc.md, "Robustness").
 
     Attributes:
-        plan: the envelope of the predicted states x_1..x_N; a plan outside it is rejected like a
-            failed QP (status ``diverging_plan`` in ``last_info["plan_check"]``).
+        plan: the envelope of the predicted states x_k..x_N, k = ceil(N * plan_from); a plan outside it is
+            rejected like a failed QP (the broken bound in ``last_info["plan_check"]``).
+        plan_from: where along the horizon the plan check starts, in [0, 1). The first nodes carry
+            what x_0 makes unavoidable (a measured body rate past the limit keeps rising while the
+            rotors slew: 1.3 rad/s measured gave 1.68 rad/s at x_2, back to 1.2 at x_5); a diverging
+            plan leaves the envelope at its end (FollowObstaclesRandom-v0 seed 15: predicted tilt at
+            x_N 46-59 degrees from step 207 on, measured 7-12 degrees).
         state: the envelope of the measured state x_0; outside it, or after a rejected plan, the
             policy flies the recovery rung (level and brake) ...
         recovered: ... until the measured state is back inside this (tighter) envelope and a plan
@@ -81,4 +86,13 @@ class PlanCheck:
     plan: Envelope = Envelope(speed_factor=1.2, body_rate_factor=1.5, max_tilt=np.radians(50.0))
     state: Envelope = Envelope(speed_factor=1.2, body_rate_factor=3.0, max_tilt=np.radians(60.0))
     recovered: Envelope = Envelope(speed_factor=0.3, body_rate_factor=1.0, max_tilt=np.radians(15.0))
+    plan_from: float = 0.5
     enabled: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.plan_from, int | float) and 0 <= self.plan_from < 1):
+            raise ConfigError(f"PlanCheck.plan_from must be in [0, 1) (got {self.plan_from!r})")
+
+    def first_node(self, horizon: int) -> int:
+        """k = max(1, ceil(N * plan_from)): the first checked node of x_0..x_N."""
+        return max(1, int(np.ceil(horizon * self.plan_from)))

@@ -224,7 +224,7 @@ class NMPCPolicy:
         check = cfg.plan_check
         if check.enabled:
             if accepted:
-                plan_check = check.plan.violation(self.platform, solver.xs[1:])
+                plan_check = check.plan.violation(self.platform, solver.xs[check.first_node(self.ocp.options.horizon):])
                 accepted = not plan_check
             state_check = check.state.violation(self.platform, x0)
             if state_check or plan_check:
