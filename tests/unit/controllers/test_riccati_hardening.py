@@ -406,18 +406,16 @@ def test_the_backend_reports_a_nan_bound_of_the_ocp_qp_instead_of_dropping_its_r
     assert solver.step(x0).status is QPStatus.SOLVED
     backend = solver.backend
     assert backend.solve().status is QPStatus.SOLVED
-    row = int(backend._h_rows[3])  # a stage-constraint row (eq. 4.15)
-    hi = backend._u.copy()
-    bad = hi.copy()
-    bad[row] = np.nan
-    backend.update(u=bad)
+    qp = backend.qp  # the stage QP the backend reads in place
+    good = qp.d[3].copy()
+    qp.d[3, 0] = np.nan  # a stage-constraint row's bound (eq. 4.15)
     res = backend.solve()
     assert res.status is QPStatus.NON_FINITE_DATA and not res.status.usable and "non_finite_data" in res.message
-    backend.update(u=hi)
-    Ax = backend._Ax.copy()
-    backend.update(Ax=np.where(np.arange(Ax.size) == 7, np.inf, Ax))
+    qp.d[3] = good
+    a = qp.A[2, 0, 1]
+    qp.A[2, 0, 1] = np.inf
     assert backend.solve().status is QPStatus.NON_FINITE_DATA
-    backend.update(Ax=Ax)
+    qp.A[2, 0, 1] = a
     assert backend.solve().status is QPStatus.SOLVED
 
 
