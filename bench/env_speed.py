@@ -1,9 +1,12 @@
-"""Env steps per second: the single env through ``gym.make``, the vector env, and Pendulum-v1.
+"""Env steps per second: the single env through ``gym.make``, the vector env, and Pendulum-v1;
+then every registered id at 4096 worlds, with ideal and camera sensing, as a ratio to the nominal
+``FollowObstacles-v0`` measured in the same run (target: >= 0.6 on every row).
 
 Usage::
 
     python bench/env_speed.py                      # default sizes, ~2 s per measurement
     python bench/env_speed.py --seconds 5 --num-envs 1 64 1024 4096
+    python bench/env_speed.py --ids-only           # only the table of every id at 4096 worlds
 
 Every env gets a constant action (the hover command for the UAV envs); episodes that end are
 reset, as in training. The first call (numba compilation, first reset) is excluded. A vector
@@ -23,6 +26,8 @@ import uav_perception_env  # noqa: F401  (registers the ids)
 ENV_ID = "UAVPerception/FollowObstacles-v0"
 SINGLE_TARGET = 30_000.0  # steps/s
 VECTOR_TARGET = 3_000_000.0  # steps/s at 4096 worlds
+RATIO_TARGET = 0.6  # every id, either sensing, against the nominal ENV_ID at 4096 worlds
+SENSING_MODES = ("ideal", "camera")
 
 
 def hover_action(platform) -> np.ndarray:
@@ -47,9 +52,9 @@ def time_single(env: gym.Env, action: np.ndarray, seconds: float) -> float:
             return steps / elapsed
 
 
-def time_vector(num_envs: int, action: np.ndarray, seconds: float) -> float:
-    """Env steps per second of the batched vector env with ``num_envs`` worlds."""
-    env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point")
+def time_vector(num_envs: int, action: np.ndarray, seconds: float, env_id: str = ENV_ID, **kwargs) -> float:
+    """Env steps per second of the batched vector env with ``num_envs`` worlds (autoresets included)."""
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     actions = np.tile(action, (num_envs, 1))
     env.reset(seed=0)
     env.step(actions)  # warm-up: compilation, thread pool start
@@ -63,10 +68,11 @@ def time_vector(num_envs: int, action: np.ndarray, seconds: float) -> float:
             return num_envs * calls / elapsed
 
 
-def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20) -> float:
-    """Serial kernel cost [us per world-step], best of ``repeats`` (a steadier signal than wall-clock rates)."""
+def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = ENV_ID, **kwargs) -> float:
+    """Serial kernel cost [us per world-step], best of ``repeats`` (a steadier signal than wall-clock rates;
+    no autoresets: it isolates the compiled step, noise and sensing included, from the Python resets)."""
 
-    env = gym.make_vec(ENV_ID, num_envs=num_worlds, vectorization_mode="vector_entry_point")
+    env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point", **kwargs)
     w = env.unwrapped._world
     env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
@@ -96,6 +102,40 @@ def run(num_envs: list[int], seconds: float) -> list[tuple[str, float]]:
     return rows
 
 
+def run_ids(seconds: float, num_envs: int = 4096) -> list[tuple[str, str, float, float]]:
+    """(id, sensing, steps/s, serial kernel us per world-step) of every registered id at ``num_envs``
+    worlds; the nominal ``ENV_ID`` with ideal sensing is measured first and again last (the ratios'
+    baseline is their mean)."""
+    action = hover_action(gym.make(ENV_ID).unwrapped.platform)
+
+    def row(env_id: str, sensing: str) -> tuple[str, str, float, float]:
+        return (env_id, sensing, time_vector(num_envs, action, seconds, env_id, sensing=sensing),
+                time_kernel_serial(num_envs, env_id=env_id, sensing=sensing))
+
+    rows = [row(ENV_ID, "ideal")]
+    for env_id in sorted(uav_perception_env.ENV_IDS):
+        for sensing in SENSING_MODES:
+            rows.append(row(env_id, sensing))
+    rows.append(row(ENV_ID, "ideal"))
+    return rows
+
+
+def ids_table(rows: list[tuple[str, str, float, float]], num_envs: int = 4096) -> str:
+    """Every id's rate and kernel cost as ratios to the nominal ``ENV_ID`` (the kernel ratio is the
+    nominal kernel time over the id's: > 1 is faster)."""
+    baseline = 0.5 * (rows[0][2] + rows[-1][2])
+    kernel = 0.5 * (rows[0][3] + rows[-1][3])
+    lines = [f"nominal {ENV_ID} at {num_envs} worlds: {baseline:,.0f} steps/s, serial kernel {kernel:.3f} us per "
+             f"world-step (mean of the first and last measurement: {rows[0][2]:,.0f} and {rows[-1][2]:,.0f} "
+             "steps/s)", "",
+             f"| id | sensing | steps/s at {num_envs} | ratio | kernel us/world-step | kernel ratio |",
+             "|---|---|---:|---:|---:|---:|"]
+    for env_id, sensing, rate, kernel_us in rows[1:-1]:
+        lines.append(f"| {env_id} | {sensing} | {rate:,.0f} | {rate / baseline:.2f} | {kernel_us:.3f} | "
+                     f"{kernel / kernel_us:.2f} |")
+    return "\n".join(lines)
+
+
 def markdown_table(rows: list[tuple[str, float]]) -> str:
     pendulum = rows[0][1]
     lines = ["| env | steps/s | ratio to Pendulum-v1 |", "|---|---:|---:|"]
@@ -109,7 +149,14 @@ def main(argv: list[str] | None = None) -> list[tuple[str, float]]:
     parser.add_argument("--seconds", type=float, default=2.0, help="measuring time per row [s]")
     parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 64, 1024, 4096],
                         help="vector env sizes to measure")
+    parser.add_argument("--ids-only", action="store_true", help="only the table of every id at 4096 worlds")
     args = parser.parse_args(argv)
+    id_rows = run_ids(args.seconds)
+    print(ids_table(id_rows))
+    worst = min(r[2] for r in id_rows[1:-1]) / (0.5 * (id_rows[0][2] + id_rows[-1][2]))
+    print(f"\nworst ratio {worst:.2f} (target {RATIO_TARGET}: {'met' if worst >= RATIO_TARGET else 'missed'})\n")
+    if args.ids_only:
+        return id_rows
     rows = run(args.num_envs, args.seconds)
     print(markdown_table(rows))
     single = rows[1][1]

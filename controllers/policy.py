@@ -128,13 +128,18 @@ class NMPCPolicy:
         """Build from an env's configuration (a ``gym.make`` wrapper is fine); reads config only.
 
         The weights default to the task's preset (``"follower"`` or ``"tracking"``);
-        ``ocp_overrides`` replace fields of :class:`~controllers.ocp.OCPOptions`.
+        ``ocp_overrides`` replace fields of :class:`~controllers.ocp.OCPOptions`. On a camera-sensing
+        env the target is predicted from the observed estimate only: ``prediction="known"`` (the
+        scenario's true paths) is refused there.
         """
         base = env.unwrapped
         scenario: Scenario = base.scenario
         layout: ObservationLayout = base.observation_layout
         sim = base.sim_config
         config = config if config is not None else NMPCConfig()
+        if sim.sensing is not None and config.prediction == "known":
+            raise ConfigError("NMPCConfig.prediction must be 'constant_velocity' on a camera-sensing env (got "
+                              "'known': it would read the target's true path instead of the observed estimate)")
         ocp_kw = {"num_obstacles": max(layout.max_obstacles, 0), "dt": sim.control_period}
         if "weights" not in ocp_overrides:
             ocp_kw["weights"] = "tracking" if scenario.task == "track" else "follower"

@@ -141,7 +141,7 @@ class BatchVecEnv(VecEnv):
         world = self._world
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
-        world.observe(self._all, self._rngs)
+        world.observe(self._all)
         return world.obs.copy()
 
     def seed(self, seed: int | None = None):
@@ -158,7 +158,7 @@ class BatchVecEnv(VecEnv):
         world = self._world
         world.action[:] = self._actions
         world.active[:] = True
-        world.step(self._rngs)
+        world.step()
         obs = world.obs.copy()
         rewards = world.reward.astype(np.float32)
         if self.constraint_penalty > 0:
@@ -178,7 +178,7 @@ class BatchVecEnv(VecEnv):
                 infos[b]["terminal_observation"] = obs[b].copy()
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
                 world.reset_world(b, self._rngs[b])
-            world.observe(dones, self._rngs)
+            world.observe(dones)
             obs[done_idx] = world.obs[done_idx]
         return obs, rewards, dones, infos
 

@@ -15,6 +15,7 @@ from .realism import ROBUSTNESS, Realism
 from .registration import ENV_IDS, register_envs
 from .rewards import RewardWeights
 from .scenarios import SCENARIOS, Randomization, Scenario, get_scenario
+from .sensing import Sensing
 from .simulator import SimulationConfig
 from .vector_env import UAVPerceptionVectorEnv
 
@@ -35,6 +36,7 @@ __all__ = [
     "RewardWeights",
     "SCENARIOS",
     "Scenario",
+    "Sensing",
     "SimulationConfig",
     "UAVPerceptionEnv",
     "UAVPerceptionVectorEnv",

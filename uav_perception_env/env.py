@@ -11,6 +11,7 @@ from .camera import Camera
 from .config import resolve
 from .errors import ConfigError
 from .info import world_info
+from .observation import markdown_table
 from .platform import Platform
 from .realism import Realism
 from .rewards import RewardWeights
@@ -48,23 +49,21 @@ class UAVPerceptionEnv(gym.Env):
     A float32 vector; :class:`~uav_perception_env.observation.ObservationLayout`
     (``env.unwrapped.observation_layout``) names the slices:
 
-    | field | size | unit | bounds |
-    |---|---|---|---|
-    | position | 3 | m | unbounded |
-    | quaternion (w, x, y, z) | 4 | - | [-1, 1] |
-    | velocity | 3 | m/s | unbounded |
-    | body_rates | 3 | rad/s | unbounded |
-    | rotor_rates | K | Hz | [Omega_min, Omega_max] |
-    | target_rel_position | 3 | m | unbounded |
-    | target_velocity | 3 | m/s | unbounded |
-    | target_camera (target in camera frame) | 3 | m | unbounded |
-    | obstacle_rel_positions | 3 L_max | m | unbounded |
-    | obstacle_velocities | 3 L_max | m/s | unbounded |
-    | obstacle_mask | L_max | - | {0, 1} |
-    | reference_rel_positions (preview 0, 0.25, 0.5 s) | 9 | m | unbounded |
-    | reference_velocity | 3 | m/s | unbounded |
-    | has_reference | 1 | - | {0, 1} |
-    | time | 1 | s | >= 0 |
+    {observation_table}
+
+    Bounds (``observation_space``): positions within the arena plus 10 m, relative positions within
+    its diameter, speeds 100 m/s, body rates 100 rad/s, rotor rates [Omega_min, Omega_max], flags
+    [0, 1], times [0, 1e4 s]. The realism's observation noise perturbs the own position and velocity,
+    the target (ideal sensing), obstacle and reference fields; padding stays zero.
+
+    ## Sensing
+    ``sensing="ideal"`` (default): the target's exact relative position and velocity every step.
+    ``sensing="camera"`` (or a :class:`~uav_perception_env.sensing.Sensing`): the target is measured
+    only inside the camera FoV and within 15 m, with bearing and distance-proportional range noise,
+    dropout and latency; a constant-velocity Kalman filter's estimate fills the target fields, and
+    ``target_visible``, ``target_time_since_seen`` follow ``target_camera`` (see docs/sensing.md).
+    ``info["target_visible"]`` and ``info["target_estimate_error"]`` (|p_tgt - p_hat|, m) are in every
+    mode (ideal: True and 0); ``info["target_distance"]`` is always the true distance.
 
     ## Rewards
     The sum of named terms (:class:`~uav_perception_env.rewards.RewardWeights`): tracking,
@@ -86,12 +85,17 @@ class UAVPerceptionEnv(gym.Env):
     ``"tilted_hexa"`` or a Platform), ``camera`` (Camera or dict), ``realism`` (Realism,
     dict, ``"none"`` or ``"robustness"``), ``reward_weights`` (RewardWeights or dict),
     ``action_mode``, ``control_period``, ``simulation_rate``, ``max_tilt``,
-    ``preview_times``, ``max_obstacles``, ``render_mode`` (``"human"`` or ``"rgb_array"``).
+    ``preview_times``, ``max_obstacles``, ``sensing`` (``"ideal"``, ``"camera"``, a Sensing or
+    dict), ``render_mode`` (``"human"`` or ``"rgb_array"``).
 
     ## Version History
-    - v0: initial release.
+    - v0: initial release. Later in v0: ``sensing`` added (``"ideal"`` unchanged); the realism's
+      observation noise is drawn in the compiled step from a per-world stream seeded at reset
+      (same distribution, a different stream than before, so the Random ids' noisy observations
+      differ from earlier runs with the same seed; the scenario, plant and wind draws are the same).
     """
 
+    __doc__ = __doc__.replace("{observation_table}", markdown_table().replace("\n", "\n    "))
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
     def __init__(self, scenario: str | Scenario = "follow", platform: str | Platform = "quad_x",
@@ -117,7 +121,7 @@ class UAVPerceptionEnv(gym.Env):
         super().reset(seed=seed)
         world = self._world
         world.reset_world(0, self.np_random)
-        world.observe(world.active, (self.np_random,))
+        world.observe(world.active)
         self._needs_reset = False
         info = world_info(world, 0)
         info["scenario"] = world.episode_scenarios[0]
@@ -141,7 +145,7 @@ class UAVPerceptionEnv(gym.Env):
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite (got {a.tolist()})")
         world.action[0] = a
-        world.step((self.np_random,))
+        world.step()
         terminated = bool(world.termination[0] != 0)
         truncated = bool(world.step_index[0] >= world.max_steps[0]) and not terminated
         self._needs_reset = terminated or truncated

@@ -20,6 +20,13 @@ Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 - paths: ``path_t`` (B, NB, M), ``path_p``/``path_v`` (B, NB, M, 3), ``path_n`` (B, NB)
   knot counts, 0 for an absent body.
 - ``config`` (CONFIG_SIZE,): rotor bounds, periods, FoV, limits, action mode.
+- ``off`` (len(FIELD_NAMES),) int64: where each observation field starts
+  (:meth:`~uav_perception_env.observation.ObservationLayout.offsets`, -1 if absent): the layout is
+  the one place a field is defined, the kernels write at its offsets.
+- ``sensor`` (SENSOR_SIZE,): camera sensing on/off and its parameters, observation noise on/off
+  (:mod:`~uav_perception_env.sensing`); ``noise_std`` (n_obs,): the realism's per-entry noise std.
+- ``filt`` (B, F): each world's target filter and delay line; ``rng`` (B,) uint64: each world's
+  random stream (:mod:`~uav_perception_env.rng`), seeded at reset.
 - outputs: ``obs`` (B, n_obs) float32; ``metrics`` (METRICS_SIZE, B) and ``terms`` (REWARD_SIZE, B),
   one row per quantity (the vector env's info arrays); ``obstacle_distances`` (B, L_max);
   ``reward`` and ``termination`` (B,).
@@ -38,6 +45,27 @@ from numba.extending import register_jitable
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
 from .lane_integrator import LANES, block_rows
 from .motion import path_state
+from .observation import field_index
+from .rng import gaussian
+from .sensing import (
+    F_SINCE,
+    F_SLOTS,
+    F_VISIBLE,
+    F_X,
+    S_CAMERA,
+    S_LATENCY,
+    S_MAX_RANGE,
+    S_NOISE,
+    S_Q,
+    SLOT_SIZE,
+    SLOT_VALID,
+    dropped,
+    in_view,
+    kf_init,
+    kf_predict,
+    kf_update,
+    measure,
+)
 from .state import GAMMA_START
 
 # plant columns
@@ -53,12 +81,12 @@ CONFIG_SIZE = 12
 ACTION_MODE_RATE, ACTION_MODE_ACCELERATION = 0, 1
 # metrics columns
 (M_IN_FOV, M_COS_BETA, M_TARGET_DIST, M_TRACK_ERR, M_MIN_OBS_DIST, M_FOV_H, M_FOV_V, M_SPEED, M_BODY_RATE,
- M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_COS_TILT) = range(14)
-METRICS_SIZE = 14
+ M_RATE_SAT, M_ACCEL_SAT, M_CLIPPED, M_EFFORT, M_COS_TILT, M_TARGET_VISIBLE, M_EST_ERR) = range(16)
+METRICS_SIZE = 16
 METRIC_NAMES = ("target_in_fov", "cos_beta_tgt", "target_distance", "tracking_error", "min_obstacle_distance",
                 "fov_horizontal_residual", "fov_vertical_residual", "speed", "max_body_rate",
                 "rotor_rate_saturations", "rotor_acceleration_saturations", "action_clipped",
-                "control_effort", "cos_tilt")
+                "control_effort", "cos_tilt", "target_visible", "target_estimate_error")
 # reward terms (order of RewardWeights)
 R_TRACK, R_TGT_DIST, R_IN_VIEW, R_CENTER, R_OBSTACLE, R_EFFORT, R_ALIVE, R_TERMINATION = range(8)
 REWARD_SIZE = 8
@@ -67,8 +95,16 @@ TERM_NONE, TERM_COLLISION, TERM_CRASH, TERM_ARENA, TERM_NONFINITE = range(5)
 TERMINATION_REASONS = ("", "collision", "crash", "out_of_arena", "non_finite_state")
 # wind rows
 NUM_GUSTS = 3
-# observation: fixed offsets of the own-state part (see observation.py)
-O_POS, O_QUAT, O_VEL, O_RATE, O_ROTOR = 0, 3, 7, 10, 13
+# observation: indices into the layout's offset table (ObservationLayout.offsets), one per field
+OF_POSITION, OF_QUATERNION, OF_VELOCITY, OF_BODY_RATES, OF_ROTOR_RATES = (
+    field_index(n) for n in ("position", "quaternion", "velocity", "body_rates", "rotor_rates"))
+OF_TARGET_REL, OF_TARGET_VEL, OF_TARGET_CAMERA, OF_TARGET_VISIBLE, OF_TARGET_SINCE = (
+    field_index(n) for n in ("target_rel_position", "target_velocity", "target_camera", "target_visible",
+                             "target_time_since_seen"))
+OF_OBSTACLE_REL, OF_OBSTACLE_VEL, OF_OBSTACLE_MASK = (
+    field_index(n) for n in ("obstacle_rel_positions", "obstacle_velocities", "obstacle_mask"))
+OF_REFERENCE_REL, OF_REFERENCE_VEL, OF_HAS_REFERENCE, OF_TIME = (
+    field_index(n) for n in ("reference_rel_positions", "reference_velocity", "has_reference", "time"))
 
 
 @register_jitable(inline="always")
@@ -159,30 +195,40 @@ def _body(b, j, t, path_t, path_p, path_v, path_n, out):
 
 
 @register_jitable(inline="always")
-def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, obs, metrics,
+def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off, obs, metrics,
              obstacle_distances, body):
-    """Observation row and the geometric metrics of world b (own state ``x``) at time t.
+    """Observation row and the geometric metrics of world b (own state ``x``) at time t; the fields are
+    written at their offsets ``off`` (:meth:`~uav_perception_env.observation.ObservationLayout.offsets`).
 
-    ``cam_q``/``cam_offset`` are tuples (no array views in the hot loop).
+    ``cam_q``/``cam_offset`` are tuples (no array views in the hot loop). Returns the target's true
+    world position and camera point (for the sensor).
     """
     num_rotors = x.shape[0] - GAMMA_START
     max_obs = obstacle_distances.shape[1]
     o = obs
-    for i in range(13):
-        o[b, i] = x[i]
+    for i in range(3):
+        o[b, off[OF_POSITION] + i] = x[i]
+        o[b, off[OF_VELOCITY] + i] = x[7 + i]
+        o[b, off[OF_BODY_RATES] + i] = x[10 + i]
+    for i in range(4):
+        o[b, off[OF_QUATERNION] + i] = x[3 + i]
     for k in range(num_rotors):
-        o[b, O_ROTOR + k] = math.sqrt(x[GAMMA_START + k])
-    i0 = O_ROTOR + num_rotors
+        o[b, off[OF_ROTOR_RATES] + k] = math.sqrt(x[GAMMA_START + k])
     # target
     _body(b, 0, t, path_t, path_p, path_v, path_n, body)
+    i_tp = off[OF_TARGET_REL]
+    i_tv = off[OF_TARGET_VEL]
+    i_tc = off[OF_TARGET_CAMERA]
     for i in range(3):
-        o[b, i0 + i] = body[i] - x[i]
-        o[b, i0 + 3 + i] = body[3 + i]
-    cx, cy, cz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], body[0], body[1], body[2],
-                                 cam_q, cam_offset)
-    o[b, i0 + 6] = cx
-    o[b, i0 + 7] = cy
-    o[b, i0 + 8] = cz
+        o[b, i_tp + i] = body[i] - x[i]
+        o[b, i_tv + i] = body[3 + i]
+    tx = body[0]
+    ty = body[1]
+    tz = body[2]
+    cx, cy, cz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], tx, ty, tz, cam_q, cam_offset)
+    o[b, i_tc] = cx
+    o[b, i_tc + 1] = cy
+    o[b, i_tc + 2] = cz
     tan_h = config[C_TAN_H]
     tan_v = config[C_TAN_V]
     metrics[M_IN_FOV, b] = 1.0 if in_field_of_view(cx, cy, cz, tan_h, tan_v) else 0.0
@@ -190,14 +236,14 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
     r_hm, r_hp, r_vm, r_vp = fov_linear_residuals(cx, cy, cz, tan_h, tan_v)
     metrics[M_FOV_H, b] = max(r_hm, r_hp)
     metrics[M_FOV_V, b] = max(r_vm, r_vp)
-    dx = body[0] - x[0]
-    dy = body[1] - x[1]
-    dz = body[2] - x[2]
+    dx = tx - x[0]
+    dy = ty - x[1]
+    dz = tz - x[2]
     metrics[M_TARGET_DIST, b] = math.sqrt(dx * dx + dy * dy + dz * dz)
     # obstacles
-    i1 = i0 + 9
-    i_vel = i1 + 3 * max_obs
-    i_mask = i_vel + 3 * max_obs
+    i1 = off[OF_OBSTACLE_REL]
+    i_vel = off[OF_OBSTACLE_VEL]
+    i_mask = off[OF_OBSTACLE_MASK]
     d_min_obs = np.inf
     for l in range(max_obs):
         if path_n[b, 1 + l] > 0:
@@ -222,11 +268,11 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
             o[b, i_mask + l] = 0.0
     metrics[M_MIN_OBS_DIST, b] = d_min_obs
     # reference ahead: evaluated once at t (tracking error, velocity, and a preview time of 0)
-    i_ref = i_mask + max_obs
+    i_ref = off[OF_REFERENCE_REL]
     j_ref = 1 + max_obs
     has_ref = world[b, W_HAS_REF] > 0.5
     n_prev = preview.shape[0]
-    i_rv = i_ref + 3 * n_prev
+    i_rv = off[OF_REFERENCE_VEL]
     if has_ref:
         _body(b, j_ref, t, path_t, path_p, path_v, path_n, body)
         rx = body[0] - x[0]
@@ -235,7 +281,7 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
         metrics[M_TRACK_ERR, b] = math.sqrt(rx * rx + ry * ry + rz * rz)
         for i in range(3):
             o[b, i_rv + i] = body[3 + i]
-        o[b, i_rv + 3] = 1.0
+        o[b, off[OF_HAS_REFERENCE]] = 1.0
         for j in range(n_prev):
             if preview[j] == 0.0:
                 o[b, i_ref + 3 * j] = rx
@@ -247,14 +293,101 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
                     o[b, i_ref + 3 * j + i] = body[i] - x[i]
     else:
         metrics[M_TRACK_ERR, b] = np.nan
-        for j in range(3 * n_prev + 4):
+        for j in range(3 * n_prev):
             o[b, i_ref + j] = 0.0
-    o[b, i_rv + 4] = t
+        for i in range(3):
+            o[b, i_rv + i] = 0.0
+        o[b, off[OF_HAS_REFERENCE]] = 0.0
+    o[b, off[OF_TIME]] = t
     # kinematic limits (state constraints of section 4.1.3)
     metrics[M_SPEED, b] = math.sqrt(x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     metrics[M_BODY_RATE, b] = max(abs(x[10]), max(abs(x[11]), abs(x[12])))
     r22 = 1.0 - 2.0 * (x[4] * x[4] + x[5] * x[5])
     metrics[M_COS_TILT, b] = max(-1.0, min(1.0, r22))  # cos(tilt); the crash test compares cosines
+    return tx, ty, tz, cx, cy, cz
+
+
+@register_jitable
+def _sense(b, x, tx, ty, tz, cx, cy, cz, step, config, cam_q, cam_offset, sensor, off, obs, metrics, filt, rng,
+           kf):
+    """Camera sensing of world b at control step ``step`` (0: reset), see :mod:`~uav_perception_env.sensing`:
+    the measurement taken now enters the delay line, the filter predicts and takes the measurement
+    that arrives now, and the target fields of the observation get the estimate."""
+    latency = int(sensor[S_LATENCY])
+    slots = latency + 1
+    period = config[C_PERIOD]
+    if step == 0:  # acquisition: the filter starts from one measurement, the delay line is empty
+        for j in range(slots):
+            filt[b, F_SLOTS + SLOT_SIZE * j + SLOT_VALID] = 0.0
+        measure(rng, b, x[0], x[1], x[2], tx - x[0], ty - x[1], tz - x[2], sensor, filt, F_SLOTS)
+        kf_init(b, filt, F_SLOTS, sensor)
+        filt[b, F_SLOTS + SLOT_VALID] = 0.0
+        filt[b, F_SINCE] = 0.0
+        filt[b, F_VISIBLE] = 1.0
+        since = 0.0
+    else:
+        slot = F_SLOTS + SLOT_SIZE * (step % slots)
+        if in_view(cx, cy, cz, config[C_TAN_H], config[C_TAN_V], sensor[S_MAX_RANGE]) and not dropped(rng, b, sensor):
+            measure(rng, b, x[0], x[1], x[2], tx - x[0], ty - x[1], tz - x[2], sensor, filt, slot)
+        else:
+            filt[b, slot + SLOT_VALID] = 0.0
+        kf_predict(b, filt, period, sensor[S_Q])
+        # the measurement of step - latency (its slot differs from this step's unless latency is 0)
+        arriving = F_SLOTS + SLOT_SIZE * ((step - latency) % slots) if step >= latency else slot
+        if step >= latency and filt[b, arriving + SLOT_VALID] > 0.5:
+            kf_update(b, filt, arriving, latency * period, kf)
+            filt[b, F_SINCE] = 0.0
+            filt[b, F_VISIBLE] = 1.0
+        else:
+            filt[b, F_SINCE] += 1.0
+            filt[b, F_VISIBLE] = 0.0
+        since = (filt[b, F_SINCE] + latency) * period
+    ex = filt[b, F_X] - x[0]
+    ey = filt[b, F_X + 1] - x[1]
+    ez = filt[b, F_X + 2] - x[2]
+    i_tp = off[OF_TARGET_REL]
+    i_tv = off[OF_TARGET_VEL]
+    i_tc = off[OF_TARGET_CAMERA]
+    obs[b, i_tp] = ex
+    obs[b, i_tp + 1] = ey
+    obs[b, i_tp + 2] = ez
+    for i in range(3):
+        obs[b, i_tv + i] = filt[b, F_X + 3 + i]
+    hx, hy, hz = point_in_camera(x[0], x[1], x[2], x[3], x[4], x[5], x[6], filt[b, F_X], filt[b, F_X + 1],
+                                 filt[b, F_X + 2], cam_q, cam_offset)
+    obs[b, i_tc] = hx
+    obs[b, i_tc + 1] = hy
+    obs[b, i_tc + 2] = hz
+    obs[b, off[OF_TARGET_VISIBLE]] = filt[b, F_VISIBLE]
+    obs[b, off[OF_TARGET_SINCE]] = since
+    metrics[M_TARGET_VISIBLE, b] = filt[b, F_VISIBLE]
+    dx = filt[b, F_X] - tx
+    dy = filt[b, F_X + 1] - ty
+    dz = filt[b, F_X + 2] - tz
+    metrics[M_EST_ERR, b] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@register_jitable
+def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
+    """Realism's observation noise on world b: std ``noise_std`` per entry (normal draws from its
+    stream); padding (absent obstacles, a missing reference) is no measurement and stays zero."""
+    i_rel = off[OF_OBSTACLE_REL]
+    i_vel = off[OF_OBSTACLE_VEL]
+    i_mask = off[OF_OBSTACLE_MASK]
+    i_ref = off[OF_REFERENCE_REL]
+    i_ref_end = off[OF_REFERENCE_VEL]
+    has_ref = world[b, W_HAS_REF] > 0.5
+    for i in range(noise_std.shape[0]):
+        std = noise_std[i]
+        if std == 0.0:
+            continue
+        if i_rel <= i < i_rel + 3 * max_obs and obs[b, i_mask + (i - i_rel) // 3] < 0.5:
+            continue
+        if i_vel <= i < i_vel + 3 * max_obs and obs[b, i_mask + (i - i_vel) // 3] < 0.5:
+            continue
+        if i_ref <= i < i_ref_end and not has_ref:
+            continue
+        obs[b, i] += std * gaussian(rng, b)
 
 
 @register_jitable(inline="always")
@@ -346,10 +479,26 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
                     fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
 
 
+@register_jitable(inline="always")
+def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs, world, metrics,
+                       max_obs, filt, rng, kf):
+    """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
+    if sensor[S_CAMERA] > 0.5:
+        _sense(b, x, target[0], target[1], target[2], target[3], target[4], target[5], step, config, cam_q,
+               cam_offset, sensor, off, obs, metrics, filt, rng, kf)
+    else:
+        metrics[M_TARGET_VISIBLE, b] = 1.0
+        metrics[M_EST_ERR, b] = 0.0
+    if sensor[S_NOISE] > 0.5:
+        _add_noise(b, noise_std, off, obs, world, max_obs, rng)
+
+
 def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                       weights, lanes, obs, metrics, obstacle_distances, terms, reward, termination, x, body):
-    """Last part of a step: the integrated state read back, then observation, metrics, termination
-    and reward of every active world among ``lo:hi``; ``x`` (n_x) and ``body`` (9) are scratch."""
+                       weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
+                       reward, termination, x, body, kf):
+    """Last part of a step: the integrated state read back, then observation (sensing and noise
+    included), metrics, termination and reward of every active world among ``lo:hi``; ``x`` (n_x),
+    ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch."""
     period = config[C_PERIOD]
     nx = state.shape[1]
     size = block_rows(nx - GAMMA_START)
@@ -363,16 +512,19 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
                 state[b, i] = x[i]
             step_index[b] += 1
             t1 = step_index[b] * period
-            _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, obs,
-                     metrics, obstacle_distances, body)
+            target = _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off,
+                              obs, metrics, obstacle_distances, body)
+            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs,
+                               world, metrics, obstacle_distances.shape[1], filt, rng, kf)
             code = _termination(b, x, metrics, world, config)
             termination[b] = code
             reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
 
 
-def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                        obs, metrics, obstacle_distances, x, body):
-    """Fill observation and metrics of the active worlds without stepping (used at reset)."""
+def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
+                        sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+    """Fill observation and metrics of the active worlds without stepping (at reset: step 0 starts the
+    target filter under camera sensing)."""
     period = config[C_PERIOD]
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
@@ -380,8 +532,10 @@ def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v
         if active[b]:
             for i in range(state.shape[1]):
                 x[i] = state[b, i]
-            _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset,
-                     preview, obs, metrics, obstacle_distances, body)
+            target = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q,
+                              cam_offset, preview, off, obs, metrics, obstacle_distances, body)
+            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs,
+                               world, metrics, obstacle_distances.shape[1], filt, rng, kf)
 
 
 def _drop_stale_cache() -> None:
@@ -405,7 +559,8 @@ def _drop_stale_cache() -> None:
         pass
 
 
-_COMPILED_SOURCES = ("kernels.py", "lane_integrator.py", "geometry.py", "camera.py", "motion.py", "state.py")
+_COMPILED_SOURCES = ("kernels.py", "lane_integrator.py", "geometry.py", "camera.py", "motion.py", "state.py",
+                     "observation.py", "rng.py", "sensing.py")
 SOURCES_DIGEST = hashlib.sha256(b"".join((Path(__file__).resolve().parent / name).read_bytes()
                                          for name in _COMPILED_SOURCES)).hexdigest()
 """Digest of every source compiled into the kernels (their cache, and the generated modules, key on it)."""

@@ -195,8 +195,8 @@ KERNELS_DIGEST = "{kernels_digest}"
 
 @numba.njit({NUMBA_OPTIONS}, _nrt=False)
 def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wind, world, path_t, path_p, path_v,
-                path_n, config, cam, preview, weights, lanes, fext, obs, metrics, obstacle_distances, terms, reward,
-                termination, x, u, body):
+                path_n, config, cam, preview, weights, lanes, fext, off, sensor, noise_std, filt, rng, obs, metrics,
+                obstacle_distances, terms, reward, termination, x, u, body, kf):
     substeps = int(config[C_SUBSTEPS])
     dt = config[C_PERIOD] / substeps
     wind_rows = substeps * {3 * LANES}
@@ -207,7 +207,8 @@ def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wi
         integrate_lanes(lanes[block * {rows}:(block + 1) * {rows}], fext[block * wind_rows:(block + 1) * wind_rows],
                         dt, substeps, 1)
         finish_worlds(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                      weights, lanes, obs, metrics, obstacle_distances, terms, reward, termination, x, body)
+                      weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
+                      reward, termination, x, body, kf)
 '''
     return generate_source(num_rotors) + driver
 

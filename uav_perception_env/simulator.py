@@ -24,7 +24,9 @@ from .observation import ObservationLayout
 from .platform import Platform
 from .realism import NUM_GUSTS, Realism
 from .rewards import RewardWeights
+from .rng import seed_state
 from .scenarios import Scenario
+from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
 from .state import hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
@@ -46,6 +48,9 @@ class SimulationConfig:
         max_tilt: tilt from level beyond which the vehicle has crashed [rad].
         preview_times: times ahead [s] at which the observation carries the reference.
         max_obstacles: obstacle slots in the observation (``None``: the scenario's maximum).
+        sensing: how the target is sensed: ``"ideal"`` (exact, every step; stored as ``None``),
+            ``"camera"`` (:class:`~uav_perception_env.sensing.Sensing` defaults), a ``Sensing`` or a
+            dict of its fields.
     """
 
     action_mode: str = "rate"
@@ -55,8 +60,10 @@ class SimulationConfig:
     preview_times: tuple[float, ...] = PREVIEW_TIMES
     max_obstacles: int | None = None
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
+    sensing: Sensing | str | dict | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "sensing", resolve_sensing(self.sensing))
         require(self.action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}", self.action_mode)
         require(np.isfinite(self.simulation_rate) and self.simulation_rate > 0, "simulation_rate", "> 0 Hz",
                 self.simulation_rate)
@@ -120,12 +127,14 @@ class WorldBatch:
         require(num_worlds >= 1, "num_envs", ">= 1", num_worlds)
         self.platform, self.camera, self.scenario, self.realism, self.config = (
             platform, camera, scenario, realism, config)
+        self.sensing = sensing = config.sensing
         self.num_worlds = num_worlds
         max_obs = scenario.max_obstacles if config.max_obstacles is None else config.max_obstacles
         require(max_obs >= scenario.max_obstacles, "max_obstacles",
                 f">= the scenario's maximum obstacle count {scenario.max_obstacles}", max_obs)
         self.max_obstacles = max_obs
-        self.layout = ObservationLayout(platform.num_rotors, max_obs, tuple(config.preview_times))
+        self.layout = ObservationLayout(platform.num_rotors, max_obs, tuple(config.preview_times),
+                                        camera_sensing=sensing is not None)
         k, b, nb = platform.num_rotors, num_worlds, max_obs + 2
         knots = max(scenario.target.num_knots, 1 if scenario.reference is None else scenario.reference.num_knots,
                     max((o.num_knots for o in scenario.obstacles), default=1))
@@ -177,7 +186,18 @@ class WorldBatch:
         self.episode_scenarios: list[Scenario] = [scenario] * b
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
-        self._noise_std = self._observation_noise_std()
+        # Observation noise, camera sensing: each world's own random stream (rng.py), seeded at reset.
+        self.noise_std = self.layout.noise_std(realism.position_noise, realism.velocity_noise)
+        if sensing is not None:  # the filter's estimate carries the sensor's noise, not the realism's
+            sl = self.layout.slices
+            self.noise_std[sl["target_rel_position"]] = 0.0
+            self.noise_std[sl["target_velocity"]] = 0.0
+        noisy = bool(self.noise_std.any())
+        self.sensor = ideal_sensor_row(noisy) if sensing is None else sensing.as_array(noisy)
+        self.needs_stream = noisy or sensing is not None
+        self.offsets = self.layout.offsets()
+        self.rng = np.zeros(b, dtype=np.uint64)
+        self.filt = np.zeros((b, filter_size(sensing)))
         # Below a few hundred worlds, handing work to threads costs more than it saves.
         threads = numba.get_num_threads()
         self._num_shards = min(self.num_blocks, threads) if b >= PARALLEL_MIN_WORLDS else 1
@@ -191,17 +211,6 @@ class WorldBatch:
         self.__dict__.update(state)
         self._step_blocks = lane_integrator(self.platform.num_rotors).step_blocks
 
-    def _observation_noise_std(self) -> np.ndarray | None:
-        if self.realism.position_noise == 0 and self.realism.velocity_noise == 0:
-            return None
-        std = np.zeros(self.layout.size)
-        sl = self.layout.slices
-        for name in ("position", "target_rel_position", "obstacle_rel_positions", "reference_rel_positions"):
-            std[sl[name]] = self.realism.position_noise
-        for name in ("velocity", "target_velocity", "obstacle_velocities"):
-            std[sl[name]] = self.realism.velocity_noise
-        return std
-
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
         """Draw a new episode for world ``b`` from ``rng`` and put its state at the start.
 
@@ -214,6 +223,8 @@ class WorldBatch:
         self.episode_platforms[b] = plant
         wind = self.realism.sample_wind(rng)
         self.wind[b] = wind
+        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
+            self.rng[b] = seed_state(rng)
         x0, max_steps, world_row, path_t, path_p, path_v, path_n = self._scenario_rows(scenario)
         lane_parameters = self._plant_column(plant)
         self.state[b] = x0
@@ -263,14 +274,14 @@ class WorldBatch:
         self._last_plant = (plant, column)
         return column
 
-    def observe(self, mask: np.ndarray, rngs) -> None:
+    def observe(self, mask: np.ndarray) -> None:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
         _call(K.observe_worlds, self.state, self.step_index, mask, self.world, self.path_t, self.path_p,
-              self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.obs, self.metrics,
-              self.obstacle_distances, np.empty(self.state.shape[1]), np.empty(9))
-        self._add_noise(mask, rngs)
+              self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.offsets, self.sensor,
+              self.noise_std, self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances,
+              np.empty(self.state.shape[1]), np.empty(9), np.empty(KF_SCRATCH))
 
-    def step(self, rngs) -> None:
+    def step(self) -> None:
         """Advance the active worlds by one control period using ``self.action``.
 
         Per block of the lane integrator: the rotor inputs into the block (``kernels.prepare_worlds``),
@@ -291,7 +302,6 @@ class WorldBatch:
             self._step_shard(*bounds[0])
             for f in futures:
                 f.result()
-        self._add_noise(self.active, rngs)
 
     def _step_shard(self, block_lo: int, block_hi: int) -> None:
         """Step the worlds of blocks ``block_lo:block_hi`` in one compiled call (``step_blocks``).
@@ -302,19 +312,6 @@ class WorldBatch:
         x, u, body = np.empty(self.state.shape[1]), np.empty(self.action.shape[1]), np.empty(9)
         _call(self._step_blocks, block_lo, block_hi, self.state, self.action, self.step_index, self.active,
               self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
-              self.cam, self.preview, self.weights, self.lanes, self.fext, self.obs, self.metrics,
-              self.obstacle_distances, self.terms, self.reward, self.termination, x, u, body)
-
-    def _add_noise(self, mask: np.ndarray, rngs) -> None:
-        if self._noise_std is None:
-            return
-        sl = self.layout.slices
-        for b in np.flatnonzero(mask):
-            row = self.obs[b]
-            row += self._noise_std * rngs[b].standard_normal(self.layout.size)
-            # Padding is no measurement: absent obstacles and a missing reference stay zero, as documented.
-            absent = np.repeat(row[sl["obstacle_mask"]] < 0.5, 3)
-            row[sl["obstacle_rel_positions"]][absent] = 0.0
-            row[sl["obstacle_velocities"]][absent] = 0.0
-            if row[sl["has_reference"]][0] < 0.5:
-                row[sl["reference_rel_positions"]] = 0.0
+              self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise_std,
+              self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
+              self.termination, x, u, body, np.empty(KF_SCRATCH))

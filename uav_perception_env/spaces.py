@@ -36,21 +36,19 @@ MAX_OBSERVED_TIME = 1e4  # s
 
 
 def observation_space(layout: ObservationLayout, platform: Platform, scenario: Scenario) -> spaces.Box:
-    """Box with physical bounds: positions within the arena (plus margin), quaternion, rotor rates, flags."""
+    """Box with physical bounds per field, by each field's ``FieldSpec.bounds`` kind: positions within the
+    arena (plus margin), relative positions within its diameter, speeds, body rates, the quaternion,
+    rotor rates, flags, times."""
     lo, hi = np.asarray(scenario.arena_low, float), np.asarray(scenario.arena_high, float)
     margin = 10.0
     extent = float(np.max(np.abs(np.concatenate([lo, hi])))) + margin
     span = 2.0 * extent * np.sqrt(3.0)
-    low = np.full(layout.size, -span, dtype=np.float32)
-    high = np.full(layout.size, span, dtype=np.float32)
-    sl = layout.slices
-    low[sl["position"]], high[sl["position"]] = -extent, extent
-    for name in ("velocity", "target_velocity", "obstacle_velocities", "reference_velocity"):
-        low[sl[name]], high[sl[name]] = -MAX_OBSERVED_SPEED, MAX_OBSERVED_SPEED
-    low[sl["body_rates"]], high[sl["body_rates"]] = -MAX_OBSERVED_BODY_RATE, MAX_OBSERVED_BODY_RATE
-    low[sl["quaternion"]], high[sl["quaternion"]] = -1.0, 1.0
-    low[sl["rotor_rates"]], high[sl["rotor_rates"]] = platform.omega_min, platform.omega_max
-    low[sl["obstacle_mask"]], high[sl["obstacle_mask"]] = 0.0, 1.0
-    low[sl["has_reference"]], high[sl["has_reference"]] = 0.0, 1.0
-    low[sl["time"]], high[sl["time"]] = 0.0, MAX_OBSERVED_TIME
+    bounds = {"position": (-extent, extent), "relative": (-span, span),
+              "speed": (-MAX_OBSERVED_SPEED, MAX_OBSERVED_SPEED),
+              "body_rate": (-MAX_OBSERVED_BODY_RATE, MAX_OBSERVED_BODY_RATE), "unit": (-1.0, 1.0),
+              "rotor": (platform.omega_min, platform.omega_max), "flag": (0.0, 1.0), "time": (0.0, MAX_OBSERVED_TIME)}
+    low = np.empty(layout.size, dtype=np.float32)
+    high = np.empty(layout.size, dtype=np.float32)
+    for spec, sl in zip(layout.specs, layout.slices.values(), strict=True):
+        low[sl], high[sl] = bounds[spec.bounds]
     return spaces.Box(low, high, dtype=np.float32)

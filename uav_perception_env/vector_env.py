@@ -72,7 +72,7 @@ class UAVPerceptionVectorEnv(VectorEnv):
         world = self._world
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
-        world.observe(self._all, self._rngs)
+        world.observe(self._all)
         self._autoreset[:] = False
         return world.obs.copy(), batch_info(world)
 
@@ -86,11 +86,11 @@ class UAVPerceptionVectorEnv(VectorEnv):
             raise ValueError("actions must be finite (got NaN or inf)")
         resetting = self._autoreset
         np.logical_not(resetting, out=world.active)
-        world.step(self._rngs)
+        world.step()
         if resetting.any():
             for b in np.flatnonzero(resetting):
                 world.reset_world(b, self._rngs[b])
-            world.observe(resetting, self._rngs)
+            world.observe(resetting)
             world.reward[resetting] = 0.0
             world.termination[resetting] = 0
         terminated = world.termination != 0

@@ -73,7 +73,7 @@ def test_free_fall_at_minimum_rotor_rate_matches_the_analytic_motion():
     z0 = world.state[0, 2]
     period = world.config.control_period
     for n in range(1, 41):
-        world.step([np.random.default_rng(0)])
+        world.step()
         t = n * period
         assert world.state[0, 2] == pytest.approx(z0 + 0.5 * accel * t**2, abs=1e-9)
         assert world.state[0, 9] == pytest.approx(accel * t, abs=1e-9)
@@ -209,13 +209,12 @@ def test_quaternion_norm_after_1e5_plant_steps():
     world.reset_world(0, np.random.default_rng(0))
     world.state[0, RATE] = [0.8, -0.5, 1.3]
     world.action[0] = hover_action(quad)
-    rng = [np.random.default_rng(0)]
     inertia = quad.inertia
     energy0 = world.state[0, RATE] @ inertia @ world.state[0, RATE]
     num_calls = 100_000 // config.substeps
     worst = 0.0
     for _ in range(num_calls):
-        world.step(rng)
+        world.step()
         worst = max(worst, abs(np.linalg.norm(world.state[0, QUAT]) - 1.0))
     assert num_calls * config.substeps == 100_000
     assert worst <= 1e-9
@@ -234,7 +233,7 @@ def test_numpy_rk4_reference_matches_the_kernel():
     x = world.state[0].copy()
     world.action[0] = rate_action(quad, quad.hover_omega + np.array([0.5, -0.5, 0.2, 0.0]))
     period = world.config.control_period
-    world.step([np.random.default_rng(0)])
+    world.step()
     target = (quad.hover_omega + np.array([0.5, -0.5, 0.2, 0.0])) ** 2
     u = (target - x[GAMMA_START:]) / period
     for _ in range(world.config.substeps):

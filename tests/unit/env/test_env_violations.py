@@ -15,7 +15,7 @@ def _info_with_body_rate(rate: float) -> tuple[dict, dict]:
     env.reset(seed=0)
     world = env.unwrapped._world
     world.state[0, 10] = rate  # roll rate [rad/s], bound 1 rad/s
-    world.observe(np.ones(1, dtype=bool), (env.unwrapped.np_random,))
+    world.observe(np.ones(1, dtype=bool))
     return world_info(world, 0), batch_info(world)
 
 
@@ -35,6 +35,6 @@ def test_obstacle_violation_below_99_percent_of_d_min():
     d_min = env.unwrapped.episode_scenario.d_min
     for fraction, violated in ((0.995, False), (0.98, True)):
         world.state[0, 0:3] = target - np.array([fraction * d_min, 0.0, 0.0])
-        world.observe(np.ones(1, dtype=bool), (env.unwrapped.np_random,))
+        world.observe(np.ones(1, dtype=bool))
         assert world_info(world, 0)["constraint_violations"]["obstacle"] is violated
         assert bool(batch_info(world)["obstacle_violation"][0]) is violated

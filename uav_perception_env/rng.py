@@ -1,0 +1,101 @@
+"""A per-world counter-based random stream for the compiled kernels (splitmix64, ziggurat normals).
+
+Each world owns one uint64 state, seeded at reset from that world's ``np_random`` (so a vector
+env's world i equals a single env with seed s + i). A draw advances the state by the golden-ratio
+increment and returns splitmix64's output (Steele, Lea, Flood 2014: "Fast splittable pseudorandom
+number generators"). Normal draws use Marsaglia and Tsang's 128-layer ziggurat (2000, "The
+ziggurat method for generating random variables"): one 64-bit draw in the common case (layer
+from the low 7 bits, value from the high 32, independent bits), the wedges and the tail by
+rejection. The stream of one world never depends on another world or on the shard it is stepped in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba.extending import register_jitable
+
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11, _S32 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11), np.uint64(32)
+_LAYER_BITS = np.uint64(127)
+_TWO_POW_M53 = 1.0 / 9007199254740992.0
+_TWO_POW_31 = 2147483648
+ZIGGURAT_R = 3.442619855899  # start of the tail, for 128 layers
+_ZIGGURAT_V = 9.91256303526217e-3  # area of each layer
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marsaglia and Tsang's tables for 128 layers and 32-bit values: thresholds k_i, widths w_i, f(x_i)."""
+    kn, wn, fn = np.zeros(128, np.int64), np.zeros(128), np.zeros(128)
+    m1 = float(_TWO_POW_31)
+    dn = tn = ZIGGURAT_R
+    q = _ZIGGURAT_V / math.exp(-0.5 * dn * dn)
+    kn[0], kn[1] = int(dn / q * m1), 0
+    wn[0], wn[127] = q / m1, dn / m1
+    fn[0], fn[127] = 1.0, math.exp(-0.5 * dn * dn)
+    for i in range(126, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(_ZIGGURAT_V / dn + math.exp(-0.5 * dn * dn)))
+        kn[i + 1] = int(dn / tn * m1)
+        tn = dn
+        fn[i] = math.exp(-0.5 * dn * dn)
+        wn[i] = dn / m1
+    return kn, wn, fn
+
+
+ZIGGURAT_K, ZIGGURAT_W, ZIGGURAT_F = _ziggurat_tables()
+
+
+@register_jitable(inline="always")
+def next_uint64(rng, b):
+    """Advance world b's state in ``rng`` (uint64 array) and return the next 64 random bits."""
+    s = rng[b] + _GAMMA
+    rng[b] = s
+    z = (s ^ (s >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return z ^ (z >> _S31)
+
+
+@register_jitable(inline="always")
+def uniform(rng, b):
+    """A uniform draw in [0, 1) (53 bits)."""
+    return float(next_uint64(rng, b) >> _S11) * _TWO_POW_M53
+
+
+@register_jitable
+def _gaussian_slow(rng, b, hz, iz):
+    """The ziggurat's wedges and tail (about 2.5 % of the draws)."""
+    while True:
+        x = hz * ZIGGURAT_W[iz]
+        if iz == 0:  # the tail beyond r (Marsaglia 1964)
+            while True:
+                x = -math.log(1.0 - uniform(rng, b)) / ZIGGURAT_R
+                y = -math.log(1.0 - uniform(rng, b))
+                if y + y >= x * x:
+                    break
+            return ZIGGURAT_R + x if hz > 0 else -ZIGGURAT_R - x
+        if ZIGGURAT_F[iz] + uniform(rng, b) * (ZIGGURAT_F[iz - 1] - ZIGGURAT_F[iz]) < math.exp(-0.5 * x * x):
+            return x
+        z = next_uint64(rng, b)
+        iz = np.int64(z & _LAYER_BITS)
+        hz = np.int64(z >> _S32) - _TWO_POW_31
+        if abs(hz) < ZIGGURAT_K[iz]:
+            return hz * ZIGGURAT_W[iz]
+
+
+@register_jitable(inline="always")
+def gaussian(rng, b):
+    """A standard normal draw (ziggurat)."""
+    z = next_uint64(rng, b)
+    iz = np.int64(z & _LAYER_BITS)
+    hz = np.int64(z >> _S32) - _TWO_POW_31
+    if abs(hz) < ZIGGURAT_K[iz]:
+        return hz * ZIGGURAT_W[iz]
+    return _gaussian_slow(rng, b, hz, iz)
+
+
+def seed_state(rng: np.random.Generator) -> np.uint64:
+    """A world's initial stream state, drawn from its generator."""
+    return rng.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
