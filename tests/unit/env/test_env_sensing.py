@@ -263,3 +263,27 @@ def test_kernel_normal_draws_are_standard_normal():
     assert np.mean(np.abs(out) > ZIGGURAT_R) == pytest.approx(2 * stats.norm.sf(ZIGGURAT_R), rel=0.25)
     assert stats.kstest(out, "norm").pvalue > 1e-3
     assert np.corrcoef(out[0::2], out[1::2])[0, 1] == pytest.approx(0.0, abs=0.01)  # the two worlds' streams
+
+
+@pytest.mark.parametrize("env_id", ["UAVPerception/FollowObstacles-v0", "UAVPerception/TrackTrajectory-v0"])
+def test_kernels_write_every_field_at_the_layout_offsets(env_id):
+    """The camera layout shifts every field after ``target_camera`` by two entries; the kernels follow it:
+    with a noise-free, always-on sensor every field equals the ideal env's (the target up to the filter)."""
+    perfect = Sensing(bearing_std=0.0, range_std=0.0, dropout=0.0, latency=0, max_range=1e3)
+    ideal, camera = gym.make(env_id), gym.make(env_id, sensing=perfect)
+    lay_i, lay_c = ideal.unwrapped.observation_layout, camera.unwrapped.observation_layout
+    obs_i, _ = ideal.reset(seed=0)
+    obs_c, _ = camera.reset(seed=0)
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        f_i, f_c = lay_i.unpack(obs_i), lay_c.unpack(obs_c)
+        for name, value in f_i.items():
+            if name.startswith("target_"):
+                np.testing.assert_allclose(f_c[name], value, atol=2e-3, err_msg=name)
+            else:
+                np.testing.assert_array_equal(f_c[name], value, err_msg=name)
+        assert f_c["target_visible"][0] == 1.0
+        assert f_c["target_time_since_seen"][0] == 0.0
+        action = rng.uniform(-0.1, 0.1, 4).astype(np.float32)
+        obs_i, *_ = ideal.step(action)
+        obs_c, *_ = camera.step(action)
