@@ -144,7 +144,7 @@ class BatchVecEnv(VecEnv):
         self.episode_metrics.clear()
         for b in range(self.num_envs):
             world.reset_world(b, self._rngs[b])
-        world.observe(self._all, self._rngs)
+        world.observe(self._all)
         return world.obs.copy()
 
     def seed(self, seed: int | None = None):
@@ -161,7 +161,7 @@ class BatchVecEnv(VecEnv):
         world = self._world
         world.action[:] = self._actions
         world.active[:] = True
-        world.step(self._rngs)
+        world.step()
         self.episode_metrics.update(world)
         obs = world.obs.copy()
         rewards = world.reward.astype(np.float32)
@@ -183,7 +183,7 @@ class BatchVecEnv(VecEnv):
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
                 infos[b]["episode_metrics"] = self.episode_metrics.pop(world, b)
                 world.reset_world(b, self._rngs[b])
-            world.observe(dones, self._rngs)
+            world.observe(dones)
             obs[done_idx] = world.obs[done_idx]
         return obs, rewards, dones, infos
 

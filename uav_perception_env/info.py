@@ -12,7 +12,9 @@ key                         type (single env)            unit    meaning
 time                        float                        s       time since the episode's start
 target_in_fov               bool                         -       target inside the camera's FoV
 cos_beta_tgt                float                        -       cos of the target's angle to the optical axis
-target_distance             float                        m       distance to the target
+target_distance             float                        m       true distance to the target
+target_visible              bool                         -       the target was measured this step (ideal: True)
+target_estimate_error       float                        m       |p_tgt - p_hat| of the estimate (ideal: 0)
 obstacle_distances          float64 (L,)                 m       distance to each obstacle slot, inf if empty
 obstacle_mask               bool (L,)                    -       the slot holds an obstacle this episode
 min_obstacle_distance       float                        m       min over the obstacles, inf without any
@@ -90,6 +92,8 @@ def _metrics(world: WorldBatch, index: int | None) -> dict[str, Any]:
         "target_in_fov": m[K.M_IN_FOV] > 0.5,
         "cos_beta_tgt": m[K.M_COS_BETA],
         "target_distance": target_distance,
+        "target_visible": m[K.M_TARGET_VISIBLE] > 0.5,
+        "target_estimate_error": m[K.M_EST_ERR],
         "obstacle_distances": distances,
         "obstacle_mask": mask,
         "min_obstacle_distance": m[K.M_MIN_OBS_DIST],
