@@ -1,10 +1,13 @@
 """The thesis NMPC under model mismatch: the plan check and the recover rung keep a diverging episode alive.
 
 FollowObstaclesRandom-v0, scenario seed 15 (plant thrust / weight 1.14 times the model's, inertia
-1.16 times): every QP reports ``solved`` while the plan diverges; without the plan check the UAV
-leaves the arena at step ~375 (issue 12), with it the episode runs to its end.
+1.16 times): every QP reports ``solved`` while the plan diverges. Before the episode started at the
+perturbed plant's hover rate (issue 11), the UAV left the arena at step ~375 without the plan check;
+from that start it no longer leaves, but from step ~210 the plan still goes past the flyable envelope
+while its QP reports ``solved``, and the check is what sees it.
 """
 
+import functools
 from dataclasses import replace
 
 import gymnasium as gym
@@ -17,6 +20,7 @@ from controllers.plan_check import PlanCheck
 ENV_ID = "UAVPerception/FollowObstaclesRandom-v0"
 
 
+@functools.lru_cache(maxsize=2)  # one episode serves both tests
 def run(seed: int, plan_check: bool) -> tuple[bool, str, list[str], list[str]]:
     env = gym.make(ENV_ID)
     policy = NMPCPolicy.from_env(env, NMPCConfig(plan_check=replace(PlanCheck(), enabled=plan_check)))
@@ -41,7 +45,8 @@ def test_diverging_plan_is_caught_and_the_episode_survives():
 
 
 @pytest.mark.slow
-def test_without_the_plan_check_every_qp_solves_and_the_uav_leaves():
-    terminated, reason, rungs, statuses = run(15, plan_check=False)
-    assert terminated and reason == "out_of_arena"
-    assert set(rungs) == {"none"} and set(statuses) == {"solved"}
+def test_the_plan_check_rejects_a_plan_whose_qp_solved():
+    terminated, reason, rungs, statuses = run(15, plan_check=True)
+    first = rungs.index("recover")
+    assert set(rungs[:first]) == {"none"}  # no QP failed before: the ladder had nothing to act on
+    assert statuses[first] == "solved"  # the QP solved; the plan is what was rejected
