@@ -112,7 +112,7 @@ def _set_velocity(env, velocity):
     world.state[0] = x
     block, j = divmod(0, LANES)
     world._lanes3[block, :world.lane_layout.nx, j] = x
-    world.observe(world.active, (env.unwrapped.np_random,))
+    world.observe(world.active)
     return world.obs[0].copy()
 
 
