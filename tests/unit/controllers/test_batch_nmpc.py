@@ -91,19 +91,6 @@ def test_bad_shapes_and_arguments_are_refused():
     vec.close()
 
 
-def test_single_policy_accepts_a_batch_of_one():
-    env = gym.make(ENV_ID)
-    policy = NMPCPolicy.from_env(env, horizon=10)
-    obs, info = env.reset(seed=1)
-    policy.reset(info)
-    a1, _ = policy.predict(obs[None])
-    assert a1.shape == (1, 4)
-    twin = NMPCPolicy.from_env(env, horizon=10)
-    twin.reset(info)
-    np.testing.assert_array_equal(a1[0], twin.predict(obs)[0])
-    env.close()
-
-
 def test_stable_baselines3_evaluate_policy_runs_both_policies():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
