@@ -17,6 +17,7 @@ Usage::
     python bench/sensing_benchmark.py                     # seeds 200-249, results/sensing/
     python bench/sensing_benchmark.py --seeds 200:202     # a quick check
     python bench/sensing_benchmark.py --table-only
+    python bench/sensing_benchmark.py --controllers "linear FoV" "fraction FoV" --out /tmp/part   # some cells
 """
 
 from __future__ import annotations
@@ -66,14 +67,15 @@ class EstimateRecorder(gym.Wrapper):
         return out
 
 
-def run(seeds: list[int], out: Path) -> None:
+def run(seeds: list[int], out: Path, controllers: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.csv"
     done = {(r["env_id"], r["controller"], r["sensing"], int(r["seed"])) for r in read_rows(path)}
     cells = {}
     for env_id in ENV_IDS:
         for sensing in SENSING:
-            for name, overrides in CONTROLLERS.items():
+            for name in controllers:
+                overrides = CONTROLLERS[name]
                 env = EstimateRecorder(gym.make(env_id, sensing=sensing))
                 cells[env_id, name, sensing] = (env, NMPCPolicy.from_env(env, NMPCConfig(), **overrides))
     new_file = not path.exists()
@@ -166,12 +168,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", default="200:250", help="scenario seeds, e.g. 200:250 (default)")
     parser.add_argument("--out", type=Path, default=OUT, help="output directory (default: results/sensing)")
     parser.add_argument("--table-only", action="store_true", help="rewrite the table from episodes.csv")
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS),
+                        metavar="NAME", help=f"controllers to run (default: all of {list(CONTROLLERS)})")
     args = parser.parse_args(argv)
     seeds = parse_seeds(args.seeds)
     if args.table_only:
         write_table(args.out, seeds)
     else:
-        run(seeds, args.out)
+        run(seeds, args.out, args.controllers)
     print((args.out / "results.md").read_text())
 
 
