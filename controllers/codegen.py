@@ -18,7 +18,8 @@ import numpy as np
 
 from .build import CACHE_ENV, cache_dir, cache_key, compile_shared, compiler_available, load_library, warn_no_compiler
 
-__all__ = ["CACHE_ENV", "NativeFunction", "cache_dir", "compile_native", "compiled_library", "compiler_available"]
+__all__ = ["CACHE_ENV", "NativeFunction", "cache_dir", "check_dense", "compile_native", "compiled_library",
+           "compiler_available"]
 
 CODEGEN_VERSION = "1:casadi_int=long long"
 _int = ctypes.c_longlong  # casadi_int
@@ -57,6 +58,8 @@ class NativeFunction:
         self._arg = (ctypes.c_void_p * max(n_arg, 1))()
         self._res = (ctypes.c_void_p * max(n_res, 1))()
         self._n_in, self._n_out = fun.n_in(), fun.n_out()
+        self._in_sizes = [fun.numel_in(i) for i in range(self._n_in)]
+        self._out_sizes = [fun.numel_out(i) for i in range(self._n_out)]
         self._keep: list[np.ndarray] = []
 
     def bind(self, inputs: list[np.ndarray], outputs: list[np.ndarray]) -> None:
@@ -66,6 +69,10 @@ class NativeFunction:
         for a in inputs + outputs:
             if a.dtype != np.float64 or not (a.flags.f_contiguous or a.ndim == 1):
                 raise ValueError(f"{self.name}: buffers must be float64 and Fortran-contiguous")
+        for kind, arrays, sizes in (("input", inputs, self._in_sizes), ("output", outputs, self._out_sizes)):
+            for i, (a, size) in enumerate(zip(arrays, sizes, strict=True)):
+                if a.size != size:
+                    raise ValueError(f"{self.name}: {kind} {i} needs a buffer of {size} entries (got {a.size})")
         self._keep = inputs + outputs
         for i, a in enumerate(inputs):
             self._arg[i] = a.ctypes.data
@@ -80,8 +87,27 @@ class NativeFunction:
             raise RuntimeError(f"{self.name}: compiled evaluation returned {flag}")
 
 
+def check_dense(fun: ca.Function) -> None:
+    """Refuse a function with a sparse input or output.
+
+    The generated C reads and writes the structural nonzeros only, so a sparse output bound to a
+    dense buffer would pack its nonzeros into the first entries (a Gauss-Newton gradient whose
+    zero-weight rows were structural zeros once put d||p_tgt - p|| / dp on omega_z). Densify it.
+    """
+    for kind, n, sparsity, name in (("input", fun.n_in(), fun.sparsity_in, fun.name_in),
+                                    ("output", fun.n_out(), fun.sparsity_out, fun.name_out)):
+        for i in range(n):
+            if not sparsity(i).is_dense():
+                raise ValueError(f"{fun.name()}: {kind} {name(i)!r} is sparse ({sparsity(i).nnz()} of "
+                                 f"{sparsity(i).numel()} entries); compiled buffers are dense, densify it")
+
+
 def compile_native(fun: ca.Function) -> NativeFunction | None:
-    """``fun`` compiled (cached) and loaded, or ``None`` (with a one-time warning) without a C compiler."""
+    """``fun`` compiled (cached) and loaded, or ``None`` (with a one-time warning) without a C compiler.
+
+    Every input and output must be dense (:func:`check_dense`).
+    """
+    check_dense(fun)
     if not compiler_available():
         warn_no_compiler()
         return None

@@ -60,6 +60,7 @@ class Linearizer:
                          "H": Pattern.of(H.sparsity()), "Hx": Pattern.of(Hx.sparsity()),
                          "Hw": Pattern.of(Hw.sparsity())}
         nz = lambda m: ca.vertcat(*m.nonzeros()) if m.nnz() else ca.SX(0, 1)  # noqa: E731
+        g, h = ca.densify(g), ca.densify(h)  # a zero weight makes entries of g structural zeros
         stage = ca.Function("uavpe_stage", [x, w, p],
                             [ocp.x_next, nz(A), nz(B), g, nz(H), h, nz(Hx), nz(Hw), cost],
                             ["x", "w", "p"], list(STAGE_OUTPUTS))
@@ -175,6 +176,8 @@ class StageLinearizer:
             ca.fmax((x_lo - xn[bidx]) / dx[bidx], -limit), ca.fmin((x_hi - xn[bidx]) / dx[bidx], limit),
         ]
         terminal_out = [row_major(ca.densify(t["H"]) * outer(dx, dx)), t["g"] * dx]
+        # dense: a zero weight makes entries of g, r or z structural zeros, and the compiled code writes nonzeros only
+        stage_out, terminal_out = [ca.densify(o) for o in stage_out], [ca.densify(o) for o in terminal_out]
         # the sum of every entry, in C: non-finite exactly when some entry is (one check, no GIL held)
         total = lambda outs: ca.sum1(ca.vertcat(*outs))  # noqa: E731
         stage = ca.Function("uavpe_stage_qp", [x, w, p, xn], [*stage_out, total(stage_out)])
