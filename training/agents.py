@@ -54,6 +54,11 @@ def _run_dir(model_path: Path) -> Path:
     raise ValueError(f"no config.json next to {model_path} or in its parent; was it saved by training.train?")
 
 
+def saved_config(model_path: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` a saved model (``.zip`` or run directory) was trained with."""
+    return TrainConfig.load(_run_dir(resolve_model_path(model_path)) / "config.json")
+
+
 class AgentPolicy:
     """A saved agent acting on raw env observations (``reset(info)``, ``predict(obs)``).
 
@@ -66,7 +71,7 @@ class AgentPolicy:
 
     def __init__(self, model_path: str | Path, env: gym.Env, base: BasePolicy | None = None) -> None:
         self.model_path = resolve_model_path(model_path)
-        self.config = TrainConfig.load(_run_dir(self.model_path) / "config.json")
+        self.config = saved_config(self.model_path)
         self.model = ALGORITHMS[self.config.algo].load(self.model_path, device="cpu")
         self.obs_rms: VecNormalize | None = None
         vn_path = vecnormalize_path(self.model_path)

@@ -5,7 +5,10 @@ the same (env, seed) grid and writes under ``out``: ``episodes.csv``, ``summary.
 and ``metrics.png``; with ``run_dirs``, ``learning_curves.png`` too. With ``ray_options`` the
 episodes run as Ray tasks (each a policy on one env and a contiguous block of seeds, one CPU
 each), on a local Ray or a cluster; every episode depends on its seed only, so the episodes
-are those of the serial run (up to the measured compute times).
+are those of the serial run (up to the measured compute times). Without Ray, an NMPC-based
+policy plays ``worlds`` seeds at once with its NMPCs batched over ``threads``
+(:func:`training.evaluate.run_episodes_batched`), again the same episodes; a Ray task plays its
+block one episode after another on its one CPU.
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ def _evaluate_block(spec: str, env_id: str, seeds: list[int], label: str, env_kw
     import torch
 
     torch.set_num_threads(1)
-    return evaluate(spec, [env_id], seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps)
+    return evaluate(spec, [env_id], seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps, worlds=1)
 
 
 def evaluate_on_ray(policies: dict[str, str], env_ids: Sequence[str], seeds: Sequence[int],
@@ -107,12 +110,13 @@ def run_benchmark(policies: dict[str, str], env_ids: Sequence[str], seeds: Seque
                   reference: str | None = None, env_kwargs: dict[str, Any] | None = None,
                   run_dirs: dict[str, str | Path] | None = None, max_steps: int | None = None,
                   n_resamples: int = 2000, progress: bool = True, title: str = "Benchmark",
-                  notes: str = "", ray_options: RayOptions | None = None
-                  ) -> tuple[list[EpisodeMetrics], dict[str, Any]]:
+                  notes: str = "", ray_options: RayOptions | None = None, worlds: int | None = None,
+                  threads: int | None = None) -> tuple[list[EpisodeMetrics], dict[str, Any]]:
     """Evaluate, summarise and write everything; returns the episodes and the summary.
 
     The inputs are checked first (:func:`check_inputs`); ``ray_options``: run the episodes on Ray
-    (:func:`evaluate_on_ray`) instead of one after the other in this process.
+    (:func:`evaluate_on_ray`) instead of in this process; ``worlds``, ``threads``: the batched
+    evaluation of NMPC-based policies in this process (:func:`training.evaluate.evaluate`).
     """
     check_inputs(policies, env_ids, seeds, reference, env_kwargs, run_dirs)
     out = Path(out)
@@ -122,7 +126,7 @@ def run_benchmark(policies: dict[str, str], env_ids: Sequence[str], seeds: Seque
     else:
         for label, spec in policies.items():
             episodes += evaluate(spec, env_ids, seeds, label=label, env_kwargs=env_kwargs, max_steps=max_steps,
-                                 progress=progress)
+                                 progress=progress, worlds=worlds, threads=threads)
     if reference is None and "nmpc" in policies:
         reference = "nmpc"
     summary = summarize(episodes, reference=reference, n_resamples=n_resamples)

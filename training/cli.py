@@ -172,6 +172,14 @@ def _add_ray(p: argparse.ArgumentParser) -> None:
                    help="CPUs of a new local Ray (default: all); not with a cluster")
 
 
+def _add_batch(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--worlds", type=_count(1), default=None,
+                   help="episodes an NMPC-based policy (an NMPC, a residual agent on one) plays at once, its NMPCs "
+                        "in one batch; 1: one after another (default: min(seeds, 8)); the same episodes either way")
+    p.add_argument("--threads", type=_count(1), default=None,
+                   help="threads of that batch (default: one per CPU)")
+
+
 def _ray_options(args: argparse.Namespace):
     from .distributed import RayOptions
 
@@ -219,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seeds", type=_seeds, default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--max-steps", type=_count(1), default=None, help="cap episode length (quick checks)")
+    _add_batch(e)
 
     b = sub.add_parser("benchmark", help="evaluate several policies on the same seeds, with intervals and plots",
                        description="Evaluate several policies on the same (env, seed) grid; writes episodes.csv, "
@@ -234,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training run for learning_curves.png (repeat)")
     b.add_argument("--max-steps", type=_count(1), default=None, help="cap episode length (quick checks)")
     b.add_argument("--resamples", type=_count(1), default=2000, help="bootstrap resamples (default: %(default)s)")
+    _add_batch(b)
     _add_ray(b)
 
     r = sub.add_parser("report", help="rebuild summary tables and plots from an episodes.csv",
@@ -305,7 +315,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     for env_id in args.envs:
         env_spec_kwargs(env_id, _env_kwargs(args))
     episodes = evaluate(args.policy, args.envs, args.seeds, env_kwargs=_env_kwargs(args),
-                        max_steps=args.max_steps, progress=True)
+                        max_steps=args.max_steps, progress=True, worlds=args.worlds, threads=args.threads)
     summary = summarize(episodes)
     out = Path(args.out)
     write_episodes_csv(episodes, out / "episodes.csv")
@@ -325,9 +335,13 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     ray_options = _ray_options(args) if args.ray is not None else None
     if ray_options is None and args.num_cpus is not None:
         raise ValueError("--num-cpus is for a local Ray: give --ray too")
+    if ray_options is not None and (args.worlds is not None or args.threads is not None):
+        raise ValueError("--worlds and --threads batch the episodes in this process; with --ray each task plays its "
+                         "seeds one after another on its CPU")
     _, summary = run_benchmark(policies, args.envs, args.seeds, args.out, reference=args.reference,
                                env_kwargs=_env_kwargs(args), run_dirs=runs or None, max_steps=args.max_steps,
-                               n_resamples=args.resamples, ray_options=ray_options)
+                               n_resamples=args.resamples, ray_options=ray_options, worlds=args.worlds,
+                               threads=args.threads)
     print(summary_markdown(summary))
     return 0
 

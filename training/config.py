@@ -284,6 +284,11 @@ class ResidualConfig:
         actor_lr_scale: SAC only: the actor's learning rate relative to ``SACConfig.learning_rate``.
         space: ``"rotor"`` (a correction per rotor) or ``"collective"`` (one thrust correction added to
             every rotor), see :mod:`training.residual`.
+        batch_base: with an NMPC base and ``env.n_envs > 1``, run the worlds in this process and their
+            NMPCs in one :class:`controllers.BatchNMPCPolicy` call per step over ``base_threads`` threads
+            (:class:`training.envs.BatchedBaseVecEnv`, the same transitions); false: one worker
+            process per world (``SubprocVecEnv``).
+        base_threads: that batch's threads (``None``: one per CPU, at most one per world).
     """
 
     SECTION: ClassVar[str] = "residual"
@@ -299,6 +304,8 @@ class ResidualConfig:
     actor_delay: int = 0
     actor_lr_scale: float = 1.0
     space: str = "rotor"
+    batch_base: bool = True
+    base_threads: int | None = None
 
     def __post_init__(self) -> None:
         _validate_fields(self)
@@ -314,6 +321,8 @@ class ResidualConfig:
             raise ConfigError(f"residual.actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
         if not 0 < self.actor_lr_scale <= 1:
             raise ConfigError(f"residual.actor_lr_scale must be in (0, 1] (got {self.actor_lr_scale!r})")
+        if self.base_threads is not None and self.base_threads < 1:
+            raise ConfigError(f"residual.base_threads must be an integer >= 1 or null (got {self.base_threads!r})")
 
 
 @dataclass

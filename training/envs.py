@@ -10,20 +10,26 @@
   feed SAC a fake transition per episode, so the adapter drives the same compiled
   :class:`~uav_perception_env.simulator.WorldBatch` itself. World ``i`` seeded with ``s`` equals
   ``gym.make(env_id)`` reset with seed ``s + i`` (``tests/unit/training/test_envs.py``).
+- :class:`BatchedBaseVecEnv`: residual worlds in one process whose NMPC bases decide in one
+  :class:`controllers.BatchNMPCPolicy` call per step (the transitions of ``DummyVecEnv``).
 - :func:`make_vec_env`: the training/evaluation ``VecEnv`` for a :class:`~training.config.TrainConfig`
-  (batch env for pure RL, ``SubprocVecEnv`` of residual-wrapped envs for residual RL),
-  wrapped in ``VecMonitor`` and ``VecNormalize``.
+  (batch env for pure RL; for residual RL ``BatchedBaseVecEnv`` on an NMPC base with several
+  worlds, else a ``SubprocVecEnv``/``DummyVecEnv`` of residual-wrapped envs), wrapped in
+  ``VecMonitor`` and ``VecNormalize``.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
+from copy import deepcopy
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 import uav_perception_env  # noqa: F401  (registers the ids)
 from uav_perception_env import kernels as K
@@ -32,7 +38,7 @@ from uav_perception_env.platform import Platform
 from uav_perception_env.simulator import WorldBatch
 from uav_perception_env.spaces import action_space, observation_space, rate_action
 
-from .config import EnvConfig, TrainConfig
+from .config import NMPC_BASES, EnvConfig, TrainConfig
 from .monitor import BatchEpisodeMetrics, EpisodeMetricsWrapper
 
 EVAL_SEED_OFFSET = 10_000
@@ -203,17 +209,90 @@ class BatchVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+class BatchedBaseVecEnv(DummyVecEnv):
+    """SB3 ``VecEnv`` of residual worlds whose NMPC bases decide in one batch call per step.
+
+    ``DummyVecEnv`` over :class:`~training.residual.ResidualWrapper` envs (the outermost wrapper of
+    each), except that a step first steps every world's env (``env_step``), then computes all
+    worlds' base actions on their new observations (a reset observation for a world whose episode
+    just ended, after ``env_reset``) with one :class:`controllers.BatchNMPCPolicy` over the
+    wrappers' own base policies, then composes the agent's observations (``agent_observation``).
+    Each world does what its wrapper's ``step`` and ``reset`` do, in the same order, so the
+    transitions are ``DummyVecEnv``'s of the same wrappers, seeded alike.
+
+    Args:
+        env_fns: functions returning a ``ResidualWrapper`` whose base is a ``controllers.NMPCPolicy``.
+        threads: the batch's threads (``None``: one per CPU, at most one per world).
+    """
+
+    def __init__(self, env_fns: list[Callable[[], gym.Env]], threads: int | None = None) -> None:
+        from controllers import BatchNMPCPolicy, NMPCPolicy
+
+        from .residual import ResidualWrapper
+
+        super().__init__(env_fns)
+        for i, env in enumerate(self.envs):
+            if not (isinstance(env, ResidualWrapper) and isinstance(env.base, NMPCPolicy)):
+                raise ValueError(f"BatchedBaseVecEnv needs ResidualWrapper envs on an NMPCPolicy base (world {i}: "
+                                 f"{type(env).__name__} on {type(getattr(env, 'base', None)).__name__})")
+        self.batch = BatchNMPCPolicy([env.base for env in self.envs], threads)
+        self.base_compute_time = 0.0
+        """Wall time of the last step's batch call [s]."""
+
+    def _bases(self, raw: list[np.ndarray]) -> np.ndarray:
+        t0 = time.perf_counter()
+        actions, _ = self.batch.predict(np.stack(raw))
+        self.base_compute_time = time.perf_counter() - t0
+        return actions
+
+    def reset(self) -> VecEnvObs:
+        raw = []
+        for i, env in enumerate(self.envs):
+            maybe_options = {"options": self._options[i]} if self._options[i] else {}
+            obs, self.reset_infos[i] = env.env_reset(seed=self._seeds[i], **maybe_options)
+            raw.append(obs)
+        self._reset_seeds()
+        self._reset_options()
+        actions = self._bases(raw)
+        for i, env in enumerate(self.envs):
+            info = self.reset_infos[i]
+            self._save_obs(i, env.agent_observation(raw[i], info, actions[i], self.batch.last_info[i]["times"]["total"],
+                                                    first=True))
+        return self._obs_from_buf()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        raw = []
+        for i, env in enumerate(self.envs):
+            obs, self.buf_rews[i], terminated, truncated, self.buf_infos[i] = env.env_step(self.actions[i])
+            self.buf_dones[i] = terminated or truncated
+            self.buf_infos[i]["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                self.buf_infos[i]["terminal_observation"] = env.agent_observation(obs, self.buf_infos[i], None, 0.0,
+                                                                                  first=False)
+                obs, self.reset_infos[i] = env.env_reset()
+            raw.append(obs)
+        actions = self._bases(raw)
+        for i, env in enumerate(self.envs):
+            info = self.reset_infos[i] if self.buf_dones[i] else self.buf_infos[i]
+            self._save_obs(i, env.agent_observation(raw[i], info, actions[i], self.batch.last_info[i]["times"]["total"],
+                                                    first=bool(self.buf_dones[i])))
+        return self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones), deepcopy(self.buf_infos)
+
+    def close(self) -> None:
+        self.batch.close()
+        super().close()
+
+
 def _residual_env_fn(cfg: TrainConfig, evaluation: bool = False) -> Callable[[], gym.Env]:
     def _init() -> gym.Env:
         from .residual import ResidualWrapper, make_base_policy
 
-        env = make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps)
+        env = EpisodeMetricsWrapper(make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps))
         res = cfg.residual
         shaping = {} if evaluation else {"correction_penalty": res.correction_penalty,
                                          "violation_penalty": res.violation_penalty}
-        return EpisodeMetricsWrapper(ResidualWrapper(
-            env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant, space=res.space,
-            shield_margin=res.shield_margin, **shaping))
+        return ResidualWrapper(env, make_base_policy(res.base, env), res.scale, res.disturbance, res.time_constant,
+                               space=res.space, shield_margin=res.shield_margin, **shaping)
 
     return _init
 
@@ -222,7 +301,13 @@ def _raw_vec_env(cfg: TrainConfig, n_envs: int, seed: int, subprocess: bool, eva
     env_cfg: EnvConfig = cfg.env
     if cfg.residual.enabled:
         fns = [_residual_env_fn(cfg, evaluation) for _ in range(n_envs)]
-        venv = SubprocVecEnv(fns, start_method="spawn") if subprocess and n_envs > 1 else DummyVecEnv(fns)
+        res = cfg.residual
+        if n_envs > 1 and res.batch_base and res.base in NMPC_BASES:
+            venv = BatchedBaseVecEnv(fns, res.base_threads)
+        elif subprocess and n_envs > 1:
+            venv = SubprocVecEnv(fns, start_method="spawn")
+        else:
+            venv = DummyVecEnv(fns)
         venv.seed(seed)
         return venv
     kwargs = env_spec_kwargs(env_cfg.env_id, env_cfg.env_kwargs)

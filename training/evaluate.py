@@ -2,7 +2,10 @@
 
 :func:`run_episode` plays one episode of any policy with the base-policy protocol
 (``reset(info)``, ``predict(obs)``) and reduces the env's step ``info`` to the benchmark's
-metrics (:class:`EpisodeMetrics`). :func:`evaluate` runs one policy on the seeded
+metrics (:class:`EpisodeMetrics`, through :class:`EpisodeSums`). :func:`run_episodes_batched`
+plays several seeds' episodes at once, one env per world, the NMPCs of all worlds in one
+:class:`controllers.BatchNMPCPolicy` call per step (:class:`WorldPolicies`): the same episodes
+(the same metrics to the bit, but the measured compute times). :func:`evaluate` runs one policy on the seeded
 scenarios of several envs: seed ``s`` gives every policy the same layout, plant
 perturbation and wind. :func:`summarize` aggregates across seeds with the interquartile
 mean (or the mean, for rates) and a 95 % stratified bootstrap interval (strata: envs;
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -22,8 +26,9 @@ import gymnasium as gym
 import numpy as np
 from scipy import stats
 
+from .config import NMPC_BASES
 from .envs import make_env
-from .residual import BasePolicy
+from .residual import BasePolicy, PrecomputedBase, make_base_policy
 
 SUCCESS_IN_VIEW = 0.5  # an episode that loses the target for most of it has not done the task
 
@@ -79,78 +84,259 @@ class EpisodeMetrics:
         return row
 
 
+class EpisodeSums:
+    """The running sums of one episode's step infos, reduced to :class:`EpisodeMetrics` at its end.
+
+    Both evaluation paths (one episode after another, :func:`run_episode`, and several worlds at
+    once, :func:`run_episodes_batched`) add the same step infos in the same order.
+    """
+
+    def __init__(self, scenario: Any) -> None:
+        self.scenario = scenario
+        self.total, self.steps = 0.0, 0
+        self.in_view = self.dist_err = self.effort = 0.0
+        self.track: list[float] = []
+        self.min_dist = math.inf
+        self.viol = {"fov": 0, "obstacle": 0, "speed": 0, "body_rate": 0}
+        self.any_viol = self.saturated = 0
+        self.times: list[float] = []
+
+    def add(self, reward: float, info: dict[str, Any], decision_time: float) -> None:
+        """One env step: its reward, its step ``info`` and the wall time of the decision [s]."""
+        self.times.append(decision_time)
+        self.total += float(reward)
+        self.steps += 1
+        self.in_view += float(info["target_in_fov"])
+        self.dist_err += abs(info["target_distance"] - self.scenario.d_target)
+        self.effort += info["control_effort"]
+        if "tracking_error" in info:
+            self.track.append(info["tracking_error"])
+        self.min_dist = min(self.min_dist, info["min_obstacle_distance"], info["target_distance"])
+        cv = info["constraint_violations"]
+        for k in self.viol:
+            self.viol[k] += int(cv[k])
+        self.any_viol += int(cv["obstacle"] or cv["speed"] or cv["body_rate"])
+        self.saturated += int(any(v > 0 for v in info["saturations"].values()))
+
+    def metrics(self, label: str, env_id: str, seed: int, terminated: bool, info: dict[str, Any]) -> EpisodeMetrics:
+        """The episode's metrics; ``info`` is its last step's."""
+        steps, viol = self.steps, self.viol
+        reason = info["termination_reason"] if terminated else ""
+        ok = ((not terminated) and viol["obstacle"] == 0 and viol["speed"] == 0 and viol["body_rate"] == 0
+              and self.in_view / steps >= SUCCESS_IN_VIEW)
+        follow = self.scenario.task == "follow"
+        return EpisodeMetrics(
+            policy=label, env_id=env_id, seed=int(seed), steps=steps,
+            termination_reason=reason, success=float(ok), collision=float(reason == "collision"),
+            in_view_fraction=self.in_view / steps, min_obstacle_distance=self.min_dist,
+            tracking_error=float(np.mean(self.track)) if self.track else math.nan,
+            distance_error=self.dist_err / steps if follow else math.nan, control_effort=self.effort / steps,
+            constraint_violation_fraction=self.any_viol / steps, fov_violation_steps=viol["fov"],
+            obstacle_violation_steps=viol["obstacle"], speed_violation_steps=viol["speed"],
+            body_rate_violation_steps=viol["body_rate"], saturated_steps=self.saturated,
+            compute_ms=1e3 * float(np.median(self.times)), compute_ms_max=1e3 * float(np.max(self.times)),
+            episode_return=self.total)
+
+
+def _env_id(env: gym.Env) -> str:
+    return env.spec.id if env.spec is not None else "?"
+
+
+def _episode_done(terminated: bool, truncated: bool, steps: int, max_steps: int | None) -> bool:
+    return bool(terminated or truncated or (max_steps is not None and steps >= max_steps))
+
+
 def run_episode(env: gym.Env, policy: BasePolicy, seed: int, label: str = "policy",
                 max_steps: int | None = None) -> EpisodeMetrics:
     """Play one episode of ``policy`` on ``env`` reset with ``seed`` and reduce its step infos."""
     obs, info = env.reset(seed=seed)
     policy.reset({**info, "episode_seed": int(seed)})
-    scenario = info["scenario"]
-    total, steps = 0.0, 0
-    in_view = dist_err = effort = 0.0
-    track: list[float] = []
-    min_dist = math.inf
-    viol = {"fov": 0, "obstacle": 0, "speed": 0, "body_rate": 0}
-    any_viol = saturated = 0
-    times: list[float] = []
+    sums = EpisodeSums(info["scenario"])
     while True:
         t0 = time.perf_counter()
         action, _ = policy.predict(obs)
-        times.append(time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
         obs, reward, terminated, truncated, info = env.step(action)
-        total += float(reward)
-        steps += 1
-        in_view += float(info["target_in_fov"])
-        dist_err += abs(info["target_distance"] - scenario.d_target)
-        effort += info["control_effort"]
-        if "tracking_error" in info:
-            track.append(info["tracking_error"])
-        min_dist = min(min_dist, info["min_obstacle_distance"], info["target_distance"])
-        cv = info["constraint_violations"]
-        for k in viol:
-            viol[k] += int(cv[k])
-        any_viol += int(cv["obstacle"] or cv["speed"] or cv["body_rate"])
-        saturated += int(any(v > 0 for v in info["saturations"].values()))
-        if terminated or truncated or (max_steps is not None and steps >= max_steps):
-            break
-    reason = info["termination_reason"] if terminated else ""
-    ok = ((not terminated) and viol["obstacle"] == 0 and viol["speed"] == 0 and viol["body_rate"] == 0
-          and in_view / steps >= SUCCESS_IN_VIEW)
-    follow = scenario.task == "follow"
-    return EpisodeMetrics(
-        policy=label, env_id=env.spec.id if env.spec is not None else "?", seed=int(seed), steps=steps,
-        termination_reason=reason, success=float(ok), collision=float(reason == "collision"),
-        in_view_fraction=in_view / steps, min_obstacle_distance=min_dist,
-        tracking_error=float(np.mean(track)) if track else math.nan,
-        distance_error=dist_err / steps if follow else math.nan, control_effort=effort / steps,
-        constraint_violation_fraction=any_viol / steps, fov_violation_steps=viol["fov"],
-        obstacle_violation_steps=viol["obstacle"], speed_violation_steps=viol["speed"],
-        body_rate_violation_steps=viol["body_rate"], saturated_steps=saturated,
-        compute_ms=1e3 * float(np.median(times)), compute_ms_max=1e3 * float(np.max(times)), episode_return=total)
+        sums.add(reward, info, dt)
+        if _episode_done(terminated, truncated, sums.steps, max_steps):
+            return sums.metrics(label, _env_id(env), seed, terminated, info)
+
+
+def run_episodes_batched(envs: Sequence[gym.Env], policy: WorldPolicies, seeds: Sequence[int],
+                         label: str = "policy", max_steps: int | None = None,
+                         on_episode: Callable[[EpisodeMetrics], None] | None = None) -> list[EpisodeMetrics]:
+    """The episodes of ``seeds``, ``len(envs)`` at a time, with one batched decision per step.
+
+    World ``i`` plays ``envs[i]`` with ``policy``'s world ``i``; a world whose episode ends takes
+    the next seed not yet played (reset with that seed, its policy reset with that reset info),
+    or stops when none is left, so that each episode is the one :func:`run_episode` plays on
+    its seed. Returns the episodes in the order of ``seeds``; ``on_episode`` is called with each
+    as it ends.
+    """
+    if len(envs) != policy.num_worlds:
+        raise ValueError(f"envs must hold one env per world of the policy ({policy.num_worlds}, got {len(envs)})")
+    pending = deque(enumerate(int(s) for s in seeds))
+    out: dict[int, EpisodeMetrics] = {}
+    running: dict[int, tuple[int, int, EpisodeSums]] = {}  # world -> (position in seeds, seed, sums)
+    obs: dict[int, np.ndarray] = {}
+
+    def start(world: int) -> None:
+        position, seed = pending.popleft()
+        obs[world], info = envs[world].reset(seed=seed)
+        policy.reset(world, {**info, "episode_seed": seed})
+        running[world] = (position, seed, EpisodeSums(info["scenario"]))
+
+    for world in range(min(len(envs), len(pending))):
+        start(world)
+    while running:
+        decisions = policy.predict(obs)
+        for world, (action, dt) in decisions.items():
+            position, seed, sums = running[world]
+            obs[world], reward, terminated, truncated, info = envs[world].step(action)
+            sums.add(reward, info, dt)
+            if _episode_done(terminated, truncated, sums.steps, max_steps):
+                out[position] = sums.metrics(label, _env_id(envs[world]), seed, terminated, info)
+                if on_episode is not None:
+                    on_episode(out[position])
+                del running[world], obs[world]
+                if pending:
+                    start(world)
+    return [out[i] for i in range(len(out))]
+
+
+class WorldPolicies:
+    """One policy per world, their NMPCs deciding in one :class:`controllers.BatchNMPCPolicy` call per step.
+
+    Args:
+        nmpcs: world ``i``'s :class:`controllers.NMPCPolicy`: the policy itself, or a residual agent's base.
+        agents: world ``i``'s residual agent (:class:`training.agents.AgentPolicy` built with
+            ``bases[i]`` as its base), or ``None``: the NMPCs act themselves.
+        bases: the :class:`~training.residual.PrecomputedBase` of each agent (with ``agents``).
+        threads: the batch's worker threads (``None``: one per CPU, at most one per world).
+
+    :meth:`predict` decides for the worlds it is given observations for; the batch holds those
+    worlds' NMPCs only (it is rebuilt from the same policy objects when the set changes, e.g.
+    when the last episodes end one by one). A world's decision time is its own, measured in its
+    thread (``NMPCPolicy.last_info["times"]["total"]``), plus its agent's part.
+    """
+
+    def __init__(self, nmpcs: Sequence[Any], agents: Sequence[BasePolicy] | None = None,
+                 bases: Sequence[PrecomputedBase] | None = None, threads: int | None = None) -> None:
+        if (agents is None) != (bases is None):
+            raise ValueError("agents and bases must be given together (or neither)")
+        if agents is not None and not len(agents) == len(bases) == len(nmpcs):
+            raise ValueError(f"agents and bases need one entry per world ({len(nmpcs)}; got {len(agents)} agents, "
+                             f"{len(bases)} bases)")
+        self.nmpcs, self.agents, self.bases = list(nmpcs), agents, bases
+        self.threads = threads
+        self._batch: tuple[tuple[int, ...], Any] | None = None
+
+    @property
+    def num_worlds(self) -> int:
+        return len(self.nmpcs)
+
+    def reset(self, world: int, info: dict[str, Any]) -> None:
+        """Start an episode in ``world`` with its env's reset ``info``."""
+        self.nmpcs[world].reset(info)
+        if self.agents is not None:
+            self.agents[world].reset(info)
+
+    def _batch_of(self, worlds: tuple[int, ...]) -> Any:
+        if self._batch is None or self._batch[0] != worlds:
+            from controllers import BatchNMPCPolicy
+
+            self.close()
+            self._batch = (worlds, BatchNMPCPolicy([self.nmpcs[i] for i in worlds], self.threads))
+        return self._batch[1]
+
+    def predict(self, observations: dict[int, np.ndarray]) -> dict[int, tuple[np.ndarray, float]]:
+        """``{world: (env action, decision time [s])}`` for ``{world: observation}``."""
+        worlds = tuple(sorted(observations))
+        batch = self._batch_of(worlds)
+        actions, _ = batch.predict(np.stack([observations[i] for i in worlds]))
+        out = {}
+        for j, i in enumerate(worlds):
+            seconds = float(batch.last_info[j]["times"]["total"])
+            action = actions[j]
+            if self.agents is not None:
+                t0 = time.perf_counter()
+                self.bases[i].action = action
+                action, _ = self.agents[i].predict(observations[i])
+                seconds += time.perf_counter() - t0
+            out[i] = (action, seconds)
+        return out
+
+    def close(self) -> None:
+        """Stop the batch's threads."""
+        if self._batch is not None:
+            self._batch[1].close()
+            self._batch = None
+
+
+def nmpc_base_of(spec: str) -> str | None:
+    """The NMPC (a name of ``training.config.NMPC_BASES``) whose decisions ``spec``'s policy runs: the spec
+    itself, or a saved residual agent's base; ``None`` for any other policy."""
+    from .agents import NAMED_POLICIES, saved_config
+
+    if spec in NMPC_BASES:
+        return spec
+    if spec in NAMED_POLICIES:
+        return None
+    res = saved_config(spec).residual
+    return res.base if res.enabled and res.base in NMPC_BASES else None
+
+
+def world_policies(spec: str, envs: Sequence[gym.Env], threads: int | None = None) -> WorldPolicies:
+    """``spec``'s policy on each of ``envs`` (one world each), its NMPC batched; see :func:`nmpc_base_of`."""
+    from .agents import AgentPolicy
+
+    name = nmpc_base_of(spec)
+    if name is None:
+        raise ValueError(f"policy {spec!r} runs no NMPC to batch (batched evaluation is for {tuple(NMPC_BASES)} "
+                         f"and residual agents on them)")
+    nmpcs = [make_base_policy(name, env) for env in envs]
+    if spec == name:
+        return WorldPolicies(nmpcs, threads=threads)
+    bases = [PrecomputedBase() for _ in envs]
+    agents = [AgentPolicy(spec, env, base=base) for env, base in zip(envs, bases, strict=True)]
+    return WorldPolicies(nmpcs, agents, bases, threads)
 
 
 PolicyFactory = Callable[[gym.Env], BasePolicy]
+DEFAULT_WORLDS = 8
+"""Episodes an NMPC-based policy plays at once by default (:func:`evaluate`): enough worlds that the
+threads overlap one world's Python with another's compiled solver."""
 
 
 def evaluate(policy: str | PolicyFactory, env_ids: Sequence[str], seeds: Sequence[int], label: str | None = None,
              env_kwargs: dict[str, Any] | None = None, max_steps: int | None = None,
-             progress: bool = False) -> list[EpisodeMetrics]:
+             progress: bool = False, worlds: int | None = None, threads: int | None = None) -> list[EpisodeMetrics]:
     """Every (env, seed) episode of one policy.
 
     Args:
         policy: a spec for :func:`training.agents.make_policy` (``"nmpc"``, ``"geometric"``, a model
             path, ...) or a factory ``env -> policy``.
-        env_ids: registered ids; the policy is built once per env.
+        env_ids: registered ids; the policy is built once per env (per world, batched).
         seeds: episode seeds (the same for every policy: same layouts, perturbations, wind).
         label: name in the results (default: the spec).
         env_kwargs: extra ``gym.make`` kwargs for every env.
         max_steps: cap episodes (quick checks); ``None`` plays them to the end.
+        worlds: episodes played at once by an NMPC-based spec (:func:`nmpc_base_of`), each in its own
+            env, their NMPCs in one batch (:func:`run_episodes_batched`, the same episodes as one
+            after another); ``None``: ``min(len(seeds), DEFAULT_WORLDS)``; 1: one after another.
+            Other policies always play one episode after another.
+        threads: the batch's threads (``None``: one per CPU).
     """
     if not seeds:
         raise ValueError("seeds must be a non-empty sequence of integers")
     if not env_ids:
         raise ValueError("env_ids must name at least one env")
+    for name, value in (("worlds", worlds), ("threads", threads)):
+        if value is not None and not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"{name} must be an integer >= 1 or None (got {value!r})")
     from .agents import make_policy
 
+    n_worlds = 1
     if isinstance(policy, str):
         spec = policy
 
@@ -158,21 +344,38 @@ def evaluate(policy: str | PolicyFactory, env_ids: Sequence[str], seeds: Sequenc
             return make_policy(spec, env)
 
         label = label or spec
+        if nmpc_base_of(spec) is not None:
+            n_worlds = min(len(seeds), worlds if worlds is not None else DEFAULT_WORLDS)
     else:
         factory = policy
         label = label or getattr(policy, "__name__", "policy")
     out = []
     for env_id in env_ids:
-        env = make_env(env_id, env_kwargs)
-        pol = factory(env)
-        iterator = seeds
+        bar = None
         if progress:
             from tqdm.auto import tqdm
 
-            iterator = tqdm(seeds, desc=f"{label} {env_id}", leave=False)
-        for seed in iterator:
-            out.append(run_episode(env, pol, int(seed), label, max_steps))
-        env.close()
+            bar = tqdm(total=len(seeds), desc=f"{label} {env_id}", leave=False)
+        if n_worlds > 1:
+            envs = [make_env(env_id, env_kwargs) for _ in range(n_worlds)]
+            batched = world_policies(spec, envs, threads)
+            try:
+                out += run_episodes_batched(envs, batched, seeds, label, max_steps,
+                                            on_episode=None if bar is None else lambda _, b=bar: b.update())
+            finally:
+                batched.close()
+                for env in envs:
+                    env.close()
+        else:
+            env = make_env(env_id, env_kwargs)
+            pol = factory(env)
+            for seed in seeds:
+                out.append(run_episode(env, pol, int(seed), label, max_steps))
+                if bar is not None:
+                    bar.update()
+            env.close()
+        if bar is not None:
+            bar.close()
     return out
 
 

@@ -68,6 +68,26 @@ class HoverPolicy:
         return self.action.copy(), None
 
 
+class PrecomputedBase:
+    """A base policy whose action for the current step was computed elsewhere (in a batch over worlds).
+
+    Whoever holds it sets :attr:`action` before the policy that uses it as a base decides;
+    :meth:`predict` returns it. The episode state lives where the action was computed, so
+    :meth:`reset` has nothing to do.
+    """
+
+    def __init__(self) -> None:
+        self.action: np.ndarray | None = None
+
+    def reset(self, info: dict | None = None) -> None:
+        """Nothing to reset (the batch resets the policy behind it)."""
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        if self.action is None:
+            raise RuntimeError("PrecomputedBase.predict before its action was set")
+        return self.action, None
+
+
 def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     """A base policy by name (one of ``training.config.BASE_POLICIES``) built from ``env``'s model."""
     if name in NMPC_BASES:
@@ -235,21 +255,32 @@ class ResidualWrapper(gym.Wrapper):
         self.action_space = gym.spaces.Box(-np.ones(n, np.float32), np.ones(n, np.float32), dtype=np.float32)
         self._base_action = np.zeros(k, np.float32)
 
-    def _base(self, obs: np.ndarray) -> float:
+    def _base(self, obs: np.ndarray) -> tuple[np.ndarray, float]:
         t0 = time.perf_counter()
         action, _ = self.base.predict(obs)
-        self._base_action = np.asarray(action, dtype=np.float32)
-        return time.perf_counter() - t0
+        return action, time.perf_counter() - t0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.base.reset(info)
-        info["base_compute_time"] = self._base(obs)
-        info["base_action"] = self._base_action.copy()
-        self._obs = obs
-        return self.compose(obs, self._base_action, first=True), info
+        obs, info = self.env_reset(seed=seed, options=options)
+        return self.agent_observation(obs, info, *self._base(obs), first=True), info
 
     def step(self, correction: np.ndarray):
+        obs, reward, terminated, truncated, info = self.env_step(correction)
+        base = (None, 0.0) if (terminated or truncated) else self._base(obs)
+        return self.agent_observation(obs, info, *base, first=False), reward, terminated, truncated, info
+
+    # The three phases of reset and step, for a vector env that computes the base actions of all its
+    # worlds in one batch (:class:`training.envs.BatchedBaseVecEnv`): env_reset / env_step, then the
+    # base's action on the new observation, then agent_observation.
+    def env_reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Reset the env and the base policy; returns the env's observation and info."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.base.reset(info)
+        self._obs = obs
+        return obs, info
+
+    def env_step(self, correction: np.ndarray):
+        """Apply ``correction`` on the current base action; the env's step, shaped, with this step's infos."""
         gain = 1.0 if self.shield is None else self.shield.gain(self._obs)
         action = residual_action(self._base_action, gain * np.asarray(correction, dtype=np.float32), self.scale)
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -266,6 +297,15 @@ class ResidualWrapper(gym.Wrapper):
             info["violation_penalty"] = penalty = self.violation_penalty * violated
             reward = float(reward) - penalty
         info["base_action"] = self._base_action.copy()
-        if not (terminated or truncated):
-            info["base_compute_time"] = self._base(obs)
-        return self.compose(obs, self._base_action, first=False), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
+
+    def agent_observation(self, obs: np.ndarray, info: dict, base_action: np.ndarray | None, seconds: float,
+                          first: bool) -> np.ndarray:
+        """Take the base's ``base_action`` on ``obs`` (computed in ``seconds``; ``None`` after an episode's last
+        step: the last one stays) and return the agent's observation; ``first``: ``obs`` is a reset's."""
+        if base_action is not None:
+            self._base_action = np.asarray(base_action, dtype=np.float32)
+            info["base_compute_time"] = seconds
+        if first:
+            info["base_action"] = self._base_action.copy()
+        return self.compose(obs, self._base_action, first=first)
