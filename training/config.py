@@ -133,7 +133,8 @@ class EnvConfig:
             (``None``: the agent acts on the raw rotor commands). Pure RL only; the residual
             agent's correction has its own ``ResidualConfig.scale``.
         max_episode_steps: shorter episodes than the scenario's duration (``None``: the scenario's).
-        n_envs: parallel worlds (numba batch env for pure RL, worker processes for residual RL).
+        n_envs: parallel worlds (numba batch env for pure RL; for residual RL worlds whose NMPC bases
+            decide in one batch, ``ResidualConfig.batch_base``, or worker processes).
         normalize_obs, normalize_reward: ``VecNormalize`` options.
         constraint_penalty: training-only shaping (batch env, pure RL): subtract
             ``w * (max(0, max|omega| / omega_max - 1) + max(0, |v| / v_max - 1))`` per step, so the
