@@ -135,3 +135,34 @@ def test_residual_agent_on_an_nmpc_evaluates_batched_as_serially(tmp_path):
     assert _without_times(batched) == _without_times(serial)
     nmpc = evaluate("nmpc", [ENV_ID], [0, 1, 2], max_steps=20, worlds=1)
     assert _without_times(nmpc) != _without_times(serial)  # the correction acts
+
+
+def test_uavpe_evaluate_writes_the_serial_rows_when_batched(tmp_path):
+    from training.cli import main
+    from training.report import read_episodes_csv
+
+    rows = {}
+    for worlds in ("1", "2"):
+        out = tmp_path / f"w{worlds}"
+        assert main(["evaluate", "--policy", "nmpc", "--env", ENV_ID, "--seeds", "3,5", "--max-steps", "10",
+                     "--worlds", worlds, "--threads", "2", "--out", str(out)]) == 0
+        rows[worlds] = [{k: v for k, v in row.items() if not k.startswith("compute_ms")}
+                        for row in read_episodes_csv(out / "episodes.csv")]
+    assert [row["seed"] for row in rows["2"]] == ["3", "5"]
+    assert rows["2"] == rows["1"]
+
+
+@pytest.mark.slow
+def test_residual_training_on_batched_worlds_learns_the_per_env_agent(tmp_path, monkeypatch):
+    # The same seeded residual SAC run on 2 worlds, their NMPCs batched or one worker per world (here a
+    # DummyVecEnv in this process): the same transitions, so the same network after its updates.
+    monkeypatch.setattr("training.envs.SubprocVecEnv", lambda env_fns, start_method: DummyVecEnv(env_fns))
+    params = []
+    for batch_base in (True, False):
+        cfg = tiny_config("sac", tmp_path / str(batch_base), env_id=ENV_ID, residual=True, base="nmpc",
+                          total_timesteps=120, eval_freq=0, checkpoint_freq=0, env__n_envs=2,
+                          env__max_episode_steps=40, sac__learning_starts=40, sac__batch_size=16,
+                          residual__batch_base=batch_base)
+        model = SAC.load(train(cfg).final_model, device="cpu")
+        params.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+    assert torch.equal(params[0], params[1])
