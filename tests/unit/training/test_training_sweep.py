@@ -103,7 +103,8 @@ def test_sweep_on_the_cluster_in_ray_address(tmp_path, ray_cluster, monkeypatch)
 @pytest.mark.slow
 def test_benchmark_on_a_local_ray_equals_the_serial_run(tmp_path, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    args = dict(policies={"geometric": "geometric", "random": "random"},
+    # Serially the NMPC plays its 4 seeds on batched worlds; each Ray task plays its block one after another.
+    args = dict(policies={"geometric": "geometric", "random": "random", "nmpc": "nmpc"},
                 env_ids=["UAVPerception/FollowObstaclesRandom-v0"], seeds=[0, 1, 2, 3], max_steps=40,
                 n_resamples=200, progress=False)
     serial, serial_summary = run_benchmark(out=tmp_path / "serial", **args)
