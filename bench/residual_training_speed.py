@@ -84,8 +84,11 @@ class PhaseTimer(BaseCallback):
             out = step_wait()
             if self.t0 is not None:
                 self.sums["step_wait"] += time.perf_counter() - t
-                self.sums["nmpc"] += (raw.base_compute_time if isinstance(raw, BatchedBaseVecEnv)
-                                      else sum(info.get("base_compute_time", 0.0) for info in out[3]))
+                if isinstance(raw, BatchedBaseVecEnv):
+                    self.sums["nmpc"] += raw.base_compute_time
+                else:  # a world whose episode ended decided on its reset observation (in its reset info)
+                    self.sums["nmpc"] += sum((raw.reset_infos[i] if done else info).get("base_compute_time", 0.0)
+                                             for i, (done, info) in enumerate(zip(out[2], out[3], strict=True)))
             return out
 
         def timed_train(*args, **kwargs):
