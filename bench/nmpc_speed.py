@@ -59,8 +59,9 @@ def compiled_calls(policy: NMPCPolicy) -> CTimer:
     for native in (solver._F_native, solver.stage._native):
         if native is not None:
             timer.wrap(native, "_fun")
-    if hasattr(solver.backend, "_fun"):
-        timer.wrap(solver.backend, "_fun")
+    # the Riccati backend calls the C solver through the call object bound in setup (RiccatiLibrary.bind)
+    if hasattr(solver.backend, "_solve_c"):
+        timer.wrap(solver.backend, "_solve_c")
     return timer
 
 

@@ -90,10 +90,11 @@ class RiccatiDims:
                 raise ConfigError(f"RiccatiDims.{name} must be an integer >= {low} (got {v!r})")
         if self.nbx > self.nx:
             raise ConfigError(f"RiccatiDims.nbx must be <= nx = {self.nx} (got {self.nbx})")
-        nz = self.nx + self.nu
-        if self.nx * nz + self.nu * self.nu + 4 * nz > STACK_LIMIT:
-            raise ConfigError(f"RiccatiDims: nx*(nx+nu) + nu^2 + 4(nx+nu) must be <= {STACK_LIMIT} (the solver's "
-                              f"stack arrays; got nx={self.nx}, nu={self.nu})")
+        nxp, nzp = _padded(self.nx), _padded(self.nx + self.nu)
+        if self.nx * nxp + self.nx * self.nu + self.nu * self.nu + self.nu * nxp + 4 * nzp > STACK_LIMIT:
+            raise ConfigError(f"RiccatiDims: nx*nxp + nx*nu + nu^2 + nu*nxp + 4*nzp (nxp, nzp: nx and nx + nu "
+                              f"rounded up to a multiple of 4) must be <= {STACK_LIMIT} (the solver's stack arrays; "
+                              f"got nx={self.nx}, nu={self.nu})")
 
     @property
     def mrow(self) -> int:
@@ -108,6 +109,11 @@ class RiccatiDims:
                 "d": N * ng, "lbu": N * nu, "ubu": N * nu, "lbx": N * nbx, "ubx": N * nbx, "x0": nx,
                 "x": (N + 1) * nx, "u": N * nu, "s": N * ns, "lam": (N + 1) * self.mrow,
                 "t": (N + 1) * self.mrow, "info": 8}
+
+
+def _padded(n: int) -> int:
+    """n rounded up to a multiple of 4 (the C solver's padded row length, NXP and NZP)."""
+    return (n + 3) // 4 * 4
 
 
 _ARG_ORDER = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "sidx", "d", "lbu", "ubu", "idxbx", "lbx",

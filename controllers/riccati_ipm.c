@@ -26,11 +26,15 @@
 #if NX < 1 || NU < 1 || NS < 0 || NG < 0 || NBX < 0 || NBX > NX
 #error "need NX >= 1, NU >= 1, NS >= 0, NG >= 0, 0 <= NBX <= NX"
 #endif
-/* stack arrays of one Riccati step (PA, PB, Quu, rows): keep them far below any thread's stack */
-#if NX * (NX + NU) + NU * NU + 4 * (NX + NU) > 65536
-#error "dimensions too large for the stack workspace (NX*(NX+NU) + NU*NU + 4*(NX+NU) <= 65536)"
-#endif
 #define NZ (NX + NU)
+/* rows of the stage matrices padded to a multiple of 4 doubles (zeros), so the inner loops have a
+ * fixed length the compiler vectorises without remainder */
+#define NXP ((NX + 3) / 4 * 4)
+#define NZP ((NZ + 3) / 4 * 4)
+/* stack arrays of one Riccati step (PA, PB, Quu, Y, rows): keep them far below any thread's stack */
+#if NX * NXP + NX * NU + NU * NU + NU * NXP + 4 * NZP > 65536
+#error "dimensions too large for the stack workspace (NX*NXP + NX*NU + NU*NU + NU*NXP + 4*NZP <= 65536)"
+#endif
 #define BIG 1e9
 #define MROW (NG + 2 * NU + 2 * NBX)
 /* mu above this factor of its first value while the inequality residual has not fallen to 1e-3 of
@@ -58,16 +62,16 @@ typedef struct {
 
 /* per-stage workspace */
 typedef struct {
-    double P[NX][NX];      /* cost-to-go Hessian at x_k */
+    double P[NX][NXP];     /* cost-to-go Hessian at x_k (symmetric, full) */
     double p[NX];
-    double M[NZ][NZ];      /* augmented stage Hessian after slack elimination */
+    double M[NZ][NZP];     /* augmented stage Hessian after slack elimination */
     double m[NZ];          /* stage linear term (RHS) */
     double L[NU][NU];      /* Cholesky of Quu */
-    double K[NU][NX];
+    double K[NU][NXP];
     double kff[NU];
-    double Qux[NU][NX];
+    double Qux[NU][NXP];
     double hs[NS];         /* slack diagonal after adding barrier terms */
-    double cs[NS][NZ];     /* slack-to-(x,u) coupling */
+    double cs[NS][NZP];    /* slack-to-(x,u) coupling */
     double rs[NS];         /* slack RHS */
 } stage_ws;
 
@@ -101,26 +105,74 @@ static void chol_solve(double l[NU][NU], double *b) { /* in place: (L L') x = b 
     }
 }
 
-/* rows of stage k: 0..NG-1 general, then u upper, u lower, then x upper, x lower (k >= 1)
- * row r: g_r(z) = a_r . (x,u) - s[sidx_r]; value bound hh_r; active mask. */
+/* Structural nonzeros over all stages: each row's loops run over the column span [lo, hi) that
+ * holds every nonzero of that row in any stage (entries outside it are exact zeros, skipped). */
+typedef struct {
+    int a_lo[NX], a_hi[NX];                          /* row l of A_k */
+    int b_lo[NX], b_hi[NX];                          /* row l of B_k */
+    int g_lo[NG > 0 ? NG : 1], g_hi[NG > 0 ? NG : 1]; /* general row i of [C_k D_k] over z = (x, u) */
+    int s_lo[NS > 0 ? NS : 1], s_hi[NS > 0 ? NS : 1]; /* union of the spans of the rows of slack j */
+} spans;
 
-static double row_value(int r, int k, const double *x, const double *u, const double *s, const double *C,
-                        const double *D, const int *sidx, const int *idxbx) {
-    if (r < NG) {
-        double v = 0.0;
-        for (int j = 0; j < NX; j++) v += C[r * NX + j] * x[j];
-        for (int j = 0; j < NU; j++) v += D[r * NU + j] * u[j];
-        if (sidx[r] >= 0) v -= s[sidx[r]];
-        return v;
+/* [lo, hi) of row r's nonzeros over the n blocks (rows x cols, row-major); lo = cols, hi = 0 for none */
+static void row_spans(const double *M, long long n, int rows, int cols, int *lo, int *hi) {
+    for (int r = 0; r < rows; r++) {
+        int l = cols, h = 0;
+        for (long long k = 0; k < n; k++) {
+            const double *row = M + (k * rows + r) * cols;
+            for (int c = 0; c < l; c++)
+                if (row[c] != 0.0) { l = c; break; }
+            for (int c = cols - 1; c >= h; c--)
+                if (row[c] != 0.0) { h = c + 1; break; }
+        }
+        lo[r] = l;
+        hi[r] = h;
     }
-    r -= NG;
-    if (r < NU) return u[r];
-    r -= NU;
-    if (r < NU) return -u[r];
-    r -= NU;
-    if (r < NBX) return x[idxbx[r]];
-    r -= NBX;
-    return -x[idxbx[r]];
+}
+
+static void find_spans(int N, const double *A, const double *B, const double *C, const double *D, const int *sidx,
+                       spans *sp) {
+    row_spans(A, N, NX, NX, sp->a_lo, sp->a_hi);
+    row_spans(B, N, NX, NU, sp->b_lo, sp->b_hi);
+    int clo[NG > 0 ? NG : 1], chi[NG > 0 ? NG : 1], dlo[NG > 0 ? NG : 1], dhi[NG > 0 ? NG : 1];
+    row_spans(C, N, NG, NX, clo, chi);
+    row_spans(D, N, NG, NU, dlo, dhi);
+    for (int j = 0; j < NS; j++) { sp->s_lo[j] = NZ; sp->s_hi[j] = 0; }
+    for (int i = 0; i < NG; i++) {
+        int lo = clo[i] < chi[i] ? clo[i] : (dlo[i] < dhi[i] ? NX + dlo[i] : NZ);
+        int hi = dlo[i] < dhi[i] ? NX + dhi[i] : (clo[i] < chi[i] ? chi[i] : 0);
+        sp->g_lo[i] = lo;
+        sp->g_hi[i] = hi;
+        int j = sidx[i];
+        if (j >= 0 && lo < hi) {
+            if (lo < sp->s_lo[j]) sp->s_lo[j] = lo;
+            if (hi > sp->s_hi[j]) sp->s_hi[j] = hi;
+        }
+    }
+}
+
+/* rows of stage k: 0..NG-1 general, then u upper, u lower, then x upper, x lower (k >= 1);
+ * row r: g_r(z) = a_r . (x,u) - s[sidx_r]. All MROW values of stage k into g (stage N: x rows only). */
+static inline void stage_rows(int k, int N, const double *xk, const double *uk, const double *sk, const double *Ck,
+                              const double *Dk, const int *sidx, const int *idxbx, const spans *sp, double *g) {
+    if (k < N) {
+        for (int r = 0; r < NG; r++) {
+            const double *cr = Ck + r * NX, *dr = Dk + r * NU;
+            int lo = sp->g_lo[r], hi = sp->g_hi[r], mid = hi < NX ? hi : NX;
+            double v = 0.0;
+            for (int j = lo; j < mid; j++) v += cr[j] * xk[j];
+            for (int j = lo > NX ? lo : NX; j < hi; j++) v += dr[j - NX] * uk[j - NX];
+            if (sidx[r] >= 0) v -= sk[sidx[r]];
+            g[r] = v;
+        }
+        for (int i = 0; i < NU; i++) { g[NG + i] = uk[i]; g[NG + NU + i] = -uk[i]; }
+    } else {
+        for (int i = 0; i < NG + 2 * NU; i++) g[i] = 0.0;
+    }
+    for (int i = 0; i < NBX; i++) {
+        g[NG + 2 * NU + i] = xk[idxbx[i]];
+        g[NG + 2 * NU + NBX + i] = -xk[idxbx[i]];
+    }
 }
 
 #define STAGE_DOUBLES (sizeof(stage_ws) / sizeof(double) + 1)
@@ -129,7 +181,7 @@ static double row_value(int r, int k, const double *x, const double *u, const do
 long long riccati_ipm_work_size(int N) {
     if (N < 1) return -1;
     long long n1 = (long long)N + 1;
-    long long need = n1 * (long long)STAGE_DOUBLES + n1 * MROW * 9 + n1 * NX + (long long)N * (NU + 2 * NS) + 16;
+    long long need = n1 * (long long)STAGE_DOUBLES + n1 * MROW * 9 + n1 * NX + (long long)N * (NU + 2 * NS + NX * NXP) + MROW + 16;
     long long widest = NX * NX > NG * NZ ? NX * NX : NG * NZ;
     if (widest < MROW) widest = MROW;
     if (need > INT_MAX / 2 || n1 * widest > INT_MAX / 2) return -1;
@@ -216,6 +268,8 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
     double *dla = rc + (size_t)(N + 1) * MROW;  /* affine steps */
     double *dta = dla + (size_t)(N + 1) * MROW;
     double *srel = dta + (size_t)(N + 1) * MROW; /* 1: slack with Z = z = 0, its rows dropped */
+    double *apad = srel + (size_t)N * NS;          /* A_k with rows padded to NXP */
+    double *g = apad + (size_t)N * NX * NXP;       /* the MROW row values of one stage */
 
     /* bounds and masks */
     for (int k = 0; k <= N; k++) {
@@ -256,13 +310,21 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             x[(k + 1) * NX + i] = v;
         }
     }
+    spans sp;
+    find_spans(N, A, B, C, D, sidx, &sp);
+    for (int k = 0; k < N; k++)
+        for (int l = 0; l < NX; l++)
+            for (int j = 0; j < NXP; j++) apad[((size_t)k * NX + l) * NXP + j] = j < NX ? A[((size_t)k * NX + l) * NX + j] : 0.0;
+#define STAGE_ROWS(k, xv, uv, sv)                                                                              \
+    stage_rows(k, N, xv + (k) * NX, (k) < N ? uv + (k) * NU : uv, (k) < N ? sv + (k) * NS : sv,              \
+               C + (size_t)((k) < N ? (k) : 0) * NG * NX, D + (size_t)((k) < N ? (k) : 0) * NG * NU, sidx, idxbx, \
+               &sp, g)
     for (int k = 0; k <= N; k++) {
-        const double *xk = x + k * NX, *uk = k < N ? u + k * NU : u, *sk = k < N ? s + k * NS : s;
+        STAGE_ROWS(k, x, u, s);
         for (int i = 0; i < MROW; i++) {
             int id = k * MROW + i;
             if (act[id] < 0.5 || (k == N && i < NG + 2 * NU)) { lam[id] = 0.0; t[id] = 1.0; act[id] = 0.0; continue; }
-            double g = row_value(i, k, xk, uk, sk, C + (size_t)k * NG * NX, D + (size_t)k * NG * NU, sidx, idxbx);
-            double slack = hh[id] - g;
+            double slack = hh[id] - g[i];
             t[id] = slack > args->mu0 ? slack : args->mu0;
             lam[id] = args->mu0 / t[id] > 1.0 ? args->mu0 / t[id] : 1.0;
         }
@@ -278,12 +340,11 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
         mu = 0.0;
         res_in = 0.0;
         for (int k = 0; k <= N; k++) {
-            const double *xk = x + k * NX, *uk = k < N ? u + k * NU : u, *sk = k < N ? s + k * NS : s;
+            STAGE_ROWS(k, x, u, s);
             for (int i = 0; i < MROW; i++) {
                 int id = k * MROW + i;
                 if (act[id] < 0.5) { rin[id] = 0.0; continue; }
-                double g = row_value(i, k, xk, uk, sk, C + (size_t)k * NG * NX, D + (size_t)k * NG * NU, sidx, idxbx);
-                rin[id] = g + t[id] - hh[id];
+                rin[id] = g[i] + t[id] - hh[id];
                 double ar = fabs(rin[id]);
                 if (ar > res_in || ar != ar) res_in = ar; /* a NaN sticks */
                 mu += lam[id] * t[id];
@@ -320,7 +381,8 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 rc[id] = lam[id] * t[id] + (pass == 1 ? dla[id] * dta[id] - sigma * mu : 0.0);
                 wv[id] = (lam[id] * rin[id] - rc[id]) / t[id];
             }
-            /* stage matrices: M = H + G' D G, m = H z + h + G'(lam + w); slacks eliminated */
+            /* stage matrices: M = H + G' D G, m = H z + h + G'(lam + w); slacks eliminated. The rank-one
+             * updates skip the exact zeros of a row (a's outside its column span, zero entries) */
             for (int k = N; k >= 0; k--) {
                 stage_ws *W = ws + k;
                 const double *xk = x + k * NX;
@@ -331,7 +393,6 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     for (int i = 0; i < NX; i++)
                         for (int j = 0; j < NX; j++) W->M[i][j] = Qk[i * NX + j];
                 }
-                for (int i = 0; i < NZ; i++) W->m[i] = 0.0;
                 for (int i = 0; i < NX; i++) {
                     double v = qk[i];
                     for (int j = 0; j < NX; j++) v += Qk[i * NX + j] * xk[j];
@@ -347,30 +408,32 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     for (int j = 0; j < NS; j++) {
                         if (pass == 0) {
                             W->hs[j] = Zs[k * NS + j];
-                            for (int i = 0; i < NZ; i++) W->cs[j][i] = 0.0;
+                            for (int i = 0; i < NZP; i++) W->cs[j][i] = 0.0;
                         }
                         zsv[j] = Zs[k * NS + j] * sk[j] + zs[k * NS + j];
                     }
                     const double *lk = lam + k * MROW, *tk = t + k * MROW, *wk = wv + k * MROW, *ak = act + k * MROW;
                     for (int i = 0; i < NG; i++) {
                         if (ak[i] < 0.5) continue;
+                        int lo = sp.g_lo[i], hi = sp.g_hi[i];
                         double Dr = lk[i] / tk[i], y = lk[i] + wk[i];
                         const double *cr = Ck + i * NX, *dr = Dk + i * NU;
-                        double row[NZ];
+                        double row[NZP];
                         for (int j = 0; j < NX; j++) row[j] = cr[j];
                         for (int j = 0; j < NU; j++) row[NX + j] = dr[j];
+                        for (int j = NZ; j < NZP; j++) row[j] = 0.0;
                         if (pass == 0)
-                            for (int a = 0; a < NZ; a++) {
+                            for (int a = lo; a < hi; a++) {
                                 double ra = Dr * row[a];
                                 if (ra == 0.0) continue;
-                                for (int c = 0; c < NZ; c++) W->M[a][c] += ra * row[c];
+                                for (int c = 0; c < NZP; c++) W->M[a][c] += ra * row[c];
                             }
-                        for (int a = 0; a < NZ; a++) W->m[a] += y * row[a];
+                        for (int a = lo; a < hi; a++) W->m[a] += y * row[a];
                         int j = sidx[i];
                         if (j >= 0) {
                             if (pass == 0) {
                                 W->hs[j] += Dr;
-                                for (int a = 0; a < NZ; a++) W->cs[j][a] -= Dr * row[a];
+                                for (int a = 0; a < NZP; a++) W->cs[j][a] -= Dr * row[a];
                             }
                             zsv[j] -= y;
                         }
@@ -386,19 +449,20 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                             W->m[NX + i] -= lk[il] + wk[il];
                         }
                     }
-                    /* eliminate the slacks: M -= cs' cs / hs, m -= cs' zsv / hs */
+                    /* eliminate the slacks: M -= cs' cs / hs, m -= cs' zsv / hs (cs_j is zero outside its span) */
                     for (int j = 0; j < NS; j++) {
                         W->rs[j] = zsv[j];
                         if (srel[k * NS + j] > 0.5) { W->hs[j] = 1.0; continue; } /* no rows, no cost: ds = 0 */
                         if (!(W->hs[j] > 0.0)) { status = RIP_FACTORIZATION; goto done; }
                         double inv = 1.0 / W->hs[j];
+                        int lo = sp.s_lo[j], hi = sp.s_hi[j];
                         if (pass == 0)
-                            for (int a = 0; a < NZ; a++) {
+                            for (int a = lo; a < hi; a++) {
                                 double ca = W->cs[j][a] * inv;
                                 if (ca == 0.0) continue;
-                                for (int c = 0; c < NZ; c++) W->M[a][c] -= ca * W->cs[j][c];
+                                for (int c = 0; c < NZP; c++) W->M[a][c] -= ca * W->cs[j][c];
                             }
-                        for (int a = 0; a < NZ; a++) W->m[a] -= W->cs[j][a] * inv * zsv[j];
+                        for (int a = lo; a < hi; a++) W->m[a] -= W->cs[j][a] * inv * zsv[j];
                     }
                 }
                 if (k >= 1) {
@@ -420,79 +484,96 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 if (k == N) {
                     if (pass == 0)
                         for (int i = 0; i < NX; i++)
-                            for (int j = 0; j < NX; j++) W->P[i][j] = W->M[i][j];
+                            for (int j = 0; j < NXP; j++) W->P[i][j] = j < i ? W->M[j][i] : (j < NX ? W->M[i][j] : 0.0);
                     for (int i = 0; i < NX; i++) W->p[i] = W->m[i];
                     continue;
                 }
                 stage_ws *Wn = ws + k + 1;
-                const double *Ak = A + (size_t)k * NX * NX, *Bk = B + (size_t)k * NX * NU;
-                double PA[NX][NX], PB[NX][NU];
+                const double *Bk = B + (size_t)k * NX * NU;
+                const double(*Ap)[NXP] = (const double(*)[NXP])(apad + (size_t)k * NX * NXP); /* A_k, padded */
                 if (pass == 0) {
-                    for (int i = 0; i < NX; i++) {
-                        for (int j = 0; j < NX; j++) {
-                            double v = 0.0;
-                            for (int l = 0; l < NX; l++) v += Wn->P[i][l] * Ak[l * NX + j];
-                            PA[i][j] = v;
+                    double PA[NX][NXP], PB[NX][NU];
+                    for (int i = 0; i < NX; i++) { /* PA = P A, PB = P B, row by row */
+                        double acc[NXP], accb[NU];
+                        for (int j = 0; j < NXP; j++) acc[j] = 0.0;
+                        for (int j = 0; j < NU; j++) accb[j] = 0.0;
+                        for (int l = 0; l < NX; l++) {
+                            double pil = Wn->P[i][l];
+                            for (int j = 0; j < NXP; j++) acc[j] += pil * Ap[l][j];
+                            for (int j = 0; j < NU; j++) accb[j] += pil * Bk[l * NU + j];
                         }
-                        for (int j = 0; j < NU; j++) {
-                            double v = 0.0;
-                            for (int l = 0; l < NX; l++) v += Wn->P[i][l] * Bk[l * NU + j];
-                            PB[i][j] = v;
-                        }
+                        for (int j = 0; j < NXP; j++) PA[i][j] = acc[j];
+                        for (int j = 0; j < NU; j++) PB[i][j] = accb[j];
                     }
                     double Quu[NU][NU];
                     for (int i = 0; i < NU; i++) {
-                        for (int j = 0; j < NU; j++) {
-                            double v = W->M[NX + i][NX + j];
-                            for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * PB[l][j];
-                            Quu[i][j] = v;
-                        }
-                        for (int j = 0; j < NX; j++) {
-                            double v = W->M[NX + i][j];
-                            for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * PA[l][j];
-                            W->Qux[i][j] = v;
-                        }
+                        for (int j = 0; j < NU; j++) Quu[i][j] = W->M[NX + i][NX + j];
+                        for (int j = 0; j < NXP; j++) W->Qux[i][j] = j < NX ? W->M[NX + i][j] : 0.0;
                     }
+                    for (int l = 0; l < NX; l++) /* Quu += B' P B, Qux += B' P A */
+                        for (int i = 0; i < NU; i++) {
+                            double bli = Bk[l * NU + i];
+                            if (bli == 0.0) continue;
+                            for (int j = 0; j < NU; j++) Quu[i][j] += bli * PB[l][j];
+                            for (int j = 0; j < NXP; j++) W->Qux[i][j] += bli * PA[l][j];
+                        }
                     if (chol(Quu, W->L) != 0) {
                         /* barrier terms at round-off scale: the current iterate is the answer if it is accurate */
                         status = (mu < 1e-9 && res_in < 1e-9) ? RIP_SOLVED : RIP_FACTORIZATION;
                         goto done;
                     }
-                    for (int j = 0; j < NX; j++) {
-                        double col[NU];
-                        for (int i = 0; i < NU; i++) col[i] = W->Qux[i][j];
-                        chol_solve(W->L, col);
-                        for (int i = 0; i < NU; i++) W->K[i][j] = -col[i];
+                    /* K = -Quu^-1 Qux: forward then backward substitution, all columns at once */
+                    double Y[NU][NXP];
+                    for (int i = 0; i < NU; i++) {
+                        for (int j = 0; j < NXP; j++) Y[i][j] = W->Qux[i][j];
+                        for (int c = 0; c < i; c++)
+                            for (int j = 0; j < NXP; j++) Y[i][j] -= W->L[i][c] * Y[c][j];
+                        for (int j = 0; j < NXP; j++) Y[i][j] /= W->L[i][i];
                     }
-                    if (k > 0) {
-                        for (int i = 0; i < NX; i++)
-                            for (int j = i; j < NX; j++) {
-                                double v = W->M[i][j];
-                                for (int l = 0; l < NX; l++) v += Ak[l * NX + i] * PA[l][j];
-                                for (int l = 0; l < NU; l++) v += W->Qux[l][i] * W->K[l][j];
-                                W->P[i][j] = v;
-                                W->P[j][i] = v;
+                    for (int i = NU - 1; i >= 0; i--) {
+                        for (int c = i + 1; c < NU; c++)
+                            for (int j = 0; j < NXP; j++) Y[i][j] -= W->L[c][i] * Y[c][j];
+                        for (int j = 0; j < NXP; j++) Y[i][j] /= W->L[i][i];
+                    }
+                    for (int i = 0; i < NU; i++)
+                        for (int j = 0; j < NXP; j++) W->K[i][j] = -Y[i][j];
+                    if (k > 0) { /* P = M_xx + A' P A + Qux' K, row by row, then its upper triangle mirrored */
+                        for (int i = 0; i < NX; i++) {
+                            double acc[NXP];
+                            for (int j = 0; j < NXP; j++) acc[j] = j < NX ? W->M[i][j] : 0.0;
+                            for (int l = 0; l < NX; l++) {
+                                double ali = Ap[l][i];
+                                if (ali == 0.0) continue;
+                                for (int j = 0; j < NXP; j++) acc[j] += ali * PA[l][j];
                             }
+                            for (int l = 0; l < NU; l++) {
+                                double qi = W->Qux[l][i];
+                                for (int j = 0; j < NXP; j++) acc[j] += qi * W->K[l][j];
+                            }
+                            for (int j = 0; j < NXP; j++) W->P[i][j] = acc[j];
+                        }
+                        for (int i = 0; i < NX; i++)
+                            for (int j = i + 1; j < NX; j++) W->P[j][i] = W->P[i][j];
                     }
                 }
                 /* linear terms */
-                double qu[NU];
-                for (int i = 0; i < NU; i++) {
-                    double v = W->m[NX + i];
-                    for (int l = 0; l < NX; l++) v += Bk[l * NU + i] * Wn->p[l];
-                    qu[i] = v;
-                }
                 double kf[NU];
-                for (int i = 0; i < NU; i++) kf[i] = qu[i];
+                for (int i = 0; i < NU; i++) kf[i] = W->m[NX + i];
+                for (int l = 0; l < NX; l++)
+                    for (int i = 0; i < NU; i++) kf[i] += Bk[l * NU + i] * Wn->p[l];
                 chol_solve(W->L, kf);
                 for (int i = 0; i < NU; i++) W->kff[i] = -kf[i];
-                if (k > 0)
-                    for (int i = 0; i < NX; i++) {
-                        double v = W->m[i];
-                        for (int l = 0; l < NX; l++) v += Ak[l * NX + i] * Wn->p[l];
-                        for (int l = 0; l < NU; l++) v += W->Qux[l][i] * W->kff[l];
-                        W->p[i] = v;
+                if (k > 0) {
+                    double acc[NXP];
+                    for (int j = 0; j < NXP; j++) acc[j] = j < NX ? W->m[j] : 0.0;
+                    for (int l = 0; l < NX; l++) {
+                        double pl = Wn->p[l];
+                        for (int j = 0; j < NXP; j++) acc[j] += Ap[l][j] * pl;
                     }
+                    for (int l = 0; l < NU; l++)
+                        for (int j = 0; j < NXP; j++) acc[j] += W->Qux[l][j] * W->kff[l];
+                    for (int i = 0; i < NX; i++) W->p[i] = acc[i];
+                }
             }
             /* forward: dx_0 = 0 */
             for (int i = 0; i < NX; i++) dx[i] = 0.0;
@@ -507,25 +588,24 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 }
                 for (int i = 0; i < NX; i++) {
                     double v = 0.0;
-                    for (int j = 0; j < NX; j++) v += Ak[i * NX + j] * dxk[j];
-                    for (int j = 0; j < NU; j++) v += Bk[i * NU + j] * duk[j];
+                    for (int j = sp.a_lo[i]; j < sp.a_hi[i]; j++) v += Ak[i * NX + j] * dxk[j];
+                    for (int j = sp.b_lo[i]; j < sp.b_hi[i]; j++) v += Bk[i * NU + j] * duk[j];
                     dx[(k + 1) * NX + i] = v;
                 }
                 for (int j = 0; j < NS; j++) {
                     double v = -W->rs[j];
-                    for (int a = 0; a < NX; a++) v -= W->cs[j][a] * dxk[a];
-                    for (int a = 0; a < NU; a++) v -= W->cs[j][NX + a] * duk[a];
+                    for (int a = sp.s_lo[j]; a < sp.s_hi[j] && a < NX; a++) v -= W->cs[j][a] * dxk[a];
+                    for (int a = sp.s_lo[j] > NX ? sp.s_lo[j] : NX; a < sp.s_hi[j]; a++) v -= W->cs[j][a] * duk[a - NX];
                     ds[k * NS + j] = v / W->hs[j];
                 }
             }
             /* inequality steps: dt = -(rin + G dz), dlam = (lam (rin + G dz) - rc) / t = D G dz + w */
             for (int k = 0; k <= N; k++) {
-                const double *dxk = dx + k * NX, *duk = k < N ? du + k * NU : du, *dsk = k < N ? ds + k * NS : ds;
+                STAGE_ROWS(k, dx, du, ds);
                 for (int i = 0; i < MROW; i++) {
                     int id = k * MROW + i;
                     if (act[id] < 0.5) { dl[id] = 0.0; dt[id] = 0.0; continue; }
-                    double gd = row_value(i, k, dxk, duk, dsk, C + (size_t)(k < N ? k : 0) * NG * NX,
-                                          D + (size_t)(k < N ? k : 0) * NG * NU, sidx, idxbx);
+                    double gd = g[i];
                     dt[id] = -(rin[id] + gd);
                     dl[id] = (lam[id] / t[id]) * gd + wv[id];
                 }
