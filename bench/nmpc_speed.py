@@ -14,6 +14,7 @@ measures the tail. The machine may be shared: run it a couple of times.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import platform as host
 import time
@@ -90,13 +91,19 @@ def main(argv=None) -> dict:
     policy.reset(info)
     phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
                                       "qp_update": [], "qp": []}
-    ipopt_ms, ipopt_ok, qp_iters, python_ms = [], [], [], []
+    ipopt_ms, ipopt_ok, qp_iters, python_ms, gc_passes = [], [], [], [], []
     timer = compiled_calls(policy)
+    collections = [0]  # garbage-collector passes started, to tell gc pauses from slow QPs in the tail
+
+    def count_gc(phase: str, info: dict) -> None:
+        collections[0] += phase == "start"
+
+    gc.callbacks.append(count_gc)
     step = 0
     while True:
         guess = (policy.solver.xs.copy(), policy.solver.ws.copy())
         first = step == 0
-        c_before = timer.seconds
+        c_before, gc_before = timer.seconds, collections[0]
         action, _ = policy.predict(obs)
         li = policy.last_info
         if not first:  # the first step runs extra SQP iterations from a hover guess
@@ -105,6 +112,7 @@ def main(argv=None) -> dict:
                     phases[k].append(li["times"][k] * 1e3)
             qp_iters.append(li["qp_iterations"])
             python_ms.append((li["times"]["total"] - (timer.seconds - c_before)) * 1e3)
+            gc_passes.append(collections[0] - gc_before)
         if not first and step % args.ipopt_every == 0:
             x0 = policy.layout.own_state(obs)
             res = ipopt.solve(x0, li["parameters"], guess[0], guess[1])
@@ -115,7 +123,10 @@ def main(argv=None) -> dict:
         if terminated or truncated or (args.max_steps is not None and step >= args.max_steps):
             break
     env.close()
+    gc.callbacks.remove(count_gc)
     rti = stats(phases["total"])
+    total, iters, with_gc = np.asarray(phases["total"]), np.asarray(qp_iters), np.asarray(gc_passes) > 0
+    slow = total > rti["p95_ms"]
     result = {
         "env_id": args.env_id, "platform": args.platform, "horizon": args.horizon, "qp_backend": args.qp_backend,
         "obstacle_slots": policy.ocp.options.num_obstacles, "steps": step, "host": host.node(),
@@ -126,6 +137,11 @@ def main(argv=None) -> dict:
         "qp_iterations": stats(qp_iters) if qp_iters else {},
         "ipopt": {**stats(ipopt_ms), "success_fraction": float(np.mean(ipopt_ok))},
         "terminated": bool(terminated),
+        # what the slowest 5 % of the steps have that the others do not: more QP iterations, a gc pass
+        "tail": {"qp_iterations_slow_mean": float(iters[slow].mean()) if slow.any() else float("nan"),
+                 "qp_iterations_mean": float(iters.mean()),
+                 "gc_fraction_slow": float(with_gc[slow].mean()) if slow.any() else float("nan"),
+                 "gc_fraction": float(with_gc.mean())},
     }
     result["ipopt_over_rti_median"] = result["ipopt"]["median_ms"] / rti["median_ms"]
     rows = [("RTI step (total, from Python)", rti)] + [(f"  {k}", v) for k, v in result["phases"].items()]
@@ -140,6 +156,10 @@ def main(argv=None) -> dict:
     print(f"IPOPT / RTI (medians): {result['ipopt_over_rti_median']:.1f}x; "
           f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}; "
           f"Python share {100 * result['python_share']:.1f} %; p99/median {result['p99_over_median']:.2f}")
+    tail = result["tail"]
+    print(f"steps above p95: QP iterations mean {tail['qp_iterations_slow_mean']:.2f} (all steps "
+          f"{tail['qp_iterations_mean']:.2f}); with a gc pass {100 * tail['gc_fraction_slow']:.0f} % (all steps "
+          f"{100 * tail['gc_fraction']:.0f} %)")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2))

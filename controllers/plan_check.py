@@ -49,18 +49,23 @@ class Envelope:
 
     def violation(self, platform: Platform, x: np.ndarray) -> str:
         """'' if every state of x (n_x,) or (M, n_x) is inside, else which bound the first violation breaks."""
-        x = np.atleast_2d(np.asarray(x, dtype=float))
-        speed = np.max(np.abs(x[:, VEL]))
-        rate = np.max(np.abs(x[:, RATE]))
-        tilt = float(np.arccos(np.clip(np.min(cos_tilt(x)), -1.0, 1.0)))
-        if not np.all(np.isfinite(x)):
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1:
+            x = x[None, :]
+        if not np.isfinite(x).all():
             return "non-finite state"
+        speed = float(np.abs(x[:, VEL]).max())
         if speed > self.speed_factor * platform.max_speed:
             return f"speed {speed:.2f} m/s > {self.speed_factor * platform.max_speed:.2f}"
+        rate = float(np.abs(x[:, RATE]).max())
         if rate > self.body_rate_factor * platform.max_body_rate:
             return f"body rate {rate:.2f} rad/s > {self.body_rate_factor * platform.max_body_rate:.2f}"
-        if tilt > self.max_tilt:
-            return f"tilt {np.degrees(tilt):.0f} deg > {np.degrees(self.max_tilt):.0f}"
+        # the tilt's arccos only near or past the limit (its cosine, arccos decreasing, with a round-off margin)
+        c = float(cos_tilt(x).min())
+        if c < np.cos(self.max_tilt) + 1e-12:
+            tilt = float(np.arccos(min(max(c, -1.0), 1.0)))
+            if tilt > self.max_tilt:
+                return f"tilt {np.degrees(tilt):.0f} deg > {np.degrees(self.max_tilt):.0f}"
         return ""
 
 

@@ -16,6 +16,7 @@ policy trained on it) is unchanged.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,18 +114,18 @@ class ObservationLayout:
     preview_times: tuple[float, ...]
     camera_sensing: bool = False
 
-    @property
+    @functools.cached_property
     def specs(self) -> tuple[FieldSpec, ...]:
         """The specs of the fields present, in vector order."""
         return tuple(s for s in FIELD_SPECS if self.camera_sensing or not s.camera_only)
 
-    @property
+    @functools.cached_property
     def fields(self) -> dict[str, int]:
         """Field names and sizes, in vector order."""
         k, l_max, n_prev = self.num_rotors, self.max_obstacles, len(self.preview_times)
         return {s.name: s.size(k, l_max, n_prev) for s in self.specs}
 
-    @property
+    @functools.cached_property
     def slices(self) -> dict[str, slice]:
         out, start = {}, 0
         for name, size in self.fields.items():
@@ -132,7 +133,7 @@ class ObservationLayout:
             start += size
         return out
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
         return sum(self.fields.values())
 

@@ -11,7 +11,7 @@ from controllers import FallbackRung, NMPCPolicy
 from controllers.plan_check import Envelope, PlanCheck, cos_tilt
 from uav_perception_env.lane_integrator import LANES
 from uav_perception_env.scenarios import get_scenario
-from uav_perception_env.state import VEL
+from uav_perception_env.state import RATE, VEL
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +102,21 @@ def test_envelope_flags_speed_rate_and_tilt(follow):
     x[3], x[4] = np.cos(np.radians(20)), np.sin(np.radians(20))  # roll 40 degrees
     assert np.degrees(np.arccos(cos_tilt(x))) == pytest.approx(40.0)
     assert env_.violation(pf, x).startswith("tilt")
+
+
+@pytest.mark.parametrize("roll_deg, inside", [(39.9, True), (40.1, False)])
+def test_envelope_tilt_limit_on_both_sides_and_on_a_plan(follow, roll_deg, inside):
+    _, policy = follow
+    pf = policy.platform
+    env_ = Envelope(speed_factor=1.0, body_rate_factor=1.0, max_tilt=np.radians(40))
+    plan = np.zeros((6, 13 + pf.num_rotors))
+    plan[:, 3] = 1.0
+    plan[4, 3], plan[4, 4] = np.cos(np.radians(roll_deg / 2)), np.sin(np.radians(roll_deg / 2))
+    assert (env_.violation(pf, plan) == "") is inside
+    plan[2, RATE.start + 1] = -1.01 * pf.max_body_rate  # a rate violation is reported before the tilt
+    assert env_.violation(pf, plan).startswith("body rate")
+    plan[1, 0] = np.nan
+    assert env_.violation(pf, plan) == "non-finite state"
 
 
 def _set_velocity(env, velocity):
