@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba.extending import register_jitable
 
@@ -54,15 +55,23 @@ class BodyPath:
     def num_knots(self) -> int:
         return int(self.times.size)
 
+    @classmethod
+    def from_valid_arrays(cls, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> BodyPath:
+        """A path from arrays that already satisfy ``__post_init__``'s checks (float64, shapes (M,), (M, 3),
+        (M, 3), finite, strictly increasing times), without checking them again: the randomized
+        scenarios build one per body at every reset from knots of a validated path."""
+        path = object.__new__(cls)
+        for name, arr in (("times", times), ("positions", positions), ("velocities", velocities)):
+            arr.setflags(write=False)
+            object.__setattr__(path, name, arr)
+        return path
+
     def state(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity and acceleration at time(s) ``t``: arrays of shape (..., 3)."""
         t = np.asarray(t, dtype=np.float64)
         out = np.empty(t.shape + (9,))
-        flat_t = t.reshape(-1)
-        flat_out = out.reshape(-1, 9)
-        times, pos, vel = self.times[None, None], self.positions[None, None], self.velocities[None, None]
-        for i, ti in enumerate(flat_t):
-            path_state(times, pos, vel, 0, 0, self.num_knots, float(ti), flat_out[i])
+        _path_states(self.times[None, None], self.positions[None, None], self.velocities[None, None],
+                     self.num_knots, t.reshape(-1), out.reshape(-1, 9))
         return out[..., 0:3], out[..., 3:6], out[..., 6:9]
 
     def shifted(self, offset: np.ndarray) -> BodyPath:
@@ -118,6 +127,14 @@ def path_state(times, positions, velocities, b, j, m, t, out):
         out[i] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
         out[3 + i] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
         out[6 + i] = a00 * p0 + a10 * v0 + a01 * p1 + a11 * v1
+
+
+@numba.njit(cache=True)
+def _path_states(times, positions, velocities, m, ts, out):
+    """:func:`path_state` at every time of ``ts`` into the rows of ``out``, compiled without fastmath, so that
+    every operation rounds as the plain Python function does (equal to it bit for bit, by test)."""
+    for i in range(ts.shape[0]):
+        path_state(times, positions, velocities, 0, 0, m, ts[i], out[i])
 
 
 def static(position) -> BodyPath:

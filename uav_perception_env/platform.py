@@ -9,6 +9,7 @@ With ``gamma_k = Omega_k^2`` the body force and torque are ``F_c gamma`` and ``M
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -126,11 +127,19 @@ class Platform:
         return out
 
     @cached_property
+    def _moment_arms(self) -> np.ndarray:
+        """p_k x z_k (K, 3): thrust moment per unit thrust, a function of the geometry only."""
+        return np.cross(self.rotor_positions, self.rotor_axes)
+
+    @cached_property
+    def _drag_torques(self) -> np.ndarray:
+        """-sigma_k c_tau z_k (K, 3): drag torque per unit gamma."""
+        return -(self.spin_directions * self.drag_coefficient)[:, None] * self.rotor_axes
+
+    @cached_property
     def torque_matrix(self) -> np.ndarray:
         """M_c in R^{3 x K}: body torque per unit gamma (eq. 4.5)."""
-        thrust_moment = self.thrust_coefficient * np.cross(self.rotor_positions, self.rotor_axes)
-        drag = -(self.spin_directions * self.drag_coefficient)[:, None] * self.rotor_axes
-        out = (thrust_moment + drag).T.copy()
+        out = (self.thrust_coefficient * self._moment_arms + self._drag_torques).T.copy()
         out.setflags(write=False)
         return out
 
@@ -184,8 +193,38 @@ class Platform:
         """Rotor rates [Hz] at level hover, sqrt(hover_gamma)."""
         return np.sqrt(self.hover_gamma)
 
+    def scaled(self, *, mass: float, inertia: float, thrust: float) -> Platform:
+        """A copy with m, J and c_f multiplied by these factors (a plant perturbation, see
+        :meth:`~uav_perception_env.realism.Realism.sample_platform`), as ``with_changes`` builds it.
+
+        Positive factors keep every property ``__post_init__`` checks except the hover's feasibility,
+        which is checked; the rest is not checked again (a vector env draws one per episode). The
+        geometry's terms of M_c are shared with this platform.
+
+        Raises:
+            ConfigError: for a factor that is not finite and > 0, or a plant that cannot hover.
+        """
+        for name, factor in (("mass", mass), ("inertia", inertia), ("thrust", thrust)):
+            require_number(factor, f"Platform.scaled({name}=...)")
+            require(math.isfinite(factor) and factor > 0, f"Platform.scaled({name}=...)", "finite and > 0", factor)
+        plant = object.__new__(Platform)
+        plant.__dict__.update({name: getattr(self, name) for name in _SHARED_WHEN_SCALED})
+        scaled_inertia = self.inertia * inertia
+        scaled_inertia.setflags(write=False)
+        plant.__dict__.update(mass=self.mass * mass, inertia=scaled_inertia,
+                              thrust_coefficient=self.thrust_coefficient * thrust)
+        plant.hover_gamma  # noqa: B018  (raises if the plant cannot hover)
+        return plant
+
     def with_changes(self, **changes: object) -> Platform:
         """A copy with some fields replaced (validated again), e.g. a perturbed mass."""
         values = {f: getattr(self, f) for f in self.__dataclass_fields__}
         values.update(changes)
         return Platform(**values)
+
+
+SCALED_FIELDS = ("mass", "inertia", "thrust_coefficient")
+# What a scaled plant (Platform.scaled) shares with its nominal platform: the fields it does not scale and
+# the cached terms of the geometry alone.
+_SHARED_WHEN_SCALED = (*(f for f in Platform.__dataclass_fields__ if f not in SCALED_FIELDS), "_moment_arms",
+                       "_drag_torques")

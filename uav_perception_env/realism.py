@@ -58,11 +58,8 @@ class Realism:
         """The plant's platform for one episode (the nominal one when nothing is perturbed)."""
         if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0):
             return platform
-        return platform.with_changes(
-            mass=platform.mass * rng.uniform(*self.mass_scale),
-            inertia=platform.inertia * rng.uniform(*self.inertia_scale),
-            thrust_coefficient=platform.thrust_coefficient * rng.uniform(*self.thrust_scale),
-        )
+        return platform.scaled(mass=rng.uniform(*self.mass_scale), inertia=rng.uniform(*self.inertia_scale),
+                               thrust=rng.uniform(*self.thrust_scale))
 
     def sample_wind(self, rng: np.random.Generator) -> np.ndarray:
         """Wind parameters (1 + 3 * NUM_GUSTS, 3): mean force, then gust amplitude, frequency, phase."""

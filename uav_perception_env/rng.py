@@ -23,6 +23,7 @@ _S30, _S27, _S31, _S11, _S32 = np.uint64(30), np.uint64(27), np.uint64(31), np.u
 _LAYER_BITS = np.uint64(127)
 _TWO_POW_M53 = 1.0 / 9007199254740992.0
 _TWO_POW_31 = 2147483648
+_UINT64_MAX = np.iinfo(np.uint64).max
 ZIGGURAT_R = 3.442619855899  # start of the tail, for 128 layers
 _ZIGGURAT_V = 9.91256303526217e-3  # area of each layer
 
@@ -98,4 +99,4 @@ def gaussian(rng, b):
 
 def seed_state(rng: np.random.Generator) -> np.uint64:
     """A world's initial stream state, drawn from its generator."""
-    return rng.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
+    return rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True)

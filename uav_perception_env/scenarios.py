@@ -17,6 +17,8 @@ from .named import resolve_named
 
 TASKS = ("follow", "track")
 MAX_OBSTACLE_DRAWS = 20
+_T0 = np.zeros(1)  # the knot time of a drawn obstacle (read-only, shared)
+_T0.setflags(write=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,8 +82,23 @@ class Scenario:
         lo, hi = np.asarray(self.arena_low, float), np.asarray(self.arena_high, float)
         require(lo.shape == (3,) and hi.shape == (3,) and bool(np.all(lo < hi)), "Scenario.arena_low/high",
                 "3-vectors with low < high", (self.arena_low, self.arena_high))
+        self._require_start_in_arena(start)
+
+    def _require_start_in_arena(self, start: np.ndarray) -> None:
+        lo, hi = np.asarray(self.arena_low, float), np.asarray(self.arena_high, float)
         require(bool(np.all((start > lo) & (start < hi))), "Scenario.start_position",
                 f"inside the arena {self.arena_low}..{self.arena_high}", self.start_position)
+
+    def _drawn(self, start: np.ndarray, target: BodyPath, obstacles: tuple[BodyPath, ...]) -> Scenario:
+        """This layout with a drawn start, target and obstacles and no randomization, as ``replace``
+        builds it; only the start can leave what ``__post_init__`` checked (the arena), and only that
+        is checked again (a vector env draws one per episode)."""
+        drawn = object.__new__(Scenario)
+        drawn.__dict__.update(self.__dict__)
+        drawn.__dict__.update(start_position=tuple(start), target=target, obstacles=obstacles, randomization=None,
+                              name=self.name + "-sample")
+        drawn._require_start_in_arena(start)
+        return drawn
 
     @property
     def max_obstacles(self) -> int:
@@ -149,7 +166,8 @@ class Randomization:
         start[:2] += rng.uniform(-self.start_jitter, self.start_jitter, 2)
         jitter = np.zeros((base.target.num_knots, 3))
         jitter[:, :2] = rng.uniform(-self.target_jitter, self.target_jitter, (base.target.num_knots, 2))
-        target = BodyPath(base.target.times, base.target.positions + jitter, base.target.velocities)
+        target = BodyPath.from_valid_arrays(base.target.times, base.target.positions + jitter,
+                                            base.target.velocities)
         guide = base.reference if base.task == "track" else target
         lag = 0.0 if base.task == "track" else self.crossing_lag
         count = int(rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1))
@@ -162,13 +180,13 @@ class Randomization:
                 heading = rng.uniform(0, 2 * np.pi)
                 speed = rng.uniform(*self.obstacle_speed)
                 velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
-                obstacle = constant_velocity(point - velocity * t_cross, velocity)
-                if np.linalg.norm(obstacle.positions[0] - start) > 2.0 * base.d_min:
+                position = point - velocity * t_cross
+                if np.linalg.norm(position - start) > 2.0 * base.d_min:
                     break
-            obstacles.append(obstacle)
+            # constant_velocity(position, velocity), from arrays that are finite by construction
+            obstacles.append(BodyPath.from_valid_arrays(_T0, position[None], velocity[None]))
         # The drawn layout is concrete: it carries no randomization of its own.
-        return replace(base, start_position=tuple(start), target=target, obstacles=tuple(obstacles),
-                       randomization=None, name=base.name + "-sample")
+        return base._drawn(start, target, tuple(obstacles))
 
 
 # ---- chapter 5 layouts -------------------------------------------------------------

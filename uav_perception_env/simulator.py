@@ -28,7 +28,7 @@ from .rewards import RewardWeights
 from .rng import seed_state
 from .scenarios import Scenario
 from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
-from .state import GAMMA_START, hover_state, state_size
+from .state import hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
 SIMULATION_RATE = 200.0  # Hz, section 5.1
@@ -128,6 +128,12 @@ def _thread_pool() -> ThreadPoolExecutor:
         return _pool
 
 
+def plant_column(plant: Platform) -> np.ndarray:
+    """The plant's parameter column of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`)."""
+    return np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia), np.ravel(plant.inertia_inv),
+                           np.ravel(plant.force_matrix), np.ravel(plant.torque_matrix)])
+
+
 class WorldBatch:
     """B worlds: state, per-world parameters and output buffers, stepped in place."""
 
@@ -192,11 +198,15 @@ class WorldBatch:
         self._lanes3 = self.lanes.reshape(self.num_blocks, self.lane_layout.size, LANES)
         self._fext4 = self.fext.reshape(self.num_blocks, config.substeps, 3, LANES)
         self._step_blocks = lane_integrator(k).step_blocks
-        self._last_scenario: tuple | None = None
-        self._last_plant: tuple | None = None
+        self._world_rows: dict[tuple, np.ndarray] = {}
+        self._nominal_column = plant_column(platform)
+        self._max_steps = int(round(scenario.duration / config.control_period))
+        self._write_paths(0, scenario)  # the rows of the unrandomized scenario, copied at every reset
+        self._nominal_rows = (self._start_state(scenario, platform), self._world_row(scenario), self.path_t[0].copy(),
+                              self.path_p[0].copy(), self.path_v[0].copy(), self.path_n[0].copy())
         lay, pad = self.lane_layout, slice(b % LANES or LANES, LANES)
         self._lanes3[-1, :lay.nx, pad] = hover_state(platform, np.zeros(3), 0.0)[:, None]
-        self._lanes3[-1, lay.mass:, pad] = self._plant_column(platform)[:, None]
+        self._lanes3[-1, lay.mass:, pad] = self._nominal_column[:, None]
         self.episode_scenarios: list[Scenario] = [scenario] * b
         self.episode_platforms: list[Platform] = [platform] * b
         self.max_steps = np.zeros(b, dtype=np.int64)
@@ -229,8 +239,9 @@ class WorldBatch:
         """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: at rest, level,
         rotors at the drawn plant's hover rate (its ``hover_gamma``, computed when the plant is built).
 
-        The rows a scenario and a plant give are built once per object and copied, so that a
-        vector env's autoresets of unrandomized worlds cost a few array copies each.
+        The rows of the unrandomized scenario and the nominal plant are built once and copied, so that a
+        vector env's autoresets of unrandomized worlds cost a few array copies each; a drawn scenario's
+        knots are written in place.
         """
         scenario = self.scenario.sample(rng)
         plant = self.realism.sample_platform(self.platform, rng)
@@ -240,14 +251,22 @@ class WorldBatch:
         self.wind[b] = wind
         if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
             self.rng[b] = seed_state(rng)
-        x0, max_steps, world_row, path_t, path_p, path_v, path_n = self._scenario_rows(scenario)
-        lane_parameters = self._plant_column(plant)
-        self.state[b] = x0
-        if plant is not self.platform:  # start at the perturbed plant's hover, not the nominal one's
-            self.state[b, GAMMA_START:] = plant.hover_gamma
+        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
+        if scenario is self.scenario:
+            self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b] = path_t, path_p, path_v, path_n
+            self.world[b] = nominal_world
+        else:
+            self._write_paths(b, scenario)
+            self.world[b] = self._world_row(scenario)
+        if plant is self.platform:
+            self.state[b] = nominal_x0 if scenario is self.scenario else self._start_state(scenario, plant)
+            lane_parameters = self._nominal_column
+        else:  # start at the perturbed plant's hover, not the nominal one's
+            self.state[b] = self._start_state(scenario, plant)
+            lane_parameters = plant_column(plant)
         x0 = self.state[b]
         self.step_index[b] = 0
-        self.max_steps[b] = max_steps
+        self.max_steps[b] = self._max_steps
         self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0
         block, j = divmod(b, LANES)
         lay = self.lane_layout
@@ -255,42 +274,41 @@ class WorldBatch:
         self._lanes3[block, lay.u:lay.mass, j] = 0.0
         self._lanes3[block, lay.mass:, j] = lane_parameters
         self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
-        self.world[b] = world_row
-        self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b] = path_t, path_p, path_v, path_n
         self.metrics[:, b] = 0.0
         self.terms[:, b] = 0.0
         self.termination[b] = K.TERM_NONE
 
-    def _scenario_rows(self, scenario: Scenario) -> tuple:
-        """Start state, step count, world row and path rows of ``scenario`` (memoised on the last one)."""
-        if self._last_scenario is not None and self._last_scenario[0] is scenario:
-            return self._last_scenario[1]
-        x0 = hover_state(self.platform, np.asarray(scenario.start_position), scenario.initial_yaw())
-        w = np.zeros(K.WORLD_SIZE)
-        w[K.W_D_MIN], w[K.W_D_TARGET], w[K.W_COLLISION] = scenario.d_min, scenario.d_target, scenario.collision_distance
-        w[K.W_ARENA_LO:K.W_ARENA_LO + 3] = scenario.arena_low
-        w[K.W_ARENA_HI:K.W_ARENA_HI + 3] = scenario.arena_high
-        w[K.W_HAS_REF] = 0.0 if scenario.reference is None else 1.0
-        paths = [scenario.target, *(scenario.obstacles[l] if l < len(scenario.obstacles) else None
-                                    for l in range(self.max_obstacles)), scenario.reference]
-        path_t, path_p = np.zeros_like(self.path_t[0]), np.zeros_like(self.path_p[0])
-        path_v, path_n = np.zeros_like(self.path_v[0]), np.zeros_like(self.path_n[0])
-        for j, path in enumerate(paths):
-            if path is not None:
-                n = path.num_knots
-                path_t[j, :n], path_p[j, :n], path_v[j, :n], path_n[j] = path.times, path.positions, path.velocities, n
-        rows = (x0, int(round(scenario.duration / self.config.control_period)), w, path_t, path_p, path_v, path_n)
-        self._last_scenario = (scenario, rows)
-        return rows
+    @staticmethod
+    def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:
+        return hover_state(plant, np.asarray(scenario.start_position), scenario.initial_yaw())
 
-    def _plant_column(self, plant: Platform) -> np.ndarray:
-        """The plant's parameter column of the lane integrator (memoised on the last plant)."""
-        if self._last_plant is not None and self._last_plant[0] is plant:
-            return self._last_plant[1]
-        column = np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia), np.ravel(plant.inertia_inv),
-                                 np.ravel(plant.force_matrix), np.ravel(plant.torque_matrix)])
-        self._last_plant = (plant, column)
-        return column
+    def _world_row(self, scenario: Scenario) -> np.ndarray:
+        """The world row of ``scenario`` (memoised on its limits: every draw of a randomization shares them)."""
+        key = (scenario.d_min, scenario.d_target, scenario.collision_distance, scenario.arena_low,
+               scenario.arena_high, scenario.reference is None)
+        row = self._world_rows.get(key)
+        if row is None:
+            row = np.zeros(K.WORLD_SIZE)
+            row[K.W_D_MIN], row[K.W_D_TARGET], row[K.W_COLLISION] = key[:3]
+            row[K.W_ARENA_LO:K.W_ARENA_LO + 3] = scenario.arena_low
+            row[K.W_ARENA_HI:K.W_ARENA_HI + 3] = scenario.arena_high
+            row[K.W_HAS_REF] = 0.0 if scenario.reference is None else 1.0
+            self._world_rows[key] = row
+        return row
+
+    def _write_paths(self, b: int, scenario: Scenario) -> None:
+        """The knots of ``scenario``'s bodies into world ``b``'s path rows (target, obstacle slots, reference)."""
+        path_t, path_p, path_v, path_n = self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b]
+        path_t[:] = 0.0
+        path_p[:] = 0.0
+        path_v[:] = 0.0
+        path_n[:] = 0
+        bodies = [(0, scenario.target), *((1 + l, o) for l, o in enumerate(scenario.obstacles))]
+        if scenario.reference is not None:
+            bodies.append((1 + self.max_obstacles, scenario.reference))
+        for j, path in bodies:
+            n = path.times.shape[0]
+            path_t[j, :n], path_p[j, :n], path_v[j, :n], path_n[j] = path.times, path.positions, path.velocities, n
 
     def observe(self, mask: np.ndarray) -> None:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
