@@ -12,6 +12,7 @@ import numpy as np
 
 from .errors import require
 from .platform import Platform
+from .rng import draw_uniform
 
 NUM_GUSTS = 3  # sinusoids per axis in the gust model
 
@@ -58,19 +59,19 @@ class Realism:
         """The plant's platform for one episode (the nominal one when nothing is perturbed)."""
         if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0):
             return platform
-        return platform.scaled(mass=rng.uniform(*self.mass_scale), inertia=rng.uniform(*self.inertia_scale),
-                               thrust=rng.uniform(*self.thrust_scale))
+        return platform.scaled(mass=draw_uniform(rng, *self.mass_scale), inertia=draw_uniform(rng, *self.inertia_scale),
+                               thrust=draw_uniform(rng, *self.thrust_scale))
 
     def sample_wind(self, rng: np.random.Generator) -> np.ndarray:
         """Wind parameters (1 + 3 * NUM_GUSTS, 3): mean force, then gust amplitude, frequency, phase."""
         wind = np.zeros((1 + 3 * NUM_GUSTS, 3))
         if self.wind_force > 0:
-            heading = rng.uniform(0, 2 * np.pi)
-            wind[0, :2] = rng.uniform(0, self.wind_force) * np.array([np.cos(heading), np.sin(heading)])
+            heading = draw_uniform(rng, 0, 2 * np.pi)
+            wind[0, :2] = draw_uniform(rng, 0, self.wind_force) * np.array([np.cos(heading), np.sin(heading)])
         if self.gust_force > 0:
-            wind[1 : 1 + NUM_GUSTS] = self.gust_force / NUM_GUSTS * rng.uniform(0.5, 1.0, (NUM_GUSTS, 3))
-            wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS] = rng.uniform(*self.gust_frequency, (NUM_GUSTS, 3))
-            wind[1 + 2 * NUM_GUSTS :] = rng.uniform(0, 2 * np.pi, (NUM_GUSTS, 3))
+            wind[1 : 1 + NUM_GUSTS] = self.gust_force / NUM_GUSTS * draw_uniform(rng, 0.5, 1.0, (NUM_GUSTS, 3))
+            wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS] = draw_uniform(rng, *self.gust_frequency, (NUM_GUSTS, 3))
+            wind[1 + 2 * NUM_GUSTS :] = draw_uniform(rng, 0, 2 * np.pi, (NUM_GUSTS, 3))
         return wind
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from .errors import ConfigError, require
 from .motion import BodyPath, constant_velocity, waypoints
 from .named import resolve_named
+from .rng import draw_uniform
 
 TASKS = ("follow", "track")
 MAX_OBSTACLE_DRAWS = 20
@@ -163,9 +164,9 @@ class Randomization:
 
     def apply(self, base: Scenario, rng: np.random.Generator) -> Scenario:
         start = np.asarray(base.start_position, float).copy()
-        start[:2] += rng.uniform(-self.start_jitter, self.start_jitter, 2)
+        start[:2] += draw_uniform(rng, -self.start_jitter, self.start_jitter, 2)
         jitter = np.zeros((base.target.num_knots, 3))
-        jitter[:, :2] = rng.uniform(-self.target_jitter, self.target_jitter, (base.target.num_knots, 2))
+        jitter[:, :2] = draw_uniform(rng, -self.target_jitter, self.target_jitter, (base.target.num_knots, 2))
         target = BodyPath.from_valid_arrays(base.target.times, base.target.positions + jitter,
                                             base.target.velocities)
         guide = base.reference if base.task == "track" else target
@@ -175,10 +176,10 @@ class Randomization:
         for _ in range(count):
             # Redraw (a bounded number of times) obstacles that start on top of the UAV.
             for _attempt in range(MAX_OBSTACLE_DRAWS):
-                t_cross = rng.uniform(*self.crossing_window) * base.duration
+                t_cross = draw_uniform(rng, *self.crossing_window) * base.duration
                 point = guide.state(max(t_cross - lag, 0.0))[0]
-                heading = rng.uniform(0, 2 * np.pi)
-                speed = rng.uniform(*self.obstacle_speed)
+                heading = draw_uniform(rng, 0, 2 * np.pi)
+                speed = draw_uniform(rng, *self.obstacle_speed)
                 velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
                 position = point - velocity * t_cross
                 if np.linalg.norm(position - start) > 2.0 * base.d_min:

@@ -129,7 +129,7 @@ SENSOR_SIZE = 9
 F_X, F_P, F_SINCE, F_VISIBLE, F_SLOTS = 0, 6, 42, 43, 44
 SLOT_VALID, SLOT_Y, SLOT_R = 0, 1, 4  # slot: valid, y (3), R (xx, xy, xz, yy, yz, zz)
 SLOT_SIZE = 10
-KF_SCRATCH = 45  # G (6 x 3), S^-1 (3 x 3), K (6 x 3)
+KF_SCRATCH = 36  # G (6 x 3), then K (6 x 3)
 _SYM = ((0, 1, 2), (1, 3, 4), (2, 4, 5))  # R's entry (a, c) in the packed 6
 
 
@@ -215,24 +215,33 @@ def kf_init(b, filt, slot, sensor):
 
 @register_jitable
 def kf_predict(b, filt, period, q):
-    """One control period of the constant-velocity model (see module)."""
+    """One control period of the constant-velocity model (see module).
+
+    With P = [[A, B], [B^T, C]] (A, C symmetric): A <- A + T (B + B^T) + T^2 C, B <- B + T C, C unchanged,
+    then + Q; the upper triangle is computed (each entry read once) and mirrored, so P stays symmetric.
+    """
     for a in range(3):
         filt[b, F_X + a] += period * filt[b, F_X + 3 + a]
     q11 = q * period * period * period / 3.0
     q12 = q * period * period / 2.0
     q22 = q * period
-    # P <- F P F^T with F = [[I, T I], [0, I]]: rows then columns
-    for c in range(6):
-        for a in range(3):
-            filt[b, F_P + 6 * a + c] += period * filt[b, F_P + 6 * (3 + a) + c]
-    for r in range(6):
-        for a in range(3):
-            filt[b, F_P + 6 * r + a] += period * filt[b, F_P + 6 * r + 3 + a]
+    p0 = F_P
     for a in range(3):
-        filt[b, F_P + 6 * a + a] += q11
-        filt[b, F_P + 6 * a + 3 + a] += q12
-        filt[b, F_P + 6 * (3 + a) + a] += q12
-        filt[b, F_P + 6 * (3 + a) + 3 + a] += q22
+        for c in range(3):  # B (row a, column 3 + c): B + T C
+            filt[b, p0 + 6 * a + 3 + c] += period * filt[b, p0 + 6 * (3 + a) + 3 + c]
+        filt[b, p0 + 6 * a + 3 + a] += q12
+        filt[b, p0 + 6 * (3 + a) + 3 + a] += q22
+    for a in range(3):
+        for c in range(a, 3):  # A + T B^T + T (B + T C), with the updated B
+            v = (filt[b, p0 + 6 * a + c] + period * filt[b, p0 + 6 * (3 + a) + c]
+                 + period * filt[b, p0 + 6 * a + 3 + c])
+            if c == a:
+                v += q11
+            filt[b, p0 + 6 * a + c] = v
+            filt[b, p0 + 6 * c + a] = v
+    for a in range(3):
+        for c in range(3):  # the lower-left block is B^T
+            filt[b, p0 + 6 * (3 + c) + a] = filt[b, p0 + 6 * a + 3 + c]
 
 
 @register_jitable
@@ -257,24 +266,22 @@ def kf_update(b, filt, slot, tau, kf):
     c12 = s01 * s02 - s00 * s12
     c22 = s00 * s11 - s01 * s01
     inv_det = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
-    kf[18], kf[19], kf[20] = c00 * inv_det, c01 * inv_det, c02 * inv_det
-    kf[21], kf[22], kf[23] = c01 * inv_det, c11 * inv_det, c12 * inv_det
-    kf[24], kf[25], kf[26] = c02 * inv_det, c12 * inv_det, c22 * inv_det
+    i00, i01, i02 = c00 * inv_det, c01 * inv_det, c02 * inv_det
+    i11, i12, i22 = c11 * inv_det, c12 * inv_det, c22 * inv_det
     for i in range(6):
-        for a in range(3):
-            kf[27 + 3 * i + a] = (kf[3 * i] * kf[18 + a] + kf[3 * i + 1] * kf[21 + a] + kf[3 * i + 2] * kf[24 + a])
+        g0, g1, g2 = kf[3 * i], kf[3 * i + 1], kf[3 * i + 2]
+        kf[18 + 3 * i] = g0 * i00 + g1 * i01 + g2 * i02
+        kf[18 + 3 * i + 1] = g0 * i01 + g1 * i11 + g2 * i12
+        kf[18 + 3 * i + 2] = g0 * i02 + g1 * i12 + g2 * i22
     nu0 = filt[b, slot + SLOT_Y] - (filt[b, F_X] - tau * filt[b, F_X + 3])
     nu1 = filt[b, slot + SLOT_Y + 1] - (filt[b, F_X + 1] - tau * filt[b, F_X + 4])
     nu2 = filt[b, slot + SLOT_Y + 2] - (filt[b, F_X + 2] - tau * filt[b, F_X + 5])
     for i in range(6):
-        filt[b, F_X + i] += kf[27 + 3 * i] * nu0 + kf[27 + 3 * i + 1] * nu1 + kf[27 + 3 * i + 2] * nu2
-    # P <- P - K G^T, then symmetrised against round-off
+        filt[b, F_X + i] += kf[18 + 3 * i] * nu0 + kf[18 + 3 * i + 1] * nu1 + kf[18 + 3 * i + 2] * nu2
+    # P <- P - K G^T (symmetric: the upper triangle, mirrored)
     for i in range(6):
-        for j in range(6):
-            filt[b, p0 + 6 * i + j] -= (kf[27 + 3 * i] * kf[3 * j] + kf[27 + 3 * i + 1] * kf[3 * j + 1]
-                                        + kf[27 + 3 * i + 2] * kf[3 * j + 2])
-    for i in range(6):
-        for j in range(i + 1, 6):
-            m = 0.5 * (filt[b, p0 + 6 * i + j] + filt[b, p0 + 6 * j + i])
-            filt[b, p0 + 6 * i + j] = m
-            filt[b, p0 + 6 * j + i] = m
+        k0, k1, k2 = kf[18 + 3 * i], kf[18 + 3 * i + 1], kf[18 + 3 * i + 2]
+        for j in range(i, 6):
+            v = filt[b, p0 + 6 * i + j] - (k0 * kf[3 * j] + k1 * kf[3 * j + 1] + k2 * kf[3 * j + 2])
+            filt[b, p0 + 6 * i + j] = v
+            filt[b, p0 + 6 * j + i] = v
