@@ -88,6 +88,22 @@ def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = 
     return best / num_worlds * 1e6
 
 
+def time_reset_world(env_id: str = ENV_ID, num_worlds: int = 64, resets: int = 600, **kwargs) -> float:
+    """Cost of one world's autoreset (``WorldBatch.reset_world``: the draws, the episode's objects and rows)
+    [ms], best of 3 rounds of ``resets``."""
+    env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point", **kwargs)
+    world, rngs = env.unwrapped._world, env.unwrapped._rngs
+    env.reset(seed=0)
+    best = np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for i in range(resets):
+            world.reset_world(i % num_worlds, rngs[i % num_worlds])
+        best = min(best, (time.perf_counter() - start) / resets)
+    env.close()
+    return best * 1e3
+
+
 def run(num_envs: list[int], seconds: float) -> list[tuple[str, float]]:
     rows = []
     pendulum = gym.make("Pendulum-v1")
@@ -102,15 +118,16 @@ def run(num_envs: list[int], seconds: float) -> list[tuple[str, float]]:
     return rows
 
 
-def run_ids(seconds: float, num_envs: int = 4096) -> list[tuple[str, str, float, float]]:
-    """(id, sensing, steps/s, serial kernel us per world-step) of every registered id at ``num_envs``
-    worlds; the nominal ``ENV_ID`` with ideal sensing is measured first and again last (the ratios'
-    baseline is their mean)."""
+def run_ids(seconds: float, num_envs: int = 4096) -> list[tuple[str, str, float, float, float]]:
+    """(id, sensing, steps/s, serial kernel us per world-step, reset ms per world) of every registered id at
+    ``num_envs`` worlds; the nominal ``ENV_ID`` with ideal sensing is measured first and again last (the
+    ratios' baseline is their mean)."""
     action = hover_action(gym.make(ENV_ID).unwrapped.platform)
 
-    def row(env_id: str, sensing: str) -> tuple[str, str, float, float]:
+    def row(env_id: str, sensing: str) -> tuple[str, str, float, float, float]:
         return (env_id, sensing, time_vector(num_envs, action, seconds, env_id, sensing=sensing),
-                time_kernel_serial(num_envs, env_id=env_id, sensing=sensing))
+                time_kernel_serial(num_envs, env_id=env_id, sensing=sensing),
+                time_reset_world(env_id, sensing=sensing))
 
     rows = [row(ENV_ID, "ideal")]
     for env_id in sorted(uav_perception_env.ENV_IDS):
@@ -120,7 +137,7 @@ def run_ids(seconds: float, num_envs: int = 4096) -> list[tuple[str, str, float,
     return rows
 
 
-def ids_table(rows: list[tuple[str, str, float, float]], num_envs: int = 4096) -> str:
+def ids_table(rows: list[tuple[str, str, float, float, float]], num_envs: int = 4096) -> str:
     """Every id's rate and kernel cost as ratios to the nominal ``ENV_ID`` (the kernel ratio is the
     nominal kernel time over the id's: > 1 is faster)."""
     baseline = 0.5 * (rows[0][2] + rows[-1][2])
@@ -128,11 +145,11 @@ def ids_table(rows: list[tuple[str, str, float, float]], num_envs: int = 4096) -
     lines = [f"nominal {ENV_ID} at {num_envs} worlds: {baseline:,.0f} steps/s, serial kernel {kernel:.3f} us per "
              f"world-step (mean of the first and last measurement: {rows[0][2]:,.0f} and {rows[-1][2]:,.0f} "
              "steps/s)", "",
-             f"| id | sensing | steps/s at {num_envs} | ratio | kernel us/world-step | kernel ratio |",
-             "|---|---|---:|---:|---:|---:|"]
-    for env_id, sensing, rate, kernel_us in rows[1:-1]:
+             f"| id | sensing | steps/s at {num_envs} | ratio | kernel us/world-step | kernel ratio | reset ms/world |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for env_id, sensing, rate, kernel_us, reset_ms in rows[1:-1]:
         lines.append(f"| {env_id} | {sensing} | {rate:,.0f} | {rate / baseline:.2f} | {kernel_us:.3f} | "
-                     f"{kernel / kernel_us:.2f} |")
+                     f"{kernel / kernel_us:.2f} | {reset_ms:.3f} |")
     return "\n".join(lines)
 
 
