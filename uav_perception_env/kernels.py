@@ -103,7 +103,7 @@ OF_REFERENCE_REL, OF_REFERENCE_VEL, OF_HAS_REFERENCE, OF_TIME = (
     field_index(n) for n in ("reference_rel_positions", "reference_velocity", "has_reference", "time"))
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _wind(wind, b, t, axis):
     f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
@@ -112,7 +112,7 @@ def _wind(wind, b, t, axis):
     return f
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _lane_column(b, size):
     """Block of world b in the integrator's buffer, its lane, and the index of its first row."""
     block = b // LANES
@@ -120,7 +120,7 @@ def _lane_column(b, size):
     return block, j, block * size * LANES + j
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
@@ -182,12 +182,12 @@ def _rotor_input(b, x, action, config, u, metrics):
     metrics[M_EFFORT, b] = effort / num_rotors
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _body(b, j, t, path_t, path_p, path_v, path_n, out):
     path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off, obs, metrics,
              obstacle_distances, body):
     """Observation row and the geometric metrics of world b (own state ``x``) at time t; the fields are
@@ -383,7 +383,7 @@ def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
         obs[b, i] += std * gaussian(rng, b)
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _termination(b, x, metrics, world, config):
     # x * 0 is NaN for an inf or NaN entry and +-0 otherwise: one test instead of a branch per entry
     nonfinite = 0.0
@@ -401,12 +401,12 @@ def _termination(b, x, metrics, world, config):
     return TERM_NONE
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _finite_or_zero(v):
     return v if v * 0.0 == 0.0 else 0.0
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     """The reward terms of world b (stored in ``terms``, a non-finite one as 0) and their sum."""
     target_distance = metrics[M_TARGET_DIST, b]
@@ -472,7 +472,7 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
                     fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
 
 
-@register_jitable(inline="always")
+@register_jitable
 def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs, world, metrics,
                        max_obs, filt, rng, kf):
     """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
