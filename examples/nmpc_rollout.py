@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import gymnasium as gym
@@ -37,14 +38,27 @@ def say(message: str) -> None:
     print(f"nmpc_rollout: {message}", file=sys.stderr, flush=True)
 
 
+def warm_up_kernels(env_id: str, platform: str, seed: int) -> None:
+    """Reset and step a throwaway env, so that the simulator's kernels are compiled (or loaded from the
+    cache) here, while the NMPC's C compiles in gcc subprocesses on the other core; the kernels are
+    shared by the process, the episode's env starts from its own reset."""
+    env = gym.make(env_id, platform=platform)
+    env.reset(seed=seed)
+    env.step(env.action_space.sample() * 0.0)
+    env.close()
+
+
 def main(argv=None) -> dict:
     args = parse_args(argv)
     start = time.perf_counter()
     env = gym.make(args.env_id, platform=args.platform)
-    say("building the NMPC (CasADi model, generated C compiled with gcc on the first run, then cached) ...")
-    policy = NMPCPolicy.from_env(env, horizon=args.horizon)
-    say(f"NMPC ready after {time.perf_counter() - start:.1f} s; running the episode "
-        f"(the simulator's kernels compile on the first run) ...")
+    say("building the NMPC (CasADi model, generated C compiled with gcc on the first run, then cached) while "
+        "the simulator's kernels load (compiled on the first run) ...")
+    with ThreadPoolExecutor(1, thread_name_prefix="nmpc-build") as pool:
+        building = pool.submit(NMPCPolicy.from_env, env, horizon=args.horizon)
+        warm_up_kernels(args.env_id, args.platform, args.seed)
+        policy = building.result()
+    say(f"NMPC and simulator ready after {time.perf_counter() - start:.1f} s; running the episode ...")
     rec = run_episode(env, policy, seed=args.seed, max_steps=args.max_steps)
     env.close()
     say(f"{len(rec.positions)} steps after {time.perf_counter() - start:.1f} s; writing the figures to {args.out}")

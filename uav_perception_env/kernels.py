@@ -103,7 +103,7 @@ OF_REFERENCE_REL, OF_REFERENCE_VEL, OF_HAS_REFERENCE, OF_TIME = (
     field_index(n) for n in ("reference_rel_positions", "reference_velocity", "has_reference", "time"))
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _wind(wind, b, t, axis):
     f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
@@ -112,7 +112,7 @@ def _wind(wind, b, t, axis):
     return f
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _lane_column(b, size):
     """Block of world b in the integrator's buffer, its lane, and the index of its first row."""
     block = b // LANES
@@ -120,7 +120,7 @@ def _lane_column(b, size):
     return block, j, block * size * LANES + j
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
@@ -187,7 +187,7 @@ def _body(b, j, t, path_t, path_p, path_v, path_n, out):
     path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off, obs, metrics,
              obstacle_distances, body):
     """Observation row and the geometric metrics of world b (own state ``x``) at time t; the fields are
@@ -383,7 +383,7 @@ def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
         obs[b, i] += std * gaussian(rng, b)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _termination(b, x, metrics, world, config):
     # x * 0 is NaN for an inf or NaN entry and +-0 otherwise: one test instead of a branch per entry
     nonfinite = 0.0
@@ -401,12 +401,12 @@ def _termination(b, x, metrics, world, config):
     return TERM_NONE
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _finite_or_zero(v):
     return v if v * 0.0 == 0.0 else 0.0
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     """The reward terms of world b (stored in ``terms``, a non-finite one as 0) and their sum."""
     target_distance = metrics[M_TARGET_DIST, b]
@@ -472,7 +472,7 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
                     fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs, world, metrics,
                        max_obs, filt, rng, kf):
     """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
@@ -486,29 +486,48 @@ def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, no
         _add_noise(b, noise_std, off, obs, world, max_obs, rng)
 
 
-def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                       weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
-                       reward, termination, x, body, kf):
-    """Last part of a step: the integrated state read back, then observation (sensing and noise
-    included), metrics, termination and reward of every active world among ``lo:hi``; ``x`` (n_x),
-    ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch."""
+def observe_range_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
+                       off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+    """Observation (sensing and noise included) and metrics of the active worlds among ``lo:hi`` at their
+    state and step index (step 0, a reset, starts the target filter under camera sensing); ``x`` (n_x),
+    ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch.
+
+    The one kernel the observation code is compiled into: :func:`finish_worlds` (every step) and
+    :func:`observe_worlds` (reset) both call it, so a first run compiles it once.
+    """
     period = config[C_PERIOD]
-    nx = state.shape[1]
-    size = block_rows(nx - GAMMA_START)
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
     for b in range(lo, hi):
         if active[b]:
-            _, _, base = _lane_column(b, size)
-            for i in range(nx):
-                x[i] = lanes[base + i * LANES]
-                state[b, i] = x[i]
-            step_index[b] += 1
-            t1 = step_index[b] * period
-            target = _observe(b, t1, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off,
-                              obs, metrics, obstacle_distances, body)
+            for i in range(state.shape[1]):
+                x[i] = state[b, i]
+            target = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q,
+                              cam_offset, preview, off, obs, metrics, obstacle_distances, body)
             _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs,
                                world, metrics, obstacle_distances.shape[1], filt, rng, kf)
+
+
+def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
+                       weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
+                       reward, termination, x, body, kf):
+    """Last part of a step for the active worlds among ``lo:hi``: the integrated state read back (the
+    step index advanced), then :func:`observe_range` (observation, sensing, noise, metrics), then
+    termination and reward; ``x`` (n_x), ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch."""
+    nx = state.shape[1]
+    size = block_rows(nx - GAMMA_START)
+    for b in range(lo, hi):
+        if active[b]:
+            _, _, base = _lane_column(b, size)
+            for i in range(nx):
+                state[b, i] = lanes[base + i * LANES]
+            step_index[b] += 1
+    observe_range(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
+                  sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
+    for b in range(lo, hi):
+        if active[b]:
+            for i in range(nx):
+                x[i] = state[b, i]
             code = _termination(b, x, metrics, world, config)
             termination[b] = code
             reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
@@ -517,18 +536,13 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
                         sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
     """Fill observation and metrics of the active worlds without stepping (at reset: step 0 starts the
-    target filter under camera sensing)."""
-    period = config[C_PERIOD]
-    cam_q = (cam[0], cam[1], cam[2], cam[3])
-    cam_offset = (cam[4], cam[5], cam[6])
-    for b in range(state.shape[0]):
-        if active[b]:
-            for i in range(state.shape[1]):
-                x[i] = state[b, i]
-            target = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q,
-                              cam_offset, preview, off, obs, metrics, obstacle_distances, body)
-            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs,
-                               world, metrics, obstacle_distances.shape[1], filt, rng, kf)
+    target filter under camera sensing): :func:`observe_range`, block by block as ``step_blocks`` calls it
+    (a literal 0 as ``lo`` would type, and compile, a second specialisation of it)."""
+    n = state.shape[0]
+    for block in range((n + LANES - 1) // LANES):
+        lo = block * LANES
+        observe_range(lo, min(lo + LANES, n), state, step_index, active, world, path_t, path_p, path_v, path_n, config,
+                      cam, preview, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
 
 
 def _drop_stale_cache() -> None:
@@ -561,12 +575,17 @@ _drop_stale_cache()
 # fastmath: only fused multiply-add (contract) and reciprocal-multiply for divisions (arcp); no nnan/ninf
 # (the termination test relies on isfinite), no reassociation, so a world's numbers do not depend on the
 # shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
-# array arguments.
+# array arguments, each into one kernel only: the observation into ``observe_range``, which the step and the
+# reset both call (inlined into both, it was compiled twice, and numba's typing of the inlined code grows
+# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 276 s after, of
+# which numba's front end, typing and inlining, took most, LLVM about 10 s). ``_body`` is a function
+# of its own (LLVM inlines it), so the knot search is compiled once, not at each of its five call sites.
 # _nrt=False: no numba runtime, so no reference counting. With it, passing the batch arrays into the
 # inlined helpers left atomic incref/decref pairs in the loop over worlds: measured 47 % of
 # finish_worlds' time (perf), which took 1.03 ms for 4096 worlds against 0.46 ms without. The price is
 # that the kernels may not allocate: the callers pass the scratch buffers.
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract", "arcp"}, "_nrt": False}
 prepare_worlds = numba.njit(prepare_worlds_impl, **_OPTIONS)
+observe_range = numba.njit(observe_range_impl, **_OPTIONS)
 finish_worlds = numba.njit(finish_worlds_impl, **_OPTIONS)
 observe_worlds = numba.njit(observe_worlds_impl, **_OPTIONS)
