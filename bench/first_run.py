@@ -53,7 +53,8 @@ def main(argv=None) -> list[tuple[float, float]]:
             cold, notices = run_job(tmp_path, tmp_path / "out", args.extra)
             warm, _ = run_job(tmp_path, tmp_path / "out", args.extra)
         pairs.append((cold, warm))
-        print(f"run {i + 1}: cold (empty caches) {cold:.1f} s, warm {warm:.1f} s, cold / warm {cold / warm:.1f}")
+        print(f"run {i + 1}: cold (empty caches) {cold:.1f} s, warm {warm:.1f} s, cold / warm {cold / warm:.1f} "
+              f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
         for line in notices.splitlines():
             if line.startswith("uav_perception_env:") or line.startswith("nmpc_rollout:"):
                 print("   ", line)
