@@ -119,8 +119,8 @@ def compile_notice(what: str, after: float = 2.0, every: float = 30.0) -> Iterat
             if done.wait(0.1):
                 return
         said.set()
-        print(f"uav_perception_env: compiling {what}, once (about a minute on an idle 2-core machine); later "
-              f"runs load it from {kernel_cache_dir()} ...", file=sys.stderr, flush=True)
+        print(f"uav_perception_env: compiling {what}, once (both kernels: about 3 minutes on a busy 2-core "
+              f"machine); later runs load it from {kernel_cache_dir()} ...", file=sys.stderr, flush=True)
         while not done.wait(every):
             print(f"uav_perception_env: ... {time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)
 
