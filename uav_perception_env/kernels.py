@@ -182,7 +182,7 @@ def _rotor_input(b, x, action, config, u, metrics):
     metrics[M_EFFORT, b] = effort / num_rotors
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _body(b, j, t, path_t, path_p, path_v, path_n, out):
     path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
@@ -577,9 +577,8 @@ _drop_stale_cache()
 # shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
 # array arguments, each into one kernel only: the observation into ``observe_range``, which the step and the
 # reset both call (inlined into both, it was compiled twice, and numba's typing of the inlined code grows
-# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 276 s after, of
-# which numba's front end, typing and inlining, took most, LLVM about 10 s). ``_body`` is a function
-# of its own (LLVM inlines it), so the knot search is compiled once, not at each of its five call sites.
+# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 181 s after, of
+# which numba's front end, typing and inlining, took most, LLVM about 10 s).
 # _nrt=False: no numba runtime, so no reference counting. With it, passing the batch arrays into the
 # inlined helpers left atomic incref/decref pairs in the loop over worlds: measured 47 % of
 # finish_worlds' time (perf), which took 1.03 ms for 4096 worlds against 0.46 ms without. The price is
