@@ -577,7 +577,7 @@ _drop_stale_cache()
 # shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
 # array arguments, each into one kernel only: the observation into ``observe_range``, which the step and the
 # reset both call (inlined into both, it was compiled twice, and numba's typing of the inlined code grows
-# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 181 s after, of
+# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 158 s after, of
 # which numba's front end, typing and inlining, took most, LLVM about 10 s).
 # _nrt=False: no numba runtime, so no reference counting. With it, passing the batch arrays into the
 # inlined helpers left atomic incref/decref pairs in the loop over worlds: measured 47 % of
