@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_batch_benchmark_runs(tmp_path):
+def test_batch_benchmark_runs(tmp_path, compiled_kernels):
     out = tmp_path / "batch.json"
     cmd = [sys.executable, str(ROOT / "bench" / "batch_nmpc.py"), "--num-worlds", "2", "--threads", "1", "2",
            "--steps", "4", "--horizon", "10", "--out", str(out)]

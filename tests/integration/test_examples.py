@@ -17,7 +17,7 @@ EXAMPLES = {
 
 
 @pytest.mark.parametrize("script", sorted(EXAMPLES))
-def test_example_runs(script, tmp_path):
+def test_example_runs(script, tmp_path, compiled_kernels):
     cmd = [sys.executable, str(ROOT / "examples" / script), "--max-steps", "8", "--horizon", "10", "--out",
            str(tmp_path)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
@@ -28,7 +28,7 @@ def test_example_runs(script, tmp_path):
     assert metrics
 
 
-def test_quickstart_hovers_and_writes_a_frame(tmp_path):
+def test_quickstart_hovers_and_writes_a_frame(tmp_path, compiled_kernels):
     """examples/quickstart.py: 0.3 s of the hover command on FollowObstacles-v0 keeps the quad near its
     start (the origin), not terminated, and writes the env's rgb_array frame."""
     import matplotlib.image as mpimg
@@ -47,7 +47,7 @@ def test_quickstart_hovers_and_writes_a_frame(tmp_path):
     assert frame.ndim == 3 and frame.shape[0] >= 400 and frame.shape[1] >= 500
 
 
-def test_speed_benchmark_runs(tmp_path):
+def test_speed_benchmark_runs(tmp_path, compiled_kernels):
     cmd = [sys.executable, str(ROOT / "bench" / "nmpc_speed.py"), "--max-steps", "15", "--ipopt-every", "10",
            "--out", str(tmp_path / "speed.json")]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.slow
-def test_residual_training_speed_bench_runs(tmp_path):
+def test_residual_training_speed_bench_runs(tmp_path, compiled_kernels):
     out = tmp_path / "speed.json"
     cmd = [sys.executable, str(ROOT / "bench" / "residual_training_speed.py"), "--worlds", "2", "--steps", "8",
            "--serial-steps", "4", "--batch-size", "16", "--serial-batch-size", "16", "--gradient-steps", "1",
