@@ -16,6 +16,7 @@ policy trained on it) is unchanged.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -113,6 +114,10 @@ class ObservationLayout:
     max_obstacles: int
     preview_times: tuple[float, ...]
     camera_sensing: bool = False
+
+    def __getstate__(self) -> dict:
+        """The fields only: the cached properties are rebuilt after unpickling (the specs hold lambdas)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     @functools.cached_property
     def specs(self) -> tuple[FieldSpec, ...]:
