@@ -13,6 +13,7 @@ import pytest
 def test_rgb_array_render_returns_an_image(env_id):
     env = gym.make(env_id, render_mode="rgb_array")
     env.reset(seed=0)
+    env.action_space.seed(0)  # a fixed action sequence: the test must not depend on chance
     for _ in range(5):
         env.step(env.action_space.sample())
     frame = env.render()
@@ -62,6 +63,7 @@ def test_rgb_array_frame_marks_the_current_positions_in_the_figures_colours():
 
     env = gym.make("UAVPerception/FollowObstacles-v0", render_mode="rgb_array")
     env.reset(seed=0)
+    env.action_space.seed(0)
     for _ in range(30):
         env.step(env.action_space.sample())
     frame = env.render().astype(int)
@@ -83,6 +85,7 @@ def test_human_mode_without_an_interactive_backend_warns_once():
     env = gym.make("UAVPerception/Follow-v0", render_mode="human")
     with pytest.warns(UserWarning, match="not interactive") as record:
         env.reset(seed=0)
+        env.action_space.seed(0)
         for _ in range(5):
             env.step(env.action_space.sample())
     assert sum("not interactive" in str(w.message) for w in record) == 1
