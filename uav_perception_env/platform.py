@@ -9,11 +9,11 @@ With ``gamma_k = Omega_k^2`` the body force and torque are ``F_c gamma`` and ``M
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 
 from .errors import ConfigError, require, require_number
 
@@ -169,22 +169,8 @@ class Platform:
         Raises:
             ConfigError: if no such gamma exists within [omega_min^2, omega_max^2].
         """
-        wrench = np.array([0.0, 0.0, self.mass * self.gravity, 0.0, 0.0, 0.0])
-        gamma, *_ = np.linalg.lstsq(self.allocation_matrix, wrench, rcond=None)
-        residual = float(np.linalg.norm(self.allocation_matrix @ gamma - wrench))
-        if residual > 1e-8 * self.mass * self.gravity:
-            raise ConfigError(
-                "Platform allocation must be able to hover level: [F_c; M_c] gamma = (0, 0, m g, 0, 0, 0) "
-                f"has no solution (residual {residual:.3g} N); check rotor_axes, spin_directions and "
-                "rotor_positions"
-            )
-        lo, hi = self.omega_min**2, self.omega_max**2
-        if np.any(gamma < lo - 1e-9) or np.any(gamma > hi + 1e-9):
-            raise ConfigError(
-                "Platform hover rotor rates must lie in [omega_min, omega_max] = "
-                f"[{self.omega_min}, {self.omega_max}] Hz (got {np.sqrt(np.maximum(gamma, 0)).round(2).tolist()}); "
-                "check mass and thrust_coefficient"
-            )
+        gamma = hover_gammas(self.allocation_matrix[None], np.array([self.mass * self.gravity]), self.omega_min,
+                             self.omega_max)[0]
         gamma.setflags(write=False)
         return gamma
 
@@ -195,32 +181,101 @@ class Platform:
 
     def scaled(self, *, mass: float, inertia: float, thrust: float) -> Platform:
         """A copy with m, J and c_f multiplied by these factors (a plant perturbation, see
-        :meth:`~uav_perception_env.realism.Realism.sample_platform`), as ``with_changes`` builds it.
-
-        Positive factors keep every property ``__post_init__`` checks except the hover's feasibility,
-        which is checked; the rest is not checked again (a vector env draws one per episode). The
-        geometry's terms of M_c are shared with this platform.
+        :meth:`~uav_perception_env.realism.Realism.sample_platform`), as ``with_changes`` builds it:
+        :meth:`scaled_many` with one row.
 
         Raises:
             ConfigError: for a factor that is not finite and > 0, or a plant that cannot hover.
         """
         for name, factor in (("mass", mass), ("inertia", inertia), ("thrust", thrust)):
             require_number(factor, f"Platform.scaled({name}=...)")
-            require(math.isfinite(factor) and factor > 0, f"Platform.scaled({name}=...)", "finite and > 0", factor)
-        plant = object.__new__(Platform)
-        plant.__dict__.update({name: getattr(self, name) for name in _SHARED_WHEN_SCALED})
-        scaled_inertia = self.inertia * inertia
-        scaled_inertia.setflags(write=False)
-        plant.__dict__.update(mass=self.mass * mass, inertia=scaled_inertia,
-                              thrust_coefficient=self.thrust_coefficient * thrust)
-        plant.hover_gamma  # noqa: B018  (raises if the plant cannot hover)
-        return plant
+        return self.scaled_many(np.array([[mass, inertia, thrust]], dtype=np.float64))[0]
+
+    def scaled_many(self, factors: np.ndarray) -> list[Platform]:
+        """Copies with m, J and c_f multiplied by the rows (mass, inertia, thrust) of ``factors`` (W, 3),
+        as ``with_changes`` builds them, bit for bit; their derived matrices and hover rates are computed
+        for all rows at once (a vector env draws one plant per episode, several per step).
+
+        Positive factors keep every property ``__post_init__`` checks except the hover's feasibility,
+        which is checked; the rest is not checked again. The geometry's terms of M_c are shared with this
+        platform; each plant's arrays are read-only views of the batch's.
+
+        Raises:
+            ConfigError: for a factor that is not finite and > 0, or a plant that cannot hover.
+        """
+        factors = np.asarray(factors, dtype=np.float64)
+        require(factors.ndim == 2 and factors.shape[1] == 3, "Platform.scaled_many(factors)",
+                "a (W, 3) array of (mass, inertia, thrust) factors", factors.shape)
+        for col, name in enumerate(("mass", "inertia", "thrust")):
+            bad = ~(np.isfinite(factors[:, col]) & (factors[:, col] > 0))
+            if bad.any():
+                require(False, f"Platform.scaled({name}=...)", "finite and > 0", float(factors[bad, col][0]))
+        # Each operation as the nominal platform's properties do it on one plant, elementwise: the same bits.
+        mass = self.mass * factors[:, 0]
+        inertia = self.inertia * factors[:, 1, None, None]
+        thrust = self.thrust_coefficient * factors[:, 2]
+        force = (thrust[:, None, None] * self.rotor_axes).transpose(0, 2, 1).copy()
+        torque = (thrust[:, None, None] * self._moment_arms + self._drag_torques).transpose(0, 2, 1).copy()
+        allocation = np.concatenate([force, torque], axis=1)
+        inertia_inv = np.linalg.inv(inertia)
+        gamma = hover_gammas(allocation, mass * self.gravity, self.omega_min, self.omega_max)
+        arrays = {"inertia": inertia, "force_matrix": force, "torque_matrix": torque, "allocation_matrix": allocation,
+                  "inertia_inv": inertia_inv, "hover_gamma": gamma}
+        for arr in arrays.values():
+            arr.setflags(write=False)
+        shared = {name: getattr(self, name) for name in _SHARED_WHEN_SCALED}
+        plants = []
+        for w, (m, c) in enumerate(zip(mass.tolist(), thrust.tolist(), strict=True)):
+            plant = object.__new__(Platform)
+            plant.__dict__.update(shared)
+            plant.__dict__.update({name: arr[w] for name, arr in arrays.items()}, mass=m, thrust_coefficient=c)
+            plants.append(plant)
+        return plants
 
     def with_changes(self, **changes: object) -> Platform:
         """A copy with some fields replaced (validated again), e.g. a perturbed mass."""
         values = {f: getattr(self, f) for f in self.__dataclass_fields__}
         values.update(changes)
         return Platform(**values)
+
+
+def hover_gammas(allocation: np.ndarray, weight: np.ndarray, omega_min: float, omega_max: float) -> np.ndarray:
+    """Minimum-norm hover gamma of each plant of a stack: ``allocation[w] @ gamma[w] = (0, 0, weight[w], 0, 0, 0)``
+    (``allocation`` (W, 6, K) = [F_c; M_c], ``weight`` (W,) = m g), solved as ``np.linalg.lstsq(allocation[w],
+    wrench, rcond=None)`` solves it (LAPACK's gelsd), bit for bit, in one call for the stack.
+
+    Raises:
+        ConfigError: for the first plant whose wrench has no solution or whose hover rates leave
+            [omega_min, omega_max].
+    """
+    num, rows, cols = allocation.shape
+    wrench = np.zeros((num, rows, 1))
+    wrench[:, 2, 0] = weight
+    # np.linalg.lstsq is this gufunc for one matrix (numpy/linalg/_linalg.py), with its rcond=None.
+    with np.errstate(call=_lstsq_failed, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        gamma = _umath_linalg.lstsq(allocation, wrench, np.finfo(np.float64).eps * max(rows, cols),
+                                    signature="ddd->ddid")[0][..., 0]
+    residual = np.linalg.norm(np.einsum("wrk,wk->wr", allocation, gamma) - wrench[..., 0], axis=1)
+    bad = np.flatnonzero(residual > 1e-8 * weight)
+    if bad.size:
+        raise ConfigError(
+            "Platform allocation must be able to hover level: [F_c; M_c] gamma = (0, 0, m g, 0, 0, 0) "
+            f"has no solution (residual {residual[bad[0]]:.3g} N); check rotor_axes, spin_directions and "
+            "rotor_positions"
+        )
+    lo, hi = omega_min**2, omega_max**2
+    bad = np.flatnonzero(np.any((gamma < lo - 1e-9) | (gamma > hi + 1e-9), axis=1))
+    if bad.size:
+        raise ConfigError(
+            "Platform hover rotor rates must lie in [omega_min, omega_max] = "
+            f"[{omega_min}, {omega_max}] Hz (got {np.sqrt(np.maximum(gamma[bad[0]], 0)).round(2).tolist()}); "
+            "check mass and thrust_coefficient"
+        )
+    return gamma
+
+
+def _lstsq_failed(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares (the hover rotor rates)")
 
 
 SCALED_FIELDS = ("mass", "inertia", "thrust_coefficient")

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import require
 from .platform import Platform
-from .rng import draw_uniform
+from .scenarios import unit_to_range
 
 NUM_GUSTS = 3  # sinusoids per axis in the gust model
 
@@ -55,24 +55,50 @@ class Realism:
             value = getattr(self, name)
             require(np.isfinite(value) and value >= 0, f"Realism.{name}", "finite and >= 0", value)
 
+    @property
+    def plant_draws(self) -> int:
+        """Unit draws per episode for the plant: its mass, inertia and thrust factors, if it is perturbed."""
+        return 0 if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0) else 3
+
+    @property
+    def wind_draws(self) -> int:
+        """Unit draws per episode for the wind, after the plant's: the mean wind's heading and magnitude (if
+        any), then the gusts' amplitudes, frequencies and phases (if any)."""
+        return 2 * (self.wind_force > 0) + 3 * NUM_GUSTS * 3 * (self.gust_force > 0)
+
+    def plants(self, platform: Platform, u: np.ndarray) -> list[Platform]:
+        """The plants of W episodes from their unit draws ``u`` (W, plant_draws) (the nominal platform when
+        nothing is perturbed): :meth:`~uav_perception_env.platform.Platform.scaled_many`."""
+        if not self.plant_draws:
+            return [platform] * u.shape[0]
+        bounds = (self.mass_scale, self.inertia_scale, self.thrust_scale)
+        return platform.scaled_many(np.stack([unit_to_range(u[:, i], *b) for i, b in enumerate(bounds)], axis=1))
+
+    def winds(self, u: np.ndarray) -> np.ndarray:
+        """Wind parameters (W, 1 + 3 * NUM_GUSTS, 3) of W episodes from their unit draws ``u`` (W, wind_draws):
+        per episode the mean force, then the gusts' amplitude, frequency and phase."""
+        wind = np.zeros((u.shape[0], 1 + 3 * NUM_GUSTS, 3))
+        if self.wind_force > 0:
+            heading = unit_to_range(u[:, 0], 0, 2 * np.pi)
+            wind[:, 0, :2] = unit_to_range(u[:, 1], 0, self.wind_force)[:, None] * np.stack(
+                [np.cos(heading), np.sin(heading)], axis=1)
+            u = u[:, 2:]
+        if self.gust_force > 0:
+            g = NUM_GUSTS
+            draws = u[:, :3 * g * 3].reshape(-1, 3, g, 3)  # amplitude, frequency, phase blocks of (NUM_GUSTS, 3)
+            wind[:, 1:1 + g] = self.gust_force / NUM_GUSTS * unit_to_range(draws[:, 0], 0.5, 1.0)
+            wind[:, 1 + g:1 + 2 * g] = unit_to_range(draws[:, 1], *self.gust_frequency)
+            wind[:, 1 + 2 * g:] = unit_to_range(draws[:, 2], 0, 2 * np.pi)
+        return wind
+
     def sample_platform(self, platform: Platform, rng: np.random.Generator) -> Platform:
         """The plant's platform for one episode (the nominal one when nothing is perturbed)."""
-        if self.mass_scale == self.inertia_scale == self.thrust_scale == (1.0, 1.0):
-            return platform
-        return platform.scaled(mass=draw_uniform(rng, *self.mass_scale), inertia=draw_uniform(rng, *self.inertia_scale),
-                               thrust=draw_uniform(rng, *self.thrust_scale))
+        return self.plants(platform, rng.random((1, self.plant_draws)))[0]
 
     def sample_wind(self, rng: np.random.Generator) -> np.ndarray:
-        """Wind parameters (1 + 3 * NUM_GUSTS, 3): mean force, then gust amplitude, frequency, phase."""
-        wind = np.zeros((1 + 3 * NUM_GUSTS, 3))
-        if self.wind_force > 0:
-            heading = draw_uniform(rng, 0, 2 * np.pi)
-            wind[0, :2] = draw_uniform(rng, 0, self.wind_force) * np.array([np.cos(heading), np.sin(heading)])
-        if self.gust_force > 0:
-            wind[1 : 1 + NUM_GUSTS] = self.gust_force / NUM_GUSTS * draw_uniform(rng, 0.5, 1.0, (NUM_GUSTS, 3))
-            wind[1 + NUM_GUSTS : 1 + 2 * NUM_GUSTS] = draw_uniform(rng, *self.gust_frequency, (NUM_GUSTS, 3))
-            wind[1 + 2 * NUM_GUSTS :] = draw_uniform(rng, 0, 2 * np.pi, (NUM_GUSTS, 3))
-        return wind
+        """Wind parameters (1 + 3 * NUM_GUSTS, 3) of one episode: mean force, then gust amplitude, frequency,
+        phase."""
+        return self.winds(rng.random((1, self.wind_draws)))[0]
 
 
 ROBUSTNESS = Realism(

@@ -7,19 +7,44 @@ env samples from at every reset with its own ``np_random``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
 
 from .errors import ConfigError, require
-from .motion import BodyPath, constant_velocity, waypoints
+from .motion import BodyPath, constant_velocity, path_state, waypoints
 from .named import resolve_named
-from .rng import draw_uniform
 
 TASKS = ("follow", "track")
 MAX_OBSTACLE_DRAWS = 20
 _T0 = np.zeros(1)  # the knot time of a drawn obstacle (read-only, shared)
 _T0.setflags(write=False)
+_NEAR = 1e-9  # relative band around the obstacles' minimum start distance decided with np.linalg.norm
+
+
+def unit_to_range(u: np.ndarray | float, low: float, high: float) -> np.ndarray | float:
+    """Uniform draws in [low, high) from unit draws ``u`` = ``rng.random(...)``, as ``rng.uniform`` and
+    :func:`~uav_perception_env.rng.draw_uniform` compute them: ``low + (high - low) * u``, the same bits."""
+    return low + (high - low) * u
+
+
+def facing_yaw(target: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Yaw [rad] that faces ``target`` from ``start`` (arrays (..., 3)): the start yaw of section 5.2."""
+    rel = target - start
+    return np.arctan2(rel[..., 1], rel[..., 0])
+
+
+@numba.njit(cache=True)
+def _path_positions(times, positions, velocities, m, which, ts, out):
+    """Position at time ``ts[i]`` of path ``which[i]`` (rows of ``times`` (P, 1, M), ``positions`` and
+    ``velocities`` (P, 1, M, 3)) into ``out[i]``: :func:`~uav_perception_env.motion.path_state`, compiled
+    without fastmath, the same bits as ``BodyPath.state``."""
+    body = np.empty(9)
+    for i in range(ts.shape[0]):
+        path_state(times, positions, velocities, which[i], 0, m, ts[i], body)
+        out[i, 0], out[i, 1], out[i, 2] = body[0], body[1], body[2]
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,13 +117,12 @@ class Scenario:
 
     def _drawn(self, start: np.ndarray, target: BodyPath, obstacles: tuple[BodyPath, ...]) -> Scenario:
         """This layout with a drawn start, target and obstacles and no randomization, as ``replace``
-        builds it; only the start can leave what ``__post_init__`` checked (the arena), and only that
-        is checked again (a vector env draws one per episode)."""
+        builds it, not validated again: only the start can leave what ``__post_init__`` checked (the arena),
+        which the caller checks (:meth:`Layouts.scenarios`, for all worlds at once)."""
         drawn = object.__new__(Scenario)
         drawn.__dict__.update(self.__dict__)
         drawn.__dict__.update(start_position=tuple(start), target=target, obstacles=obstacles, randomization=None,
                               name=self.name + "-sample")
-        drawn._require_start_in_arena(start)
         return drawn
 
     @property
@@ -113,8 +137,7 @@ class Scenario:
         """Start yaw: ``start_yaw`` or facing the target's start position."""
         if self.start_yaw is not None:
             return float(self.start_yaw)
-        rel = self.target.state(0.0)[0] - np.asarray(self.start_position)
-        return float(np.arctan2(rel[1], rel[0]))
+        return float(facing_yaw(self.target.state(0.0)[0], np.asarray(self.start_position)))
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """A concrete layout for one episode: itself, or a draw from its randomization."""
@@ -163,31 +186,148 @@ class Randomization:
         require(self.crossing_lag >= 0, "Randomization.crossing_lag", ">= 0 s", self.crossing_lag)
 
     def apply(self, base: Scenario, rng: np.random.Generator) -> Scenario:
-        start = np.asarray(base.start_position, float).copy()
-        start[:2] += draw_uniform(rng, -self.start_jitter, self.start_jitter, 2)
-        jitter = np.zeros((base.target.num_knots, 3))
-        jitter[:, :2] = draw_uniform(rng, -self.target_jitter, self.target_jitter, (base.target.num_knots, 2))
-        target = BodyPath.from_valid_arrays(base.target.times, base.target.positions + jitter,
-                                            base.target.velocities)
-        guide = base.reference if base.task == "track" else target
-        lag = 0.0 if base.task == "track" else self.crossing_lag
-        count = int(rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1))
-        obstacles = []
-        for _ in range(count):
-            # Redraw (a bounded number of times) obstacles that start on top of the UAV.
-            for _attempt in range(MAX_OBSTACLE_DRAWS):
-                t_cross = draw_uniform(rng, *self.crossing_window) * base.duration
-                point = guide.state(max(t_cross - lag, 0.0))[0]
-                heading = draw_uniform(rng, 0, 2 * np.pi)
-                speed = draw_uniform(rng, *self.obstacle_speed)
-                velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
-                position = point - velocity * t_cross
-                if np.linalg.norm(position - start) > 2.0 * base.d_min:
-                    break
+        """One layout drawn from ``rng``: :meth:`draw` for one world."""
+        return self.draw(base, [rng])[0].scenarios(base)[0]
+
+    def draw(self, base: Scenario, rngs: Sequence[np.random.Generator], trailing: int = 0
+             ) -> tuple[Layouts, np.ndarray]:
+        """The layouts of len(rngs) worlds, world w's from ``rngs[w]``, and then ``trailing`` unit draws of each
+        world for the caller (the realism's), as (layouts, (W, trailing) array).
+
+        Each world consumes its generator as one draw after the other would: the start jitter (2), the
+        target jitter (M knots x 2), the obstacle count (``rng.integers``), per obstacle the crossing time,
+        heading and speed (redrawn while the obstacle would start within 2 d_min of the UAV, at most
+        MAX_OBSTACLE_DRAWS times), then the trailing draws. Unit draws are consecutive doubles of the
+        stream, so each world calls its generator three times in the common case (no redraw) and the
+        arithmetic runs for all worlds at once; the numbers are those of one scalar draw after the other.
+        """
+        num, m = len(rngs), base.target.num_knots
+        head = np.empty((num, 2 + 2 * m))
+        counts = np.empty(num, dtype=np.int64)
+        tails = []
+        for w, rng in enumerate(rngs):
+            head[w] = rng.random(2 + 2 * m)
+            counts[w] = rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1)
+            tails.append(rng.random(3 * int(counts[w]) + trailing))
+        start = np.tile(np.asarray(base.start_position, float), (num, 1))
+        start[:, :2] += unit_to_range(head[:, :2], -self.start_jitter, self.start_jitter)
+        jitter = np.zeros((num, m, 3))
+        jitter[:, :, :2] = unit_to_range(head[:, 2:].reshape(num, m, 2), -self.target_jitter, self.target_jitter)
+        target = base.target.positions + jitter
+        target.setflags(write=False)
+        # The drawn targets' knots as path_state reads them (world w in row w).
+        drawn = (np.tile(base.target.times, (num, 1, 1)), target[:, None],
+                 np.tile(base.target.velocities, (num, 1, 1, 1)))
+        if base.task == "track":  # the obstacles cross the reference, which is not drawn
+            ref = base.reference
+            guide, lag = (ref.times[None, None], ref.positions[None, None], ref.velocities[None, None]), 0.0
+        else:
+            guide, lag = drawn, self.crossing_lag
+        candidates = _ObstacleCandidates(self, base, guide, lag, start)
+        rows = candidates.evaluate(np.arange(num), tails)
+        high = self.obstacle_count[1]
+        positions, obstacle_velocities = np.zeros((num, high, 3)), np.zeros((num, high, 3))
+        ours = np.empty((num, trailing))
+        for w, rng in enumerate(rngs):
+            j = 0  # the next triple of world w's stream
+            for l in range(int(counts[w])):
+                for _attempt in range(MAX_OBSTACLE_DRAWS):
+                    if 3 * (j + 1) > tails[w].size:  # more redraws than drawn for: draw on, as the scalar loop
+                        tails[w] = np.concatenate([tails[w], rng.random(3 * (j + 1) - tails[w].size)])
+                        rows[w] = candidates.evaluate(np.array([w]), [tails[w]])[0]
+                    j += 1
+                    if rows[w][0][j - 1]:
+                        break
+                positions[w, l], obstacle_velocities[w, l] = rows[w][1][j - 1], rows[w][2][j - 1]
+            used = 3 * j
+            if tails[w].size < used + trailing:
+                tails[w] = np.concatenate([tails[w], rng.random(used + trailing - tails[w].size)])
+            ours[w] = tails[w][used:used + trailing]
+        if base.start_yaw is None:
+            target_start = np.empty((num, 3))
+            _path_positions(*drawn, m, np.arange(num), np.zeros(num), target_start)
+            yaw = facing_yaw(target_start, start)
+        else:
+            yaw = np.full(num, float(base.start_yaw))
+        return Layouts(start, target, counts, positions, obstacle_velocities, yaw), ours
+
+
+class _ObstacleCandidates:
+    """The obstacle each triple (crossing time, heading, speed) of unit draws gives, and whether it starts far
+    enough from the UAV, for every whole triple of the worlds' streams at once (the same arithmetic as one
+    scalar draw: elementwise, and the path compiled without fastmath)."""
+
+    def __init__(self, randomization: Randomization, base: Scenario, guide: tuple, lag: float,
+                 start: np.ndarray) -> None:
+        self.r, self.duration, self.guide, self.lag, self.start = randomization, base.duration, guide, lag, start
+        self.min_distance = 2.0 * base.d_min
+
+    def evaluate(self, worlds: np.ndarray, tails: Sequence[np.ndarray]
+                 ) -> list[tuple[list[bool], np.ndarray, np.ndarray]]:
+        """Per world of ``worlds`` (its stream in ``tails``): (accepted, start positions, velocities) per triple."""
+        r, n = self.r, max(t.size // 3 for t in tails)
+        u = np.full((len(tails), n, 3), 0.5)  # past a stream's end: placeholders, never read
+        for i, t in enumerate(tails):
+            k = t.size // 3
+            u[i, :k] = t[:3 * k].reshape(k, 3)
+        t_cross = unit_to_range(u[..., 0], *r.crossing_window) * self.duration
+        heading = unit_to_range(u[..., 1], 0, 2 * np.pi)
+        speed = unit_to_range(u[..., 2], *r.obstacle_speed)
+        path = np.zeros_like(worlds) if self.guide[0].shape[0] == 1 else worlds  # one guide for all, or one each
+        points = np.empty((t_cross.size, 3))
+        _path_positions(*self.guide, self.guide[0].shape[-1], np.repeat(path, n),
+                        np.maximum(t_cross - self.lag, 0.0).ravel(), points)
+        velocity = speed[..., None] * np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], axis=-1)
+        position = points.reshape(velocity.shape) - velocity * t_cross[..., None]
+        offset = position - self.start[worlds, None]
+        distance = np.sqrt(np.sum(offset * offset, axis=-1))
+        accept = distance > self.min_distance
+        # The scalar draw tests np.linalg.norm (a BLAS dot, its own rounding): within a few ulp of the bound,
+        # decide as it does.
+        for i, j in zip(*np.nonzero(np.abs(distance - self.min_distance) <= _NEAR * self.min_distance), strict=True):
+            accept[i, j] = np.linalg.norm(offset[i, j]) > self.min_distance
+        return [(accept[i].tolist(), position[i], velocity[i]) for i in range(len(tails))]
+
+
+@dataclass(frozen=True, eq=False)
+class Layouts:
+    """Layouts drawn for W worlds (:meth:`Randomization.draw`), as arrays.
+
+    Attributes:
+        start: UAV start positions [m], (W, 3).
+        target: the target's knot positions [m], (W, M, 3) (its knot times and velocities are the base's).
+        obstacle_counts: obstacles drawn per world, (W,).
+        obstacle_positions, obstacle_velocities: start position [m] and velocity [m/s] of obstacle l of
+            world w at [w, l] (zero past the world's count), (W, L, 3).
+        yaw: start yaw [rad], (W,).
+    """
+
+    start: np.ndarray
+    target: np.ndarray
+    obstacle_counts: np.ndarray
+    obstacle_positions: np.ndarray
+    obstacle_velocities: np.ndarray
+    yaw: np.ndarray
+
+    def scenarios(self, base: Scenario) -> list[Scenario]:
+        """The drawn layouts as scenarios (no randomization of their own), built without validating again
+        what the draw keeps valid; only the start can leave the arena, and that is checked (all at once)."""
+        lo, hi = np.asarray(base.arena_low, float), np.asarray(base.arena_high, float)
+        inside = np.all((self.start > lo) & (self.start < hi), axis=1)
+        if not inside.all():
+            base._require_start_in_arena(self.start[np.flatnonzero(~inside)[0]])
+        times, velocities = base.target.times, base.target.velocities
+        positions, obstacle_velocities = self.obstacle_positions, self.obstacle_velocities
+        positions.setflags(write=False)
+        obstacle_velocities.setflags(write=False)
+        out = []
+        for w, count in enumerate(self.obstacle_counts.tolist()):
+            target = BodyPath.from_valid_arrays(times, self.target[w], velocities)
             # constant_velocity(position, velocity), from arrays that are finite by construction
-            obstacles.append(BodyPath.from_valid_arrays(_T0, position[None], velocity[None]))
-        # The drawn layout is concrete: it carries no randomization of its own.
-        return base._drawn(start, target, tuple(obstacles))
+            obstacles = tuple(BodyPath.from_valid_arrays(_T0, positions[w, l:l + 1], obstacle_velocities[w, l:l + 1])
+                              for l in range(count))
+            out.append(base._drawn(self.start[w], target, obstacles))
+        return out
 
 
 # ---- chapter 5 layouts -------------------------------------------------------------

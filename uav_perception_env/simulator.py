@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import warnings
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -128,10 +129,18 @@ def _thread_pool() -> ThreadPoolExecutor:
         return _pool
 
 
+def plant_columns(plants: Sequence[Platform]) -> np.ndarray:
+    """The plants' parameter columns of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`),
+    one row per plant."""
+    num = len(plants)
+    matrices = [np.array([getattr(p, name) for p in plants]).reshape(num, -1)
+                for name in ("inertia", "inertia_inv", "force_matrix", "torque_matrix")]
+    return np.concatenate([np.array([[p.mass, p.gravity] for p in plants]), *matrices], axis=1)
+
+
 def plant_column(plant: Platform) -> np.ndarray:
-    """The plant's parameter column of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`)."""
-    return np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia), np.ravel(plant.inertia_inv),
-                           np.ravel(plant.force_matrix), np.ravel(plant.torque_matrix)])
+    """The plant's parameter column of the lane integrator (:func:`plant_columns` of one plant)."""
+    return plant_columns([plant])[0]
 
 
 class WorldBatch:
@@ -236,47 +245,81 @@ class WorldBatch:
         self._step_blocks = lane_integrator(self.platform.num_rotors).step_blocks
 
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
-        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: at rest, level,
-        rotors at the drawn plant's hover rate (its ``hover_gamma``, computed when the plant is built).
+        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: :meth:`reset_worlds`
+        of one world."""
+        self.reset_worlds(np.array([b]), [rng])
 
-        The rows of the unrandomized scenario and the nominal plant are built once and copied, so that a
-        vector env's autoresets of unrandomized worlds cost a few array copies each; a drawn scenario's
-        knots are written in place.
+    def reset_worlds(self, worlds: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw a new episode for each world ``worlds[i]`` from ``rngs[i]`` and put its state at the start: at
+        rest, level, rotors at the drawn plant's hover rate (its ``hover_gamma``).
+
+        Each world consumes its generator as a reset of that world alone would, one draw after the other:
+        the scenario's (:meth:`~uav_perception_env.scenarios.Randomization.draw`), the plant's and the wind's
+        (:class:`~uav_perception_env.realism.Realism`), then the seed of its stream; the numbers and all that
+        is built from them are the same bits whichever worlds reset together. The arithmetic runs for all of
+        them at once (an autoreset draws every world that ended in the step together). The rows of the
+        unrandomized scenario and the nominal plant are built once and copied.
         """
-        scenario = self.scenario.sample(rng)
-        plant = self.realism.sample_platform(self.platform, rng)
-        self.episode_scenarios[b] = scenario
-        self.episode_platforms[b] = plant
-        wind = self.realism.sample_wind(rng)
-        self.wind[b] = wind
-        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
-            self.rng[b] = seed_state(rng)
-        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
-        if scenario is self.scenario:
-            self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b] = path_t, path_p, path_v, path_n
-            self.world[b] = nominal_world
+        worlds = np.asarray(worlds, dtype=np.int64)
+        num, scenario, realism = worlds.size, self.scenario, self.realism
+        n_plant, n_wind = realism.plant_draws, realism.wind_draws
+        if scenario.randomization is None:
+            layouts, scenarios = None, [scenario] * num
+            draws = np.array([rng.random(n_plant + n_wind) for rng in rngs]).reshape(num, n_plant + n_wind)
         else:
-            self._write_paths(b, scenario)
-            self.world[b] = self._world_row(scenario)
-        if plant is self.platform:
-            self.state[b] = nominal_x0 if scenario is self.scenario else self._start_state(scenario, plant)
-            lane_parameters = self._nominal_column
-        else:  # start at the perturbed plant's hover, not the nominal one's
-            self.state[b] = self._start_state(scenario, plant)
-            lane_parameters = plant_column(plant)
-        x0 = self.state[b]
-        self.step_index[b] = 0
-        self.max_steps[b] = self._max_steps
-        self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0
-        block, j = divmod(b, LANES)
+            layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
+            scenarios = layouts.scenarios(scenario)
+        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
+            self.rng[worlds] = [seed_state(rng) for rng in rngs]
+        plants = realism.plants(self.platform, draws[:, :n_plant])
+        wind = realism.winds(draws[:, n_plant:])
+        for b, drawn, plant in zip(worlds.tolist(), scenarios, plants, strict=True):
+            self.episode_scenarios[b] = drawn
+            self.episode_platforms[b] = plant
+        self.wind[worlds] = wind
+        self.plant[worlds, K.P_HAS_WIND] = wind.any(axis=(1, 2))
+        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
+        self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
+            path_t, path_p, path_v, path_n)
+        self.world[worlds] = nominal_world  # a draw keeps its scenario's limits
+        if layouts is not None:
+            self._write_drawn_paths(worlds, layouts)
+        if layouts is None and not n_plant:
+            x0, columns = nominal_x0, self._nominal_column
+        else:
+            x0 = np.array([hover_state(plant, np.asarray(drawn.start_position), drawn.initial_yaw())
+                           if layouts is None else hover_state(plant, layouts.start[w], float(layouts.yaw[w]))
+                           for w, (drawn, plant) in enumerate(zip(scenarios, plants, strict=True))])
+            columns = self._nominal_column if not n_plant else plant_columns(plants)
+        self.state[worlds] = x0
+        self.step_index[worlds] = 0
+        self.max_steps[worlds] = self._max_steps
+        block, j = np.divmod(worlds, LANES)
         lay = self.lane_layout
         self._lanes3[block, :lay.nx, j] = x0
         self._lanes3[block, lay.u:lay.mass, j] = 0.0
-        self._lanes3[block, lay.mass:, j] = lane_parameters
+        self._lanes3[block, lay.mass:, j] = columns
         self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
-        self.metrics[:, b] = 0.0
-        self.terms[:, b] = 0.0
-        self.termination[b] = K.TERM_NONE
+        self.metrics[:, worlds] = 0.0
+        self.terms[:, worlds] = 0.0
+        self.termination[worlds] = K.TERM_NONE
+
+    def _write_drawn_paths(self, worlds: np.ndarray, layouts) -> None:
+        """The drawn target knots and obstacles into the path rows of ``worlds`` (which hold the unrandomized
+        scenario's), as :meth:`_write_paths` writes the drawn scenarios: the knot times and velocities of the
+        target, and the reference, are the unrandomized ones."""
+        obstacle_slots = slice(1, 1 + self.max_obstacles)
+        self.path_t[worlds, obstacle_slots] = 0.0
+        self.path_p[worlds, obstacle_slots] = 0.0
+        self.path_v[worlds, obstacle_slots] = 0.0
+        self.path_n[worlds, obstacle_slots] = 0
+        self.path_p[worlds, 0, :layouts.target.shape[1]] = layouts.target
+        counts = layouts.obstacle_counts
+        for l in range(int(counts.max(initial=0))):
+            has = counts > l
+            self.path_p[worlds[has], 1 + l, 0] = layouts.obstacle_positions[has, l]
+            self.path_v[worlds[has], 1 + l, 0] = layouts.obstacle_velocities[has, l]
+            self.path_n[worlds[has], 1 + l] = 1
 
     @staticmethod
     def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:

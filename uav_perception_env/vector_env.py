@@ -75,8 +75,7 @@ class UAVPerceptionVectorEnv(VectorEnv):
         # Like Env.reset: a None seed continues that world's generator instead of drawing a fresh one.
         self._rngs = [rng if s is None else seeding.np_random(s)[0] for rng, s in zip(self._rngs, seeds, strict=True)]
         world = self._world
-        for b in range(self.num_envs):
-            world.reset_world(b, self._rngs[b])
+        world.reset_worlds(np.arange(self.num_envs), self._rngs)
         world.observe(self._all)
         self._autoreset[:] = False
         self._needs_reset = False
@@ -96,8 +95,8 @@ class UAVPerceptionVectorEnv(VectorEnv):
         np.logical_not(resetting, out=world.active)
         world.step()
         if resetting.any():
-            for b in np.flatnonzero(resetting):
-                world.reset_world(b, self._rngs[b])
+            ended = np.flatnonzero(resetting)
+            world.reset_worlds(ended, [self._rngs[b] for b in ended])  # all together, each from its own generator
             world.observe(resetting)
             world.reward[resetting] = 0.0
             world.termination[resetting] = 0
