@@ -88,18 +88,21 @@ def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = 
     return best / num_worlds * 1e6
 
 
-def time_reset_world(env_id: str = ENV_ID, num_worlds: int = 64, resets: int = 600, **kwargs) -> float:
-    """Cost of one world's autoreset (``WorldBatch.reset_world``: the draws, the episode's objects and rows)
-    [ms], best of 3 rounds of ``resets``."""
+def time_reset_world(env_id: str = ENV_ID, num_worlds: int = 64, resets: int = 640, group: int = 8,
+                     **kwargs) -> float:
+    """Cost of one world's autoreset [ms], best of 3 rounds of ``resets``: ``WorldBatch.reset_worlds`` (the draws,
+    the episode's objects and rows) on ``group`` worlds at a time, as an autoreset of the vector env draws the
+    worlds that ended in one step (about 5-8 per step at 4096 worlds on the randomized ids)."""
     env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point", **kwargs)
     world, rngs = env.unwrapped._world, env.unwrapped._rngs
     env.reset(seed=0)
+    groups = [np.arange(lo, lo + group) % num_worlds for lo in range(0, resets, group)]
     best = np.inf
     for _ in range(3):
         start = time.perf_counter()
-        for i in range(resets):
-            world.reset_world(i % num_worlds, rngs[i % num_worlds])
-        best = min(best, (time.perf_counter() - start) / resets)
+        for worlds in groups:
+            world.reset_worlds(worlds, [rngs[b] for b in worlds])
+        best = min(best, (time.perf_counter() - start) / (len(groups) * group))
     env.close()
     return best * 1e3
 

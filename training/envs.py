@@ -148,8 +148,7 @@ class BatchVecEnv(VecEnv):
         self._reset_seeds()
         world = self._world
         self.episode_metrics.clear()
-        for b in range(self.num_envs):
-            world.reset_world(b, self._rngs[b])
+        world.reset_worlds(np.arange(self.num_envs), self._rngs)
         world.observe(self._all)
         return world.obs.copy()
 
@@ -188,7 +187,7 @@ class BatchVecEnv(VecEnv):
                 infos[b]["terminal_observation"] = obs[b].copy()
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
                 infos[b]["episode_metrics"] = self.episode_metrics.pop(world, b)
-                world.reset_world(b, self._rngs[b])
+            world.reset_worlds(done_idx, [self._rngs[b] for b in done_idx])  # together, each from its generator
             world.observe(dones)
             obs[done_idx] = world.obs[done_idx]
         return obs, rewards, dones, infos

@@ -13,7 +13,8 @@ over the shards measured slower than the pool).
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
 - ``state`` (B, n_x), see :mod:`uav_perception_env.state`.
-- ``plant`` (B, PLANT_SIZE): whether the world has wind; ``wind`` (B, 10, 3). The plant's
+- ``plant`` (B, PLANT_SIZE): whether the world has wind; ``wind`` (B, WIND_ROWS, 3), per axis: the
+  mean force, the gusts' parameters and their phasors (rows ``WIND_*``). The plant's
   parameters (mass, gravity, J, J^-1, F_c, M_c) live in the integrator's blocks
   (:class:`~uav_perception_env.lane_integrator.LaneLayout`), written at reset.
 - ``world`` (B, WORLD_SIZE): d_min, d_target, collision distance, arena box, has_reference.
@@ -89,8 +90,14 @@ REWARD_SIZE = 8
 # termination codes
 TERM_NONE, TERM_COLLISION, TERM_CRASH, TERM_ARENA, TERM_NONFINITE = range(5)
 TERMINATION_REASONS = ("", "collision", "crash", "out_of_arena", "non_finite_state")
-# wind rows
+# wind rows, one column per axis: the mean force, then NUM_GUSTS rows each of the gusts' amplitude [N], frequency
+# [Hz] and phase [rad] (realism.Realism.winds), then their phasors: sin and cos of each gust's angle at the next
+# substep, and of its advance per substep (written at reset, the phasor advanced by prepare_worlds)
 NUM_GUSTS = 3
+WIND_AMP, WIND_FREQ, WIND_PHASE, WIND_SIN, WIND_COS, WIND_STEP_SIN, WIND_STEP_COS = (
+    1 + k * NUM_GUSTS for k in range(7))
+WIND_PARAMETERS = WIND_SIN  # rows drawn per episode
+WIND_ROWS = 1 + 7 * NUM_GUSTS
 # observation: indices into the layout's offset table (ObservationLayout.offsets), one per field
 OF_POSITION, OF_QUATERNION, OF_VELOCITY, OF_BODY_RATES, OF_ROTOR_RATES = (
     field_index(n) for n in ("position", "quaternion", "velocity", "body_rates", "rotor_rates"))
@@ -104,11 +111,17 @@ OF_REFERENCE_REL, OF_REFERENCE_VEL, OF_HAS_REFERENCE, OF_TIME = (
 
 
 @register_jitable(inline="always")
-def _wind(wind, b, t, axis):
+def _wind(wind, b, axis):
+    """World b's wind force on ``axis`` at this substep, mean + sum_j a_j sin(2 pi f_j t + phi_j), and each gust's
+    phasor advanced to the next substep: a rotation by 2 pi f_j dt (one complex multiply) in place of a ``sin``
+    per gust, axis and substep (27 per control period, once the largest cost of a windy world's step)."""
     f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
-        f += wind[b, 1 + j, axis] * math.sin(2.0 * math.pi * wind[b, 1 + NUM_GUSTS + j, axis] * t
-                                             + wind[b, 1 + 2 * NUM_GUSTS + j, axis])
+        sin_now, cos_now = wind[b, WIND_SIN + j, axis], wind[b, WIND_COS + j, axis]
+        sin_step, cos_step = wind[b, WIND_STEP_SIN + j, axis], wind[b, WIND_STEP_COS + j, axis]
+        f += wind[b, WIND_AMP + j, axis] * sin_now
+        wind[b, WIND_SIN + j, axis] = sin_now * cos_step + cos_now * sin_step
+        wind[b, WIND_COS + j, axis] = cos_now * cos_step - sin_now * sin_step
     return f
 
 
@@ -443,12 +456,11 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
 
     World ``b`` is column ``b % LANES`` of block ``b // LANES``; an inactive world gets its state and
     a zero input, so that its column holds finite numbers (its result is not read back). The wind
-    columns are written for windy worlds only; the simulator zeroes a world's column at reset. ``x`` (n_x)
-    and ``u`` (K) are the caller's scratch buffers (the kernels allocate nothing, see ``_OPTIONS``).
+    columns are written for windy worlds only (their gusts' phasors advance by one control period); the
+    simulator zeroes a world's column at reset. ``x`` (n_x) and ``u`` (K) are the caller's scratch buffers
+    (the kernels allocate nothing, see ``_OPTIONS``).
     """
-    period = config[C_PERIOD]
     substeps = int(config[C_SUBSTEPS])
-    dt = period / substeps
     nx = state.shape[1]
     num_rotors = action.shape[1]
     size = block_rows(num_rotors)
@@ -465,11 +477,10 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
         for k in range(num_rotors):
             lanes[base + (nx + k) * LANES] = u[k]
         if active[b] and plant[b, P_HAS_WIND] > 0.5:  # a windless world's column stays 0 (set at reset)
-            t0 = step_index[b] * period
             for s in range(substeps):
                 w = (block * substeps + s) * 3 * LANES + j
                 for axis in range(3):
-                    fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
+                    fext[w + axis * LANES] = _wind(wind, b, axis)
 
 
 @register_jitable(inline="always")

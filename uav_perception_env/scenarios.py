@@ -37,13 +37,18 @@ def facing_yaw(target: np.ndarray, start: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _path_positions(times, positions, velocities, m, which, ts, out):
-    """Position at time ``ts[i]`` of path ``which[i]`` (rows of ``times`` (P, 1, M), ``positions`` and
-    ``velocities`` (P, 1, M, 3)) into ``out[i]``: :func:`~uav_perception_env.motion.path_state`, compiled
-    without fastmath, the same bits as ``BodyPath.state``."""
+def _path_positions(times, positions, velocities, which, ts, out):
+    """Position at time ``ts[i]`` of the path with knot times ``times`` (M,), knot velocities ``velocities``
+    (M, 3) and knot positions ``positions[which[i]]`` (P, M, 3) into ``out[i]``:
+    :func:`~uav_perception_env.motion.path_state`, compiled without fastmath, the same bits as ``BodyPath.state``."""
+    m = times.shape[0]
+    t_knots, p_knots, v_knots = np.empty((1, 1, m)), np.empty((1, 1, m, 3)), np.empty((1, 1, m, 3))
+    t_knots[0, 0] = times
+    v_knots[0, 0] = velocities
     body = np.empty(9)
     for i in range(ts.shape[0]):
-        path_state(times, positions, velocities, which[i], 0, m, ts[i], body)
+        p_knots[0, 0] = positions[which[i]]
+        path_state(t_knots, p_knots, v_knots, 0, 0, m, ts[i], body)
         out[i, 0], out[i, 1], out[i, 2] = body[0], body[1], body[2]
 
 
@@ -201,55 +206,73 @@ class Randomization:
         stream, so each world calls its generator three times in the common case (no redraw) and the
         arithmetic runs for all worlds at once; the numbers are those of one scalar draw after the other.
         """
-        num, m = len(rngs), base.target.num_knots
+        num, m, high = len(rngs), base.target.num_knots, self.obstacle_count[1]
         head = np.empty((num, 2 + 2 * m))
         counts = np.empty(num, dtype=np.int64)
-        tails = []
+        stream = _Stream(num, 3 * high + trailing)  # each world's draws after its count: triples, then trailing
         for w, rng in enumerate(rngs):
-            head[w] = rng.random(2 + 2 * m)
-            counts[w] = rng.integers(self.obstacle_count[0], self.obstacle_count[1] + 1)
-            tails.append(rng.random(3 * int(counts[w]) + trailing))
-        start = np.tile(np.asarray(base.start_position, float), (num, 1))
+            rng.random(out=head[w])
+            counts[w] = rng.integers(self.obstacle_count[0], high + 1)
+            stream.draw(w, rng, 3 * int(counts[w]) + trailing)
+        start = np.empty((num, 3))
+        start[:] = base.start_position
         start[:, :2] += unit_to_range(head[:, :2], -self.start_jitter, self.start_jitter)
         jitter = np.zeros((num, m, 3))
         jitter[:, :, :2] = unit_to_range(head[:, 2:].reshape(num, m, 2), -self.target_jitter, self.target_jitter)
         target = base.target.positions + jitter
         target.setflags(write=False)
-        # The drawn targets' knots as path_state reads them (world w in row w).
-        drawn = (np.tile(base.target.times, (num, 1, 1)), target[:, None],
-                 np.tile(base.target.velocities, (num, 1, 1, 1)))
         if base.task == "track":  # the obstacles cross the reference, which is not drawn
             ref = base.reference
-            guide, lag = (ref.times[None, None], ref.positions[None, None], ref.velocities[None, None]), 0.0
+            guide, lag = (ref.times, ref.positions[None], ref.velocities), 0.0
         else:
-            guide, lag = drawn, self.crossing_lag
+            guide, lag = (base.target.times, target, base.target.velocities), self.crossing_lag
         candidates = _ObstacleCandidates(self, base, guide, lag, start)
-        rows = candidates.evaluate(np.arange(num), tails)
-        high = self.obstacle_count[1]
-        positions, obstacle_velocities = np.zeros((num, high, 3)), np.zeros((num, high, 3))
+        accept, position, velocity = candidates.evaluate(stream.values)
+        chosen = np.zeros((num, high), dtype=np.int64)
         ours = np.empty((num, trailing))
         for w, rng in enumerate(rngs):
             j = 0  # the next triple of world w's stream
             for l in range(int(counts[w])):
                 for _attempt in range(MAX_OBSTACLE_DRAWS):
-                    if 3 * (j + 1) > tails[w].size:  # more redraws than drawn for: draw on, as the scalar loop
-                        tails[w] = np.concatenate([tails[w], rng.random(3 * (j + 1) - tails[w].size)])
-                        rows[w] = candidates.evaluate(np.array([w]), [tails[w]])[0]
+                    if 3 * (j + 1) > stream.length[w]:  # more redraws than drawn for: draw on, as the scalar loop
+                        stream.draw(w, rng, 3 * (j + 1) - stream.length[w])
+                        accept, position, velocity = candidates.evaluate(stream.values)
                     j += 1
-                    if rows[w][0][j - 1]:
+                    if accept[w][j - 1]:
                         break
-                positions[w, l], obstacle_velocities[w, l] = rows[w][1][j - 1], rows[w][2][j - 1]
-            used = 3 * j
-            if tails[w].size < used + trailing:
-                tails[w] = np.concatenate([tails[w], rng.random(used + trailing - tails[w].size)])
-            ours[w] = tails[w][used:used + trailing]
+                chosen[w, l] = j - 1
+            if stream.length[w] < 3 * j + trailing:
+                stream.draw(w, rng, 3 * j + trailing - stream.length[w])
+            ours[w] = stream.values[w, 3 * j:3 * j + trailing]
+        has = np.arange(high) < counts[:, None]
+        rows = np.arange(num)[:, None]
+        positions = np.where(has[..., None], position[rows, chosen], 0.0)
+        obstacle_velocities = np.where(has[..., None], velocity[rows, chosen], 0.0)
         if base.start_yaw is None:
             target_start = np.empty((num, 3))
-            _path_positions(*drawn, m, np.arange(num), np.zeros(num), target_start)
+            _path_positions(base.target.times, target, base.target.velocities, np.arange(num), np.zeros(num),
+                            target_start)
             yaw = facing_yaw(target_start, start)
         else:
             yaw = np.full(num, float(base.start_yaw))
         return Layouts(start, target, counts, positions, obstacle_velocities, yaw), ours
+
+
+class _Stream:
+    """Unit draws of W worlds, world w's in row w (its first ``length[w]``), widened when a world draws on."""
+
+    def __init__(self, num: int, width: int) -> None:
+        self.values = np.full((num, width), 0.5)  # past a world's length: placeholders, never used
+        self.length = [0] * num
+
+    def draw(self, w: int, rng: np.random.Generator, n: int) -> None:
+        """Append world w's next ``n`` unit draws."""
+        end = self.length[w] + n
+        if end > self.values.shape[1]:
+            self.values = np.concatenate([self.values, np.full((self.values.shape[0], end - self.values.shape[1]),
+                                                               0.5)], axis=1)
+        rng.random(out=self.values[w, self.length[w]:end])
+        self.length[w] = end
 
 
 class _ObstacleCandidates:
@@ -262,31 +285,32 @@ class _ObstacleCandidates:
         self.r, self.duration, self.guide, self.lag, self.start = randomization, base.duration, guide, lag, start
         self.min_distance = 2.0 * base.d_min
 
-    def evaluate(self, worlds: np.ndarray, tails: Sequence[np.ndarray]
-                 ) -> list[tuple[list[bool], np.ndarray, np.ndarray]]:
-        """Per world of ``worlds`` (its stream in ``tails``): (accepted, start positions, velocities) per triple."""
-        r, n = self.r, max(t.size // 3 for t in tails)
-        u = np.full((len(tails), n, 3), 0.5)  # past a stream's end: placeholders, never read
-        for i, t in enumerate(tails):
-            k = t.size // 3
-            u[i, :k] = t[:3 * k].reshape(k, 3)
+    def evaluate(self, values: np.ndarray) -> tuple[list[list[bool]], np.ndarray, np.ndarray]:
+        """For each world (row of ``values``) and triple: accepted (lists), start position and velocity (W, J, 3)."""
+        r = self.r
+        num, n = values.shape[0], values.shape[1] // 3
+        u = values[:, :3 * n].reshape(num, n, 3)
         t_cross = unit_to_range(u[..., 0], *r.crossing_window) * self.duration
         heading = unit_to_range(u[..., 1], 0, 2 * np.pi)
         speed = unit_to_range(u[..., 2], *r.obstacle_speed)
-        path = np.zeros_like(worlds) if self.guide[0].shape[0] == 1 else worlds  # one guide for all, or one each
-        points = np.empty((t_cross.size, 3))
-        _path_positions(*self.guide, self.guide[0].shape[-1], np.repeat(path, n),
-                        np.maximum(t_cross - self.lag, 0.0).ravel(), points)
-        velocity = speed[..., None] * np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], axis=-1)
-        position = points.reshape(velocity.shape) - velocity * t_cross[..., None]
-        offset = position - self.start[worlds, None]
-        distance = np.sqrt(np.sum(offset * offset, axis=-1))
+        which = np.zeros(num * n, dtype=np.int64) if self.guide[1].shape[0] == 1 else np.repeat(np.arange(num), n)
+        points = np.empty((num * n, 3))
+        _path_positions(*self.guide, which, np.maximum(t_cross - self.lag, 0.0).ravel(), points)
+        direction = np.zeros((num, n, 3))
+        np.cos(heading, out=direction[..., 0])
+        np.sin(heading, out=direction[..., 1])
+        velocity = speed[..., None] * direction
+        position = points.reshape(num, n, 3) - velocity * t_cross[..., None]
+        offset = position - self.start[:, None]
+        distance = np.sqrt(np.einsum("wjk,wjk->wj", offset, offset))
         accept = distance > self.min_distance
         # The scalar draw tests np.linalg.norm (a BLAS dot, its own rounding): within a few ulp of the bound,
         # decide as it does.
-        for i, j in zip(*np.nonzero(np.abs(distance - self.min_distance) <= _NEAR * self.min_distance), strict=True):
-            accept[i, j] = np.linalg.norm(offset[i, j]) > self.min_distance
-        return [(accept[i].tolist(), position[i], velocity[i]) for i in range(len(tails))]
+        near = np.abs(distance - self.min_distance) <= _NEAR * self.min_distance
+        if near.any():
+            for w, j in zip(*np.nonzero(near), strict=True):
+                accept[w, j] = np.linalg.norm(offset[w, j]) > self.min_distance
+        return accept.tolist(), position, velocity
 
 
 @dataclass(frozen=True, eq=False)

@@ -24,12 +24,12 @@ from .errors import ConfigError, require, require_number
 from .lane_integrator import LANES, LaneLayout, lane_integrator
 from .observation import ObservationLayout
 from .platform import Platform
-from .realism import NUM_GUSTS, Realism
+from .realism import Realism
 from .rewards import RewardWeights
 from .rng import seed_state
 from .scenarios import Scenario
 from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
-from .state import hover_state, state_size
+from .state import GAMMA_START, POS, QUAT, hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
 SIMULATION_RATE = 200.0  # Hz, section 5.1
@@ -171,7 +171,7 @@ class WorldBatch:
         self.state = np.zeros((b, nx))
         self.step_index = np.zeros(b, dtype=np.int64)
         self.plant = np.zeros((b, K.PLANT_SIZE))
-        self.wind = np.zeros((b, 1 + 3 * NUM_GUSTS, 3))
+        self.wind = np.zeros((b, K.WIND_ROWS, 3))
         self.world = np.zeros((b, K.WORLD_SIZE))
         self.path_t = np.zeros((b, nb, knots))
         self.path_p = np.zeros((b, nb, knots, 3))
@@ -276,7 +276,7 @@ class WorldBatch:
         for b, drawn, plant in zip(worlds.tolist(), scenarios, plants, strict=True):
             self.episode_scenarios[b] = drawn
             self.episode_platforms[b] = plant
-        self.wind[worlds] = wind
+        self.wind[worlds] = self._wind_rows(wind)
         self.plant[worlds, K.P_HAS_WIND] = wind.any(axis=(1, 2))
         nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
         self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
@@ -287,9 +287,11 @@ class WorldBatch:
         if layouts is None and not n_plant:
             x0, columns = nominal_x0, self._nominal_column
         else:
-            x0 = np.array([hover_state(plant, np.asarray(drawn.start_position), drawn.initial_yaw())
-                           if layouts is None else hover_state(plant, layouts.start[w], float(layouts.yaw[w]))
-                           for w, (drawn, plant) in enumerate(zip(scenarios, plants, strict=True))])
+            if layouts is None:
+                start, yaw = np.asarray(scenario.start_position, float), scenario.initial_yaw()
+            else:
+                start, yaw = layouts.start, layouts.yaw
+            x0 = self._start_states(start, yaw, np.array([plant.hover_gamma for plant in plants]))
             columns = self._nominal_column if not n_plant else plant_columns(plants)
         self.state[worlds] = x0
         self.step_index[worlds] = 0
@@ -303,6 +305,20 @@ class WorldBatch:
         self.metrics[:, worlds] = 0.0
         self.terms[:, worlds] = 0.0
         self.termination[worlds] = K.TERM_NONE
+
+    def _wind_rows(self, wind: np.ndarray) -> np.ndarray:
+        """The kernel's wind rows (``kernels.WIND_*``) of drawn wind parameters (W, 1 + 3 NUM_GUSTS, 3): each
+        gust's phasor at t = 0 (sin and cos of its phase) and its advance per substep (of 2 pi f dt)."""
+        rows = np.zeros((wind.shape[0], K.WIND_ROWS, 3))
+        rows[:, :K.WIND_PARAMETERS] = wind
+        g = K.NUM_GUSTS
+        phase = wind[:, K.WIND_PHASE:K.WIND_PHASE + g]
+        dt = self.config.control_period / self.config.substeps
+        advance = 2.0 * np.pi * wind[:, K.WIND_FREQ:K.WIND_FREQ + g] * dt
+        for row, value in ((K.WIND_SIN, np.sin(phase)), (K.WIND_COS, np.cos(phase)),
+                           (K.WIND_STEP_SIN, np.sin(advance)), (K.WIND_STEP_COS, np.cos(advance))):
+            rows[:, row:row + g] = value
+        return rows
 
     def _write_drawn_paths(self, worlds: np.ndarray, layouts) -> None:
         """The drawn target knots and obstacles into the path rows of ``worlds`` (which hold the unrandomized
@@ -324,6 +340,16 @@ class WorldBatch:
     @staticmethod
     def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:
         return hover_state(plant, np.asarray(scenario.start_position), scenario.initial_yaw())
+
+    def _start_states(self, start: np.ndarray, yaw: np.ndarray | float, gamma: np.ndarray) -> np.ndarray:
+        """:func:`~uav_perception_env.state.hover_state` of W worlds at once (positions (W, 3) or (3,), yaws (W,)
+        or a scalar, hover gammas (W, K)): at rest, level, facing ``yaw``, the same bits."""
+        x = np.zeros((gamma.shape[0], self.state.shape[1]))
+        x[:, POS] = start
+        x[:, QUAT.start] = np.cos(np.divide(yaw, 2.0))
+        x[:, QUAT.start + 3] = np.sin(np.divide(yaw, 2.0))
+        x[:, GAMMA_START:] = gamma
+        return x
 
     def _world_row(self, scenario: Scenario) -> np.ndarray:
         """The world row of ``scenario`` (memoised on its limits: every draw of a randomization shares them)."""
