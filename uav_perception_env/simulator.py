@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import warnings
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -23,12 +24,12 @@ from .errors import ConfigError, require, require_number
 from .lane_integrator import LANES, LaneLayout, lane_integrator
 from .observation import ObservationLayout
 from .platform import Platform
-from .realism import NUM_GUSTS, Realism
+from .realism import Realism
 from .rewards import RewardWeights
 from .rng import seed_state
 from .scenarios import Scenario
 from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
-from .state import hover_state, state_size
+from .state import GAMMA_START, POS, QUAT, hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
 SIMULATION_RATE = 200.0  # Hz, section 5.1
@@ -128,10 +129,18 @@ def _thread_pool() -> ThreadPoolExecutor:
         return _pool
 
 
+def plant_columns(plants: Sequence[Platform]) -> np.ndarray:
+    """The plants' parameter columns of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`),
+    one row per plant."""
+    num = len(plants)
+    matrices = [np.array([getattr(p, name) for p in plants]).reshape(num, -1)
+                for name in ("inertia", "inertia_inv", "force_matrix", "torque_matrix")]
+    return np.concatenate([np.array([[p.mass, p.gravity] for p in plants]), *matrices], axis=1)
+
+
 def plant_column(plant: Platform) -> np.ndarray:
-    """The plant's parameter column of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`)."""
-    return np.concatenate([[plant.mass, plant.gravity], np.ravel(plant.inertia), np.ravel(plant.inertia_inv),
-                           np.ravel(plant.force_matrix), np.ravel(plant.torque_matrix)])
+    """The plant's parameter column of the lane integrator (:func:`plant_columns` of one plant)."""
+    return plant_columns([plant])[0]
 
 
 class WorldBatch:
@@ -162,7 +171,7 @@ class WorldBatch:
         self.state = np.zeros((b, nx))
         self.step_index = np.zeros(b, dtype=np.int64)
         self.plant = np.zeros((b, K.PLANT_SIZE))
-        self.wind = np.zeros((b, 1 + 3 * NUM_GUSTS, 3))
+        self.wind = np.zeros((b, K.WIND_ROWS, 3))
         self.world = np.zeros((b, K.WORLD_SIZE))
         self.path_t = np.zeros((b, nb, knots))
         self.path_p = np.zeros((b, nb, knots, 3))
@@ -236,51 +245,111 @@ class WorldBatch:
         self._step_blocks = lane_integrator(self.platform.num_rotors).step_blocks
 
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
-        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: at rest, level,
-        rotors at the drawn plant's hover rate (its ``hover_gamma``, computed when the plant is built).
+        """Draw a new episode for world ``b`` from ``rng`` and put its state at the start: :meth:`reset_worlds`
+        of one world."""
+        self.reset_worlds(np.array([b]), [rng])
 
-        The rows of the unrandomized scenario and the nominal plant are built once and copied, so that a
-        vector env's autoresets of unrandomized worlds cost a few array copies each; a drawn scenario's
-        knots are written in place.
+    def reset_worlds(self, worlds: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw a new episode for each world ``worlds[i]`` from ``rngs[i]`` and put its state at the start: at
+        rest, level, rotors at the drawn plant's hover rate (its ``hover_gamma``).
+
+        Each world consumes its generator as a reset of that world alone would, one draw after the other:
+        the scenario's (:meth:`~uav_perception_env.scenarios.Randomization.draw`), the plant's and the wind's
+        (:class:`~uav_perception_env.realism.Realism`), then the seed of its stream; the numbers and all that
+        is built from them are the same bits whichever worlds reset together. The arithmetic runs for all of
+        them at once (an autoreset draws every world that ended in the step together). The rows of the
+        unrandomized scenario and the nominal plant are built once and copied.
         """
-        scenario = self.scenario.sample(rng)
-        plant = self.realism.sample_platform(self.platform, rng)
-        self.episode_scenarios[b] = scenario
-        self.episode_platforms[b] = plant
-        wind = self.realism.sample_wind(rng)
-        self.wind[b] = wind
-        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
-            self.rng[b] = seed_state(rng)
-        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
-        if scenario is self.scenario:
-            self.path_t[b], self.path_p[b], self.path_v[b], self.path_n[b] = path_t, path_p, path_v, path_n
-            self.world[b] = nominal_world
+        worlds = np.asarray(worlds, dtype=np.int64)
+        num, scenario, realism = worlds.size, self.scenario, self.realism
+        n_plant, n_wind = realism.plant_draws, realism.wind_draws
+        if scenario.randomization is None:
+            layouts, scenarios = None, [scenario] * num
+            draws = np.array([rng.random(n_plant + n_wind) for rng in rngs]).reshape(num, n_plant + n_wind)
         else:
-            self._write_paths(b, scenario)
-            self.world[b] = self._world_row(scenario)
-        if plant is self.platform:
-            self.state[b] = nominal_x0 if scenario is self.scenario else self._start_state(scenario, plant)
-            lane_parameters = self._nominal_column
-        else:  # start at the perturbed plant's hover, not the nominal one's
-            self.state[b] = self._start_state(scenario, plant)
-            lane_parameters = plant_column(plant)
-        x0 = self.state[b]
-        self.step_index[b] = 0
-        self.max_steps[b] = self._max_steps
-        self.plant[b, K.P_HAS_WIND] = 1.0 if wind.any() else 0.0
-        block, j = divmod(b, LANES)
+            layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
+            scenarios = layouts.scenarios(scenario)
+        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
+            self.rng[worlds] = [seed_state(rng) for rng in rngs]
+        plants = realism.plants(self.platform, draws[:, :n_plant])
+        wind = realism.winds(draws[:, n_plant:])
+        for b, drawn, plant in zip(worlds.tolist(), scenarios, plants, strict=True):
+            self.episode_scenarios[b] = drawn
+            self.episode_platforms[b] = plant
+        self.wind[worlds] = self._wind_rows(wind)
+        self.plant[worlds, K.P_HAS_WIND] = wind.any(axis=(1, 2))
+        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
+        self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
+            path_t, path_p, path_v, path_n)
+        self.world[worlds] = nominal_world  # a draw keeps its scenario's limits
+        if layouts is not None:
+            self._write_drawn_paths(worlds, layouts)
+        if layouts is None and not n_plant:
+            x0, columns = nominal_x0, self._nominal_column
+        else:
+            if layouts is None:
+                start, yaw = np.asarray(scenario.start_position, float), scenario.initial_yaw()
+            else:
+                start, yaw = layouts.start, layouts.yaw
+            x0 = self._start_states(start, yaw, np.array([plant.hover_gamma for plant in plants]))
+            columns = self._nominal_column if not n_plant else plant_columns(plants)
+        self.state[worlds] = x0
+        self.step_index[worlds] = 0
+        self.max_steps[worlds] = self._max_steps
+        block, j = np.divmod(worlds, LANES)
         lay = self.lane_layout
         self._lanes3[block, :lay.nx, j] = x0
         self._lanes3[block, lay.u:lay.mass, j] = 0.0
-        self._lanes3[block, lay.mass:, j] = lane_parameters
+        self._lanes3[block, lay.mass:, j] = columns
         self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
-        self.metrics[:, b] = 0.0
-        self.terms[:, b] = 0.0
-        self.termination[b] = K.TERM_NONE
+        self.metrics[:, worlds] = 0.0
+        self.terms[:, worlds] = 0.0
+        self.termination[worlds] = K.TERM_NONE
+
+    def _wind_rows(self, wind: np.ndarray) -> np.ndarray:
+        """The kernel's wind rows (``kernels.WIND_*``) of drawn wind parameters (W, 1 + 3 NUM_GUSTS, 3): each
+        gust's phasor at t = 0 (sin and cos of its phase) and its advance per substep (of 2 pi f dt)."""
+        rows = np.zeros((wind.shape[0], K.WIND_ROWS, 3))
+        rows[:, :K.WIND_PARAMETERS] = wind
+        g = K.NUM_GUSTS
+        phase = wind[:, K.WIND_PHASE:K.WIND_PHASE + g]
+        dt = self.config.control_period / self.config.substeps
+        advance = 2.0 * np.pi * wind[:, K.WIND_FREQ:K.WIND_FREQ + g] * dt
+        for row, value in ((K.WIND_SIN, np.sin(phase)), (K.WIND_COS, np.cos(phase)),
+                           (K.WIND_STEP_SIN, np.sin(advance)), (K.WIND_STEP_COS, np.cos(advance))):
+            rows[:, row:row + g] = value
+        return rows
+
+    def _write_drawn_paths(self, worlds: np.ndarray, layouts) -> None:
+        """The drawn target knots and obstacles into the path rows of ``worlds`` (which hold the unrandomized
+        scenario's), as :meth:`_write_paths` writes the drawn scenarios: the knot times and velocities of the
+        target, and the reference, are the unrandomized ones."""
+        obstacle_slots = slice(1, 1 + self.max_obstacles)
+        self.path_t[worlds, obstacle_slots] = 0.0
+        self.path_p[worlds, obstacle_slots] = 0.0
+        self.path_v[worlds, obstacle_slots] = 0.0
+        self.path_n[worlds, obstacle_slots] = 0
+        self.path_p[worlds, 0, :layouts.target.shape[1]] = layouts.target
+        counts = layouts.obstacle_counts
+        for l in range(int(counts.max(initial=0))):
+            has = counts > l
+            self.path_p[worlds[has], 1 + l, 0] = layouts.obstacle_positions[has, l]
+            self.path_v[worlds[has], 1 + l, 0] = layouts.obstacle_velocities[has, l]
+            self.path_n[worlds[has], 1 + l] = 1
 
     @staticmethod
     def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:
         return hover_state(plant, np.asarray(scenario.start_position), scenario.initial_yaw())
+
+    def _start_states(self, start: np.ndarray, yaw: np.ndarray | float, gamma: np.ndarray) -> np.ndarray:
+        """:func:`~uav_perception_env.state.hover_state` of W worlds at once (positions (W, 3) or (3,), yaws (W,)
+        or a scalar, hover gammas (W, K)): at rest, level, facing ``yaw``, the same bits."""
+        x = np.zeros((gamma.shape[0], self.state.shape[1]))
+        x[:, POS] = start
+        x[:, QUAT.start] = np.cos(np.divide(yaw, 2.0))
+        x[:, QUAT.start + 3] = np.sin(np.divide(yaw, 2.0))
+        x[:, GAMMA_START:] = gamma
+        return x
 
     def _world_row(self, scenario: Scenario) -> np.ndarray:
         """The world row of ``scenario`` (memoised on its limits: every draw of a randomization shares them)."""
