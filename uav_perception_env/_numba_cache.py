@@ -14,7 +14,8 @@ serves code compiled for another machine or source.
 Only functions in this package's files (and the generated lane integrators) use this locator;
 everything else keeps numba's default. Importing this module (the package's ``__init__`` does,
 first) installs it, before any kernel is defined. :func:`compile_notice` says on stderr when a
-kernel compiles (the first run), so that a minute of silence is explained.
+kernel compiles (the first run), so that a minute of silence is explained. :func:`inlined` is how the
+kernels' helpers are compiled.
 """
 
 from __future__ import annotations
@@ -24,17 +25,31 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import numba
 from numba.core import caching, event
 from numba.core.caching import _CacheLocator, _SourceFileBackedLocatorMixin
+from numba.extending import register_jitable
 
 _CacheImpl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # renamed in numba 0.61
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def inlined(fn: Callable) -> Callable:
+    """A helper of the kernels (``register_jitable``, still callable from Python), inlined into every caller
+    by LLVM: numba compiles it once per argument types as a function of its own with LLVM's
+    ``alwaysinline`` attribute (``forceinline``), and LLVM inlines it when the caller's module is linked.
+
+    numba's own inlining (``inline="always"``) gave the same machine code but typed the callee's IR again
+    at every call site, nested helpers at every site of every caller: the kernels' cold compile ran 652
+    type inferences and took 295 s on the loaded 2-core machine, against 82 s this way (docs/results.md,
+    "First run"). The callees inherit the caller's compile options (fastmath, error model, no NRT).
+    """
+    return register_jitable(forceinline=True)(fn)
 
 
 def cache_root() -> Path:
@@ -119,7 +134,7 @@ def compile_notice(what: str, after: float = 2.0, every: float = 30.0) -> Iterat
             if done.wait(0.1):
                 return
         said.set()
-        print(f"uav_perception_env: compiling {what}, once (both kernels: about 3 minutes on a busy 2-core "
+        print(f"uav_perception_env: compiling {what}, once (both kernels: about 1.5 minutes on a busy 2-core "
               f"machine); later runs load it from {kernel_cache_dir()} ...", file=sys.stderr, flush=True)
         while not done.wait(every):
             print(f"uav_perception_env: ... {time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba.extending import register_jitable
 
+from ._numba_cache import inlined
 from .errors import ConfigError, require
 from .geometry import rotate, rotate_inverse
 
@@ -63,7 +63,7 @@ class Camera:
         return np.array(rotate(*self.quaternion, 0.0, 0.0, 1.0))
 
 
-@register_jitable(inline="always")
+@inlined
 def point_in_camera(px, py, pz, qw, qx, qy, qz, tx, ty, tz, cam_q, cam_offset):
     """World point t expressed in the camera frame, p^C (inverse of section 4.3.1's formula)."""
     bx, by, bz = rotate_inverse(qw, qx, qy, qz, tx - px, ty - py, tz - pz)
@@ -71,19 +71,19 @@ def point_in_camera(px, py, pz, qw, qx, qy, qz, tx, ty, tz, cam_q, cam_offset):
                           bx - cam_offset[0], by - cam_offset[1], bz - cam_offset[2])
 
 
-@register_jitable(inline="always")
+@inlined
 def fov_linear_residuals(cx, cy, cz, tan_h, tan_v):
     """Linear FoV constraint values g <= 0 (eq. 4.19): (h-, h+, v-, v+)."""
     return (-tan_h * cz - cx, -tan_h * cz + cx, -tan_v * cz - cy, -tan_v * cz + cy)
 
 
-@register_jitable(inline="always")
+@inlined
 def in_field_of_view(cx, cy, cz, tan_h, tan_v):
     """True if the camera point is in front of the camera and inside both FoV angles (4.16-4.19)."""
     return cz > 0.0 and abs(cx) <= tan_h * cz and abs(cy) <= tan_v * cz
 
 
-@register_jitable(inline="always")
+@inlined
 def cos_beta_numeric(cx, cy, cz):
     """cos(beta_tgt) = z^C / ||p^C|| (eq. 4.22); 1 at zero distance by convention."""
     n = (cx * cx + cy * cy + cz * cz) ** 0.5

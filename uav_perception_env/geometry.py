@@ -7,10 +7,10 @@ Quaternions are (w, x, y, z), Hamilton product, and map body to world.
 
 from __future__ import annotations
 
-from numba.extending import register_jitable
+from ._numba_cache import inlined
 
 
-@register_jitable(inline="always")
+@inlined
 def rotate(qw, qx, qy, qz, vx, vy, vz):
     """R(q) v (eq. 3.6-3.7): a body vector expressed in the world frame."""
     r00 = qw * qw + qx * qx - qy * qy - qz * qz
@@ -29,13 +29,13 @@ def rotate(qw, qx, qy, qz, vx, vy, vz):
     )
 
 
-@register_jitable(inline="always")
+@inlined
 def rotate_inverse(qw, qx, qy, qz, vx, vy, vz):
     """R(q)^T v: a world vector expressed in the body frame."""
     return rotate(qw, -qx, -qy, -qz, vx, vy, vz)
 
 
-@register_jitable(inline="always")
+@inlined
 def quat_derivative(qw, qx, qy, qz, wx, wy, wz):
     """q_dot = 1/2 q o (0, omega) with omega in the body frame (eq. 4.6)."""
     return (
@@ -46,7 +46,7 @@ def quat_derivative(qw, qx, qy, qz, wx, wy, wz):
     )
 
 
-@register_jitable(inline="always")
+@inlined
 def matvec3(m, vx, vy, vz):
     """m @ (vx, vy, vz) for a 3x3 numeric matrix ``m``."""
     return (

@@ -42,6 +42,7 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
+from ._numba_cache import inlined
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
 from .lane_integrator import LANES, block_rows
 from .motion import path_state
@@ -103,7 +104,7 @@ OF_REFERENCE_REL, OF_REFERENCE_VEL, OF_HAS_REFERENCE, OF_TIME = (
     field_index(n) for n in ("reference_rel_positions", "reference_velocity", "has_reference", "time"))
 
 
-@register_jitable(inline="always")
+@inlined
 def _wind(wind, b, t, axis):
     f = wind[b, 0, axis]
     for j in range(NUM_GUSTS):
@@ -112,7 +113,7 @@ def _wind(wind, b, t, axis):
     return f
 
 
-@register_jitable(inline="always")
+@inlined
 def _lane_column(b, size):
     """Block of world b in the integrator's buffer, its lane, and the index of its first row."""
     block = b // LANES
@@ -120,7 +121,7 @@ def _lane_column(b, size):
     return block, j, block * size * LANES + j
 
 
-@register_jitable(inline="always")
+@inlined
 def _rotor_input(b, x, action, config, u, metrics):
     """gamma_dot u from the normalised action, with the motor's limits applied and counted.
 
@@ -182,12 +183,12 @@ def _rotor_input(b, x, action, config, u, metrics):
     metrics[M_EFFORT, b] = effort / num_rotors
 
 
-@register_jitable(inline="always")
+@inlined
 def _body(b, j, t, path_t, path_p, path_v, path_n, out):
     path_state(path_t, path_p, path_v, b, j, path_n[b, j], t, out)
 
 
-@register_jitable(inline="always")
+@inlined
 def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_offset, preview, off, obs, metrics,
              obstacle_distances, body):
     """Observation row and the geometric metrics of world b (own state ``x``) at time t; the fields are
@@ -383,7 +384,7 @@ def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
         obs[b, i] += std * gaussian(rng, b)
 
 
-@register_jitable(inline="always")
+@inlined
 def _termination(b, x, metrics, world, config):
     # x * 0 is NaN for an inf or NaN entry and +-0 otherwise: one test instead of a branch per entry
     nonfinite = 0.0
@@ -401,12 +402,12 @@ def _termination(b, x, metrics, world, config):
     return TERM_NONE
 
 
-@register_jitable(inline="always")
+@inlined
 def _finite_or_zero(v):
     return v if v * 0.0 == 0.0 else 0.0
 
 
-@register_jitable(inline="always")
+@inlined
 def _reward(b, metrics, obstacle_distances, world, weights, terminated, terms):
     """The reward terms of world b (stored in ``terms``, a non-finite one as 0) and their sum."""
     target_distance = metrics[M_TARGET_DIST, b]
@@ -472,7 +473,7 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
                     fext[w + axis * LANES] = _wind(wind, b, t0 + s * dt, axis)
 
 
-@register_jitable(inline="always")
+@inlined
 def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs, world, metrics,
                        max_obs, filt, rng, kf):
     """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
@@ -566,19 +567,18 @@ def _drop_stale_cache() -> None:
         pass
 
 
-_COMPILED_SOURCES = ("kernels.py", "lane_integrator.py", "geometry.py", "camera.py", "motion.py", "state.py",
-                     "observation.py", "rng.py", "sensing.py")
+_COMPILED_SOURCES = ("kernels.py", "_numba_cache.py", "lane_integrator.py", "geometry.py", "camera.py", "motion.py",
+                     "state.py", "observation.py", "rng.py", "sensing.py")
 SOURCES_DIGEST = hashlib.sha256(b"".join((Path(__file__).resolve().parent / name).read_bytes()
                                          for name in _COMPILED_SOURCES)).hexdigest()
 """Digest of every source compiled into the kernels (their cache, and the generated modules, key on it)."""
 _drop_stale_cache()
 # fastmath: only fused multiply-add (contract) and reciprocal-multiply for divisions (arcp); no nnan/ninf
 # (the termination test relies on isfinite), no reassociation, so a world's numbers do not depend on the
-# shard it is stepped in (tests); the helpers are inlined (``inline="always"``) so the hot loop passes no
-# array arguments, each into one kernel only: the observation into ``observe_range``, which the step and the
-# reset both call (inlined into both, it was compiled twice, and numba's typing of the inlined code grows
-# faster than its size; measured on the loaded 2-core machine: 544 s for both kernels before, 158 s after, of
-# which numba's front end, typing and inlining, took most, LLVM about 10 s).
+# shard it is stepped in (tests). The helpers are inlined by LLVM (``_numba_cache.inlined``), so the hot
+# loop passes no array arguments; the observation is compiled into one kernel, ``observe_range``, which the
+# step and the reset both call (docs/results.md, "First run": inlined by numba instead, the kernels' cold
+# compile took 295 s on the loaded 2-core machine, 82 s now).
 # _nrt=False: no numba runtime, so no reference counting. With it, passing the batch arrays into the
 # inlined helpers left atomic incref/decref pairs in the loop over worlds: measured 47 % of
 # finish_worlds' time (perf), which took 1.03 ms for 4096 worlds against 0.46 ms without. The price is

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba.extending import register_jitable
 
+from ._numba_cache import inlined
 from .errors import ConfigError, require
 
 
@@ -79,7 +79,7 @@ class BodyPath:
         return BodyPath(self.times, self.positions + np.asarray(offset, dtype=float), self.velocities)
 
 
-@register_jitable(inline="always")
+@inlined
 def path_state(times, positions, velocities, b, j, m, t, out):
     """Write (p, v, a) at time t of path j of world b into out[0:9] (numba-compilable).
 

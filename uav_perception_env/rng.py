@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba.extending import register_jitable
 
+from ._numba_cache import inlined
+
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
@@ -49,7 +51,7 @@ def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 ZIGGURAT_K, ZIGGURAT_W, ZIGGURAT_F = _ziggurat_tables()
 
 
-@register_jitable(inline="always")
+@inlined
 def next_uint64(rng, b):
     """Advance world b's state in ``rng`` (uint64 array) and return the next 64 random bits."""
     s = rng[b] + _GAMMA
@@ -59,7 +61,7 @@ def next_uint64(rng, b):
     return z ^ (z >> _S31)
 
 
-@register_jitable(inline="always")
+@inlined
 def uniform(rng, b):
     """A uniform draw in [0, 1) (53 bits)."""
     return float(next_uint64(rng, b) >> _S11) * _TWO_POW_M53
@@ -86,7 +88,7 @@ def _gaussian_slow(rng, b, hz, iz):
             return hz * ZIGGURAT_W[iz]
 
 
-@register_jitable(inline="always")
+@inlined
 def gaussian(rng, b):
     """A standard normal draw (ziggurat)."""
     z = next_uint64(rng, b)

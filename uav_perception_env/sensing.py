@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba.extending import register_jitable
 
+from ._numba_cache import inlined
 from .errors import ConfigError, require
 from .rng import gaussian, uniform
 
@@ -187,14 +188,14 @@ def measure(rng, b, px, py, pz, rx, ry, rz, sensor, filt, slot):
     filt[b, r0 + 5] = vb + (vr - vb) * wz * wz + floor
 
 
-@register_jitable(inline="always")
+@inlined
 def in_view(cx, cy, cz, tan_h, tan_v, max_range):
     """The sensor can measure a target at camera point (cx, cy, cz): inside the FoV and the range."""
     return (cz > 0.0 and abs(cx) <= tan_h * cz and abs(cy) <= tan_v * cz
             and cx * cx + cy * cy + cz * cz <= max_range * max_range)
 
 
-@register_jitable(inline="always")
+@inlined
 def dropped(rng, b, sensor):
     """A measurement in view is lost (probability ``S_DROPOUT``; no draw when it is 0)."""
     return sensor[S_DROPOUT] > 0.0 and uniform(rng, b) < sensor[S_DROPOUT]

@@ -64,3 +64,23 @@ def test_generated_source_is_straight_line_arithmetic():
     assert "math.sqrt(" in body
     for word in ("for ", "if ", "while ", "np."):
         assert word not in body.split("\n", 1)[1]
+
+
+def test_generated_source_assigns_every_name_once():
+    """One name per value (CasADi reuses its work slots): numba's SSA pass then has nothing to rename,
+    and every name is defined before it is read."""
+    body = generate_source(4).split("for j in range(")[1].split("\n")[1:]
+    targets = [line.split(" = ", 1)[0].strip() for line in body if " = " in line]
+    names = [t for t in targets if not t.startswith("lanes[")]
+    assert len(names) > 500 and len(names) == len(set(names))
+    defined: set[str] = set()
+    for line in body:
+        if " = " not in line:
+            continue
+        target, value = (part.strip() for part in line.split(" = ", 1))
+        for word in value.replace("(", " ").replace(")", " ").split():
+            if word.startswith("w") and word[1:].isdigit():
+                assert word in defined, line
+        if not target.startswith("lanes["):
+            defined.add(target)
+    assert sum(t.startswith("lanes[") for t in targets) == LaneLayout(4).nx
