@@ -11,6 +11,7 @@ ladder acts even when every QP reports ``solved``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,8 +22,8 @@ from uav_perception_env.state import QUAT, RATE, VEL
 
 def cos_tilt(x: np.ndarray) -> np.ndarray:
     """cos of the tilt from level, R_33(q) = 1 - 2 (q_x^2 + q_y^2), of states x (..., n_x)."""
-    q = x[..., QUAT]
-    return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2) / np.maximum(np.sum(q**2, axis=-1), 1e-12)
+    q2 = np.square(x[..., QUAT])
+    return 1.0 - 2.0 * (q2[..., 1] + q2[..., 2]) / np.maximum(np.sum(q2, axis=-1), 1e-12)
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,11 @@ class Envelope:
         if not (np.isfinite(self.max_tilt) and 0 < self.max_tilt <= np.pi):
             raise ConfigError(f"Envelope.max_tilt must be in (0, pi] rad (got {self.max_tilt!r})")
 
+    @cached_property
+    def _cos_limit(self) -> float:
+        """cos(max_tilt) plus a round-off margin: a state with cos_tilt above it is within the tilt limit."""
+        return float(np.cos(self.max_tilt)) + 1e-12
+
     def violation(self, platform: Platform, x: np.ndarray) -> str:
         """'' if every state of x (n_x,) or (M, n_x) is inside, else which bound the first violation breaks."""
         x = np.asarray(x, dtype=float)
@@ -54,15 +60,17 @@ class Envelope:
             x = x[None, :]
         if not np.isfinite(x).all():
             return "non-finite state"
-        speed = float(np.abs(x[:, VEL]).max())
+        # per-axis maxima of |v| and |omega| in one reduction (VEL and RATE are adjacent)
+        peak = np.abs(x[:, VEL.start:RATE.stop]).max(axis=0).tolist()
+        speed = max(peak[: VEL.stop - VEL.start])
         if speed > self.speed_factor * platform.max_speed:
             return f"speed {speed:.2f} m/s > {self.speed_factor * platform.max_speed:.2f}"
-        rate = float(np.abs(x[:, RATE]).max())
+        rate = max(peak[VEL.stop - VEL.start:])
         if rate > self.body_rate_factor * platform.max_body_rate:
             return f"body rate {rate:.2f} rad/s > {self.body_rate_factor * platform.max_body_rate:.2f}"
         # the tilt's arccos only near or past the limit (its cosine, arccos decreasing, with a round-off margin)
         c = float(cos_tilt(x).min())
-        if c < np.cos(self.max_tilt) + 1e-12:
+        if c < self._cos_limit:
             tilt = float(np.arccos(min(max(c, -1.0), 1.0)))
             if tilt > self.max_tilt:
                 return f"tilt {np.degrees(tilt):.0f} deg > {np.degrees(self.max_tilt):.0f}"

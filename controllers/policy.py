@@ -193,7 +193,8 @@ class NMPCPolicy:
             obs = obs[0]
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset({"scenario": self.scenario})
-        if np.all(np.isfinite(obs)):
+        # a sum in float64 is finite exactly when every entry is (a float32 observation cannot overflow it)
+        if np.isfinite(np.add.reduce(obs, axis=None, dtype=np.float64)):
             action = self._predict(obs)
         else:
             action = self._fault_action(obs)
@@ -333,14 +334,16 @@ class NMPCPolicy:
         """Map u_0 = gamma_dot to the env's normalised action (exact inverse of the plant's mapping)."""
         pf = self.platform
         gamma = np.maximum(x0[GAMMA_START:], 0.0)
-        if not np.all(np.isfinite(u0)):
+        if not np.isfinite(np.add.reduce(u0)):
             u0 = self._hover_input(x0)
+        # np.minimum(np.maximum(.)) is np.clip without its Python-level dispatch (same values, NaN kept)
         if self.config.action_mode == "rate":
-            cmd = np.sqrt(np.clip(gamma + u0 * self.config.control_period, pf.omega_min**2, pf.omega_max**2))
+            gamma_next = gamma + u0 * self.config.control_period
+            cmd = np.sqrt(np.minimum(np.maximum(gamma_next, pf.omega_min**2), pf.omega_max**2))
             a = rate_action(pf, cmd)
         else:
             a = acceleration_action(pf, u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2))))
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        return np.minimum(np.maximum(a, -1.0), 1.0).astype(np.float32)
 
     @property
     def qp_status(self) -> QPStatus | None:

@@ -9,6 +9,8 @@ the reference velocity).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from uav_perception_env.errors import ConfigError
@@ -34,7 +36,8 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
         raise ConfigError(f"prediction must be one of {PREDICTIONS} (got {prediction!r})")
     if prediction == "known" and scenario is None:
         raise ConfigError("prediction='known' needs the episode's scenario (pass reset info to NMPCPolicy.reset)")
-    taus = dt * np.arange(horizon + 1)
+    taus = _taus(horizon, dt)
+    tau_col = taus[:, None]
     t = float(fields["time"][0])
     own = np.asarray(fields["position"], dtype=float)
     ps = np.zeros((horizon + 1, layout.size))
@@ -43,21 +46,22 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
     else:
         tgt = own + fields["target_rel_position"]
         vel = np.asarray(fields["target_velocity"], dtype=float)
-        ps[:, layout.target_position] = tgt[None, :] + taus[:, None] * vel[None, :]
+        ps[:, layout.target_position] = tgt[None, :] + tau_col * vel[None, :]
         ps[:, layout.target_velocity] = vel[None, :]
-    rel = np.asarray(fields["obstacle_rel_positions"], dtype=float)
-    vel = np.asarray(fields["obstacle_velocities"], dtype=float)
+    # obstacle slots: observed ones at constant velocity from their observed position, absent ones parked
+    # (all slots in one broadcast: a parked slot adds tau * 0 to its fixed position, exactly)
     mask = np.asarray(fields["obstacle_mask"], dtype=float) > 0.5
-    known = list(scenario.obstacles) if (prediction == "known" and scenario is not None) else []
-    for j in range(layout.num_obstacles):
-        sl = slice(layout.obstacles.start + 3 * j, layout.obstacles.start + 3 * j + 3)
-        if j < mask.size and mask[j]:
-            if j < len(known):
-                ps[:, sl] = known[j].state(t + taus)[0]
-            else:
-                ps[:, sl] = (own + rel[j])[None, :] + taus[:, None] * vel[j][None, :]
-        else:
-            ps[:, sl] = own[None, :] + PARKED_DISTANCE * (1.0 + j)
+    n_obs = layout.num_obstacles
+    seen = np.flatnonzero(mask[:n_obs])
+    anchor = own[None, :] + PARKED_DISTANCE * (1.0 + np.arange(n_obs, dtype=float))[:, None]
+    speed = np.zeros((n_obs, 3))
+    anchor[seen] = own[None, :] + np.asarray(fields["obstacle_rel_positions"], dtype=float)[seen]
+    speed[seen] = np.asarray(fields["obstacle_velocities"], dtype=float)[seen]
+    ps[:, layout.obstacles] = (anchor[None, :, :] + tau_col[:, :, None] * speed[None, :, :]).reshape(horizon + 1, -1)
+    if prediction == "known" and scenario is not None:
+        for j in seen[seen < len(scenario.obstacles)]:
+            start = layout.obstacles.start + 3 * j
+            ps[:, start:start + 3] = scenario.obstacles[j].state(t + taus)[0]
     if scenario is not None and scenario.reference is not None:
         p, v, a = scenario.reference.state(t + taus)
         ps[:, layout.reference_position] = p
@@ -79,6 +83,14 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
     if model_error is not None:
         ps[:, layout.model_error] = np.asarray(model_error, dtype=float)[None, :]
     return ps
+
+
+@functools.lru_cache(maxsize=16)
+def _taus(horizon: int, dt: float) -> np.ndarray:
+    """tau_i = i dt, i = 0..N (read-only, cached per horizon and dt)."""
+    taus = dt * np.arange(horizon + 1)
+    taus.flags.writeable = False
+    return taus
 
 
 def unpack(layout: ObservationLayout, obs: np.ndarray) -> dict[str, np.ndarray]:

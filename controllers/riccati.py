@@ -224,7 +224,9 @@ class RiccatiBackend:
         self.qp = qp
         dims = RiccatiDims(nx, nu, ns, ng, nbx)
         self.x, self.u, self.s = np.zeros((N + 1) * nx), np.zeros(N * nu), np.zeros(N * ns)
-        self.solution = np.zeros(self.x.size + self.u.size + self.s.size)
+        self._parts = (self.x, self.u, self.s)
+        self._no_duals = np.zeros(0)
+        self._no_duals.flags.writeable = False
         self._lam, self._t = np.zeros((N + 1) * dims.mrow), np.zeros((N + 1) * dims.mrow)
         self._info = np.zeros(8)
         self._lib = RiccatiLibrary(dims)
@@ -242,12 +244,8 @@ class RiccatiBackend:
         code = RiccatiStatus(int(self._solve_c()))
         info = self._info
         status = QP_STATUS[code]
-        z = self.solution
-        nxs, nus = self.x.size, self.u.size
-        z[:nxs] = self.x
-        z[nxs:nxs + nus] = self.u
-        z[nxs + nus:] = self.s
+        z = np.concatenate(self._parts)
         if status.usable and not np.isfinite(np.add.reduce(z)):
             status = QPStatus.NON_FINITE
-        return QPResult(status, z.copy(), np.zeros(0), int(info[1]), float(info[3]), time.perf_counter() - t0,
+        return QPResult(status, z, self._no_duals, int(info[1]), float(info[3]), time.perf_counter() - t0,
                         f"riccati {code.name.lower()}, mu {info[2]:.2e}")
