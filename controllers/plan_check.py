@@ -10,6 +10,7 @@ ladder acts even when every QP reports ``solved``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -24,6 +25,12 @@ def cos_tilt(x: np.ndarray) -> np.ndarray:
     """cos of the tilt from level, R_33(q) = 1 - 2 (q_x^2 + q_y^2), of states x (..., n_x)."""
     q2 = np.square(x[..., QUAT])
     return 1.0 - 2.0 * (q2[..., 1] + q2[..., 2]) / np.maximum(np.sum(q2, axis=-1), 1e-12)
+
+
+def _cos_tilt_scalar(q: list[float]) -> float:
+    """:func:`cos_tilt` of one quaternion given as floats (the same operations in the same order)."""
+    q2 = [a * a for a in q]
+    return 1.0 - 2.0 * (q2[1] + q2[2]) / max(((q2[0] + q2[1]) + q2[2]) + q2[3], 1e-12)
 
 
 @dataclass(frozen=True)
@@ -56,12 +63,18 @@ class Envelope:
     def violation(self, platform: Platform, x: np.ndarray) -> str:
         """'' if every state of x (n_x,) or (M, n_x) is inside, else which bound the first violation breaks."""
         x = np.asarray(x, dtype=float)
-        if x.ndim == 1:
-            x = x[None, :]
-        if not np.isfinite(x).all():
-            return "non-finite state"
-        # per-axis maxima of |v| and |omega| in one reduction (VEL and RATE are adjacent)
-        peak = np.abs(x[:, VEL.start:RATE.stop]).max(axis=0).tolist()
+        if x.ndim == 1:  # one state (the measured x_0): its few entries as Python floats, no array calls
+            v = x.tolist()
+            if not math.isfinite(sum(v)):
+                return "non-finite state"
+            peak = [abs(a) for a in v[VEL.start:RATE.stop]]
+            c = _cos_tilt_scalar(v[QUAT])
+        else:
+            if not np.isfinite(x).all():
+                return "non-finite state"
+            # per-axis maxima of |v| and |omega| in one reduction (VEL and RATE are adjacent)
+            peak = np.abs(x[:, VEL.start:RATE.stop]).max(axis=0).tolist()
+            c = None
         speed = max(peak[: VEL.stop - VEL.start])
         if speed > self.speed_factor * platform.max_speed:
             return f"speed {speed:.2f} m/s > {self.speed_factor * platform.max_speed:.2f}"
@@ -69,7 +82,7 @@ class Envelope:
         if rate > self.body_rate_factor * platform.max_body_rate:
             return f"body rate {rate:.2f} rad/s > {self.body_rate_factor * platform.max_body_rate:.2f}"
         # the tilt's arccos only near or past the limit (its cosine, arccos decreasing, with a round-off margin)
-        c = float(cos_tilt(x).min())
+        c = float(cos_tilt(x).min()) if c is None else c
         if c < self._cos_limit:
             tilt = float(np.arccos(min(max(c, -1.0), 1.0)))
             if tilt > self.max_tilt:

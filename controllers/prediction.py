@@ -37,31 +37,39 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
     if prediction == "known" and scenario is None:
         raise ConfigError("prediction='known' needs the episode's scenario (pass reset info to NMPCPolicy.reset)")
     taus = _taus(horizon, dt)
-    tau_col = taus[:, None]
     t = float(fields["time"][0])
     own = np.asarray(fields["position"], dtype=float)
-    ps = np.zeros((horizon + 1, layout.size))
+    # every column is affine in tau here: p_i = base + tau_i * rate (constant velocity; a fixed value adds
+    # tau * 0, exactly), built on (n_p,) vectors and broadcast once; the known paths and the reference
+    # overwrite their columns below
+    base, rate = np.zeros(layout.size), np.zeros(layout.size)
+    if prediction != "known":
+        vel = np.asarray(fields["target_velocity"], dtype=float)
+        base[layout.target_position] = own + fields["target_rel_position"]
+        rate[layout.target_position] = vel
+        base[layout.target_velocity] = vel
+    rel = np.asarray(fields["obstacle_rel_positions"], dtype=float)
+    vel = np.asarray(fields["obstacle_velocities"], dtype=float)
+    mask = (np.asarray(fields["obstacle_mask"], dtype=float) > 0.5).tolist()
+    for j in range(layout.num_obstacles):
+        sl = slice(layout.obstacles.start + 3 * j, layout.obstacles.start + 3 * j + 3)
+        if j < len(mask) and mask[j]:
+            base[sl] = own + rel[j]
+            rate[sl] = vel[j]
+        else:
+            base[sl] = own + PARKED_DISTANCE * (1.0 + j)
+    base[layout.reference_position] = own
+    base[layout.target_distance] = d_target
+    base[layout.d_min] = d_min
+    if model_error is not None:
+        base[layout.model_error] = np.asarray(model_error, dtype=float)
+    ps = base + taus[:, None] * rate
     if prediction == "known":
         ps[:, layout.target_position], ps[:, layout.target_velocity], _ = scenario.target.state(t + taus)
-    else:
-        tgt = own + fields["target_rel_position"]
-        vel = np.asarray(fields["target_velocity"], dtype=float)
-        ps[:, layout.target_position] = tgt[None, :] + tau_col * vel[None, :]
-        ps[:, layout.target_velocity] = vel[None, :]
-    # obstacle slots: observed ones at constant velocity from their observed position, absent ones parked
-    # (all slots in one broadcast: a parked slot adds tau * 0 to its fixed position, exactly)
-    mask = np.asarray(fields["obstacle_mask"], dtype=float) > 0.5
-    n_obs = layout.num_obstacles
-    seen = np.flatnonzero(mask[:n_obs])
-    anchor = own[None, :] + PARKED_DISTANCE * (1.0 + np.arange(n_obs, dtype=float))[:, None]
-    speed = np.zeros((n_obs, 3))
-    anchor[seen] = own[None, :] + np.asarray(fields["obstacle_rel_positions"], dtype=float)[seen]
-    speed[seen] = np.asarray(fields["obstacle_velocities"], dtype=float)[seen]
-    ps[:, layout.obstacles] = (anchor[None, :, :] + tau_col[:, :, None] * speed[None, :, :]).reshape(horizon + 1, -1)
-    if prediction == "known" and scenario is not None:
-        for j in seen[seen < len(scenario.obstacles)]:
-            start = layout.obstacles.start + 3 * j
-            ps[:, start:start + 3] = scenario.obstacles[j].state(t + taus)[0]
+        for j, path in enumerate(scenario.obstacles[: min(len(mask), layout.num_obstacles)]):
+            if mask[j]:
+                start = layout.obstacles.start + 3 * j
+                ps[:, start:start + 3] = path.state(t + taus)[0]
     if scenario is not None and scenario.reference is not None:
         p, v, a = scenario.reference.state(t + taus)
         ps[:, layout.reference_position] = p
@@ -76,12 +84,6 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
         beyond = taus > pt[-1]
         ps[beyond, layout.reference_position] = pts[-1] + (taus[beyond] - pt[-1])[:, None] * ref_v[None, :]
         ps[:, layout.reference_velocity] = ref_v[None, :]
-    else:
-        ps[:, layout.reference_position] = own[None, :]
-    ps[:, layout.target_distance] = d_target
-    ps[:, layout.d_min] = d_min
-    if model_error is not None:
-        ps[:, layout.model_error] = np.asarray(model_error, dtype=float)[None, :]
     return ps
 
 
