@@ -538,20 +538,19 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     for (int i = 0; i < NU; i++)
                         for (int j = 0; j < NXP; j++) W->K[i][j] = -Y[i][j];
                     if (k > 0) { /* P = M_xx + A' P A + Qux' K, row by row, then its upper triangle mirrored */
-                        for (int i = 0; i < NX; i++) { /* columns from the 4-block holding the diagonal on */
-                            const int j0 = i / 4 * 4;
+                        for (int i = 0; i < NX; i++) {
                             double acc[NXP];
-                            for (int j = j0; j < NXP; j++) acc[j] = j < NX ? W->M[i][j] : 0.0;
+                            for (int j = 0; j < NXP; j++) acc[j] = j < NX ? W->M[i][j] : 0.0;
                             for (int l = 0; l < NX; l++) {
                                 double ali = Ap[l][i];
                                 if (ali == 0.0) continue;
-                                for (int j = j0; j < NXP; j++) acc[j] += ali * PA[l][j];
+                                for (int j = 0; j < NXP; j++) acc[j] += ali * PA[l][j];
                             }
                             for (int l = 0; l < NU; l++) {
                                 double qi = W->Qux[l][i];
-                                for (int j = j0; j < NXP; j++) acc[j] += qi * W->K[l][j];
+                                for (int j = 0; j < NXP; j++) acc[j] += qi * W->K[l][j];
                             }
-                            for (int j = j0; j < NXP; j++) W->P[i][j] = acc[j];
+                            for (int j = 0; j < NXP; j++) W->P[i][j] = acc[j];
                         }
                         for (int i = 0; i < NX; i++)
                             for (int j = i + 1; j < NX; j++) W->P[j][i] = W->P[i][j];
