@@ -8,7 +8,9 @@ parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same
 parameters and initial guess) every ``--ipopt-every`` steps of the same run; the ratio uses
 the medians. The Python share is the part of a step outside the compiled C (the stage-QP
 linearisation, the QP solver, the model step in ``shift``), timed around those calls; p99/median
-measures the tail. The machine may be shared: run it a couple of times.
+measures the tail. The machine may be shared: run it a couple of times. The thread-CPU rows (the step and
+its Python part in this thread's CPU time, which other processes do not inflate) bound what a
+second thread can overlap under load: the Python part holds the GIL.
 """
 
 from __future__ import annotations
@@ -40,14 +42,16 @@ class CTimer:
 
     def __init__(self) -> None:
         self.seconds = 0.0
+        self.cpu_seconds = 0.0  # this thread's CPU time inside them (what other processes take is not in it)
 
     def wrap(self, owner: object, attr: str) -> None:
         fun = getattr(owner, attr)
 
         def timed(*args):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             out = fun(*args)
             self.seconds += time.perf_counter() - t0
+            self.cpu_seconds += time.thread_time() - c0
             return out
 
         setattr(owner, attr, timed)
@@ -92,6 +96,7 @@ def main(argv=None) -> dict:
     phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
                                       "qp_update": [], "qp": []}
     ipopt_ms, ipopt_ok, qp_iters, python_ms, gc_passes = [], [], [], [], []
+    python_cpu_ms, step_cpu_ms = [], []  # thread CPU time: robust to other processes on the machine
     timer = compiled_calls(policy)
     collections = [0]  # garbage-collector passes started, to tell gc pauses from slow QPs in the tail
 
@@ -103,8 +108,10 @@ def main(argv=None) -> dict:
     while True:
         guess = (policy.solver.xs.copy(), policy.solver.ws.copy())
         first = step == 0
-        c_before, gc_before = timer.seconds, collections[0]
+        c_before, cpu_c_before, gc_before = timer.seconds, timer.cpu_seconds, collections[0]
+        cpu_before = time.thread_time()
         action, _ = policy.predict(obs)
+        cpu_step = time.thread_time() - cpu_before
         li = policy.last_info
         if not first:  # the first step runs extra SQP iterations from a hover guess
             for k in phases:
@@ -112,6 +119,8 @@ def main(argv=None) -> dict:
                     phases[k].append(li["times"][k] * 1e3)
             qp_iters.append(li["qp_iterations"])
             python_ms.append((li["times"]["total"] - (timer.seconds - c_before)) * 1e3)
+            python_cpu_ms.append((cpu_step - (timer.cpu_seconds - cpu_c_before)) * 1e3)
+            step_cpu_ms.append(cpu_step * 1e3)
             gc_passes.append(collections[0] - gc_before)
         if not first and step % args.ipopt_every == 0:
             x0 = policy.layout.own_state(obs)
@@ -132,6 +141,8 @@ def main(argv=None) -> dict:
         "obstacle_slots": policy.ocp.options.num_obstacles, "steps": step, "host": host.node(),
         "rti": rti, "python": stats(python_ms),
         "python_share": float(np.sum(python_ms) / np.sum(phases["total"])),
+        "python_cpu": stats(python_cpu_ms), "step_cpu": stats(step_cpu_ms),
+        "python_cpu_share": float(np.sum(python_cpu_ms) / np.sum(step_cpu_ms)),
         "p99_over_median": rti["p99_ms"] / rti["median_ms"],
         "phases": {k: stats(v) for k, v in phases.items() if v and k != "total"},
         "qp_iterations": stats(qp_iters) if qp_iters else {},
@@ -146,6 +157,8 @@ def main(argv=None) -> dict:
     result["ipopt_over_rti_median"] = result["ipopt"]["median_ms"] / rti["median_ms"]
     rows = [("RTI step (total, from Python)", rti)] + [(f"  {k}", v) for k, v in result["phases"].items()]
     rows.append(("  Python (outside compiled calls)", result["python"]))
+    rows.append(("RTI step, thread CPU time", result["step_cpu"]))
+    rows.append(("  Python, thread CPU time", result["python_cpu"]))
     rows.append(("IPOPT (same OCP, same run)", result["ipopt"]))
     print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} kinematic={args.kinematic} "
           f"steps={step}")
@@ -155,7 +168,8 @@ def main(argv=None) -> dict:
         print(f"| {name:34s} | {s['median_ms']:.2f} | {s['p95_ms']:.2f} | {s['p99_ms']:.2f} | {s['max_ms']:.2f} |")
     print(f"IPOPT / RTI (medians): {result['ipopt_over_rti_median']:.1f}x; "
           f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}; "
-          f"Python share {100 * result['python_share']:.1f} %; p99/median {result['p99_over_median']:.2f}")
+          f"Python share {100 * result['python_share']:.1f} % (of thread CPU time "
+          f"{100 * result['python_cpu_share']:.1f} %); p99/median {result['p99_over_median']:.2f}")
     tail = result["tail"]
     print(f"steps above p95: QP iterations mean {tail['qp_iterations_slow_mean']:.2f} (all steps "
           f"{tail['qp_iterations_mean']:.2f}); with a gc pass {100 * tail['gc_fraction_slow']:.0f} % (all steps "
