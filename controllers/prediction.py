@@ -9,6 +9,8 @@ the reference velocity).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from uav_perception_env.errors import ConfigError
@@ -34,30 +36,40 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
         raise ConfigError(f"prediction must be one of {PREDICTIONS} (got {prediction!r})")
     if prediction == "known" and scenario is None:
         raise ConfigError("prediction='known' needs the episode's scenario (pass reset info to NMPCPolicy.reset)")
-    taus = dt * np.arange(horizon + 1)
+    taus = _taus(horizon, dt)
     t = float(fields["time"][0])
     own = np.asarray(fields["position"], dtype=float)
-    ps = np.zeros((horizon + 1, layout.size))
-    if prediction == "known":
-        ps[:, layout.target_position], ps[:, layout.target_velocity], _ = scenario.target.state(t + taus)
-    else:
-        tgt = own + fields["target_rel_position"]
+    # every column is affine in tau here: p_i = base + tau_i * rate (constant velocity; a fixed value adds
+    # tau * 0, exactly), built on (n_p,) vectors and broadcast once; the known paths and the reference
+    # overwrite their columns below
+    base, rate = np.zeros(layout.size), np.zeros(layout.size)
+    if prediction != "known":
         vel = np.asarray(fields["target_velocity"], dtype=float)
-        ps[:, layout.target_position] = tgt[None, :] + taus[:, None] * vel[None, :]
-        ps[:, layout.target_velocity] = vel[None, :]
+        base[layout.target_position] = own + fields["target_rel_position"]
+        rate[layout.target_position] = vel
+        base[layout.target_velocity] = vel
     rel = np.asarray(fields["obstacle_rel_positions"], dtype=float)
     vel = np.asarray(fields["obstacle_velocities"], dtype=float)
-    mask = np.asarray(fields["obstacle_mask"], dtype=float) > 0.5
-    known = list(scenario.obstacles) if (prediction == "known" and scenario is not None) else []
+    mask = (np.asarray(fields["obstacle_mask"], dtype=float) > 0.5).tolist()
     for j in range(layout.num_obstacles):
         sl = slice(layout.obstacles.start + 3 * j, layout.obstacles.start + 3 * j + 3)
-        if j < mask.size and mask[j]:
-            if j < len(known):
-                ps[:, sl] = known[j].state(t + taus)[0]
-            else:
-                ps[:, sl] = (own + rel[j])[None, :] + taus[:, None] * vel[j][None, :]
+        if j < len(mask) and mask[j]:
+            base[sl] = own + rel[j]
+            rate[sl] = vel[j]
         else:
-            ps[:, sl] = own[None, :] + PARKED_DISTANCE * (1.0 + j)
+            base[sl] = own + PARKED_DISTANCE * (1.0 + j)
+    base[layout.reference_position] = own
+    base[layout.target_distance] = d_target
+    base[layout.d_min] = d_min
+    if model_error is not None:
+        base[layout.model_error] = np.asarray(model_error, dtype=float)
+    ps = base + taus[:, None] * rate
+    if prediction == "known":
+        ps[:, layout.target_position], ps[:, layout.target_velocity], _ = scenario.target.state(t + taus)
+        for j, path in enumerate(scenario.obstacles[: min(len(mask), layout.num_obstacles)]):
+            if mask[j]:
+                start = layout.obstacles.start + 3 * j
+                ps[:, start:start + 3] = path.state(t + taus)[0]
     if scenario is not None and scenario.reference is not None:
         p, v, a = scenario.reference.state(t + taus)
         ps[:, layout.reference_position] = p
@@ -72,13 +84,15 @@ def horizon_parameters(fields: dict[str, np.ndarray], layout: ParameterLayout, h
         beyond = taus > pt[-1]
         ps[beyond, layout.reference_position] = pts[-1] + (taus[beyond] - pt[-1])[:, None] * ref_v[None, :]
         ps[:, layout.reference_velocity] = ref_v[None, :]
-    else:
-        ps[:, layout.reference_position] = own[None, :]
-    ps[:, layout.target_distance] = d_target
-    ps[:, layout.d_min] = d_min
-    if model_error is not None:
-        ps[:, layout.model_error] = np.asarray(model_error, dtype=float)[None, :]
     return ps
+
+
+@functools.lru_cache(maxsize=16)
+def _taus(horizon: int, dt: float) -> np.ndarray:
+    """tau_i = i dt, i = 0..N (read-only, cached per horizon and dt)."""
+    taus = dt * np.arange(horizon + 1)
+    taus.flags.writeable = False
+    return taus
 
 
 def unpack(layout: ObservationLayout, obs: np.ndarray) -> dict[str, np.ndarray]:
