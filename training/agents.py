@@ -12,7 +12,8 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 - ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)
-- a path to a ``.zip`` saved by :func:`training.train.train` (or a run directory: its ``best_model.zip``)
+- a path to a ``.zip`` saved by :func:`training.train.train` (or a run directory: its ``best_model.zip``);
+  a lean PPO run's (:mod:`training.lean_ppo`) acts through :class:`training.lean_ppo.LeanAgentPolicy`
 """
 
 from __future__ import annotations
@@ -162,4 +163,8 @@ def make_policy(spec: str, env: gym.Env) -> BasePolicy:
         return RandomPolicy(env)
     if spec in BASE_POLICIES:
         return make_base_policy(spec, env)
+    if saved_config(spec).algo == "lean_ppo":
+        from .lean_ppo import LeanAgentPolicy
+
+        return LeanAgentPolicy(spec, env)
     return AgentPolicy(spec, env)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from importlib import metadata
@@ -195,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="train a PPO/SAC (or residual) agent", description="Train an agent; saves "
                        "final_model.zip, best_model.zip, the VecNormalize statistics, checkpoints, evaluations "
                        "and TensorBoard logs under --out.")
-    t.add_argument("--algo", choices=ALGOS, default=None, help="algorithm (default: sac with --residual, else ppo)")
+    t.add_argument("--algo", choices=ALGOS, default=None,
+                   help="ppo, sac (stable-baselines3) or lean_ppo (training.lean_ppo: torch PPO over many batched "
+                        "worlds, action history, asymmetric critic; pure RL) (default: sac with --residual, else ppo)")
     t.add_argument("--residual", action="store_true", help="train a residual agent on top of --base")
     t.add_argument("--base", choices=BASE_POLICIES, default="nmpc", help="residual base policy (default: nmpc)")
     _add_common_env(t, multiple=False)
@@ -391,6 +394,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     Bad input (an unknown field, a value of the wrong type or out of range, a missing file) ends
     with one line naming it and exit code 2; a missing optional dependency with one line and 1.
     """
+    # Passive OpenMP waits (before torch loads): spinning threads stall small networks on a busy machine
+    # (see training.lean_ppo).
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command in ("evaluate", "benchmark"):

@@ -35,7 +35,7 @@ from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
 
 from uav_perception_env.errors import ConfigError
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "lean_ppo")
 NMPC_BASES: dict[str, tuple[bool, str | None]] = {
     "nmpc": (False, None),
     "nmpc_offset_free": (True, None),
@@ -327,12 +327,79 @@ class ResidualConfig:
 
 
 @dataclass
+class LeanPPOConfig:
+    """The lean torch PPO over the batched vector env (:mod:`training.lean_ppo`), and what its agent sees.
+
+    PPO over many worlds with short rollouts, large minibatches and small tanh networks, so that the
+    learner keeps up with the batched env (``bench/rl_throughput.py``). The four last fields are the
+    pure-RL-under-mismatch ingredients (issue 14), applied as env wrappers
+    (:mod:`uav_perception_env.wrappers`, :mod:`training.observers`).
+
+    Attributes:
+        learning_rate: Adam's step size (annealed linearly to 0 if ``anneal_lr``).
+        num_steps: steps per world per rollout (the rollout is ``num_steps x env.n_envs`` env steps).
+        num_minibatches: minibatches per epoch.
+        update_epochs: passes over each rollout.
+        gamma, gae_lambda: discount and GAE's lambda.
+        clip_coef: PPO's ratio clip.
+        ent_coef, vf_coef: entropy and value-loss weights.
+        max_grad_norm: global gradient-norm clip.
+        log_std_init: the Gaussian's initial log std (state-independent, learned).
+        actor_arch, critic_arch: hidden widths of the tanh MLPs.
+        anneal_lr: decay the learning rate linearly to 0 over the run.
+        action_history: H, the last H env actions appended to the actor's (and critic's) observation
+            (:class:`~uav_perception_env.wrappers.VectorActionHistoryObservation`); 0: none.
+        disturbance: append the model-error estimate (:class:`~training.observers.VectorDisturbanceObservation`).
+        privileged_critic: the critic also sees ``info["privileged"]`` (plant factors, wind, true target and
+            own state, :data:`~uav_perception_env.wrappers.PRIVILEGED_FIELDS`); the actor never does.
+        violation_penalty: training-only ``-w n`` per step, n the body-rate and speed bounds violated
+            (:class:`~uav_perception_env.wrappers.VectorViolationPenalty`); 0: off.
+    """
+
+    SECTION: ClassVar[str] = "lean_ppo"
+
+    learning_rate: float = 3e-4
+    num_steps: int = 32
+    num_minibatches: int = 8
+    update_epochs: int = 5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_coef: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    log_std_init: float = -1.0
+    actor_arch: tuple[int, ...] = (64, 64)
+    critic_arch: tuple[int, ...] = (128, 128)
+    anneal_lr: bool = False
+    action_history: int = 16
+    disturbance: bool = True
+    privileged_critic: bool = True
+    violation_penalty: float = 0.5
+
+    def __post_init__(self) -> None:
+        _validate_fields(self)
+        for name in ("learning_rate", "num_steps", "num_minibatches", "update_epochs", "gamma", "clip_coef",
+                     "max_grad_norm"):
+            _positive(f"lean_ppo.{name}", getattr(self, name))
+        if not 0 <= self.gae_lambda <= 1:
+            raise ConfigError(f"lean_ppo.gae_lambda must be in [0, 1] (got {self.gae_lambda!r})")
+        for name in ("ent_coef", "vf_coef", "action_history", "violation_penalty"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"lean_ppo.{name} must be >= 0 (got {getattr(self, name)!r})")
+        for name in ("actor_arch", "critic_arch"):
+            if not getattr(self, name) or min(getattr(self, name)) < 1:
+                raise ConfigError(f"lean_ppo.{name} must be a non-empty list of widths >= 1 "
+                                  f"(got {getattr(self, name)!r})")
+
+
+@dataclass
 class TrainConfig:
     """One training run.
 
     Attributes:
-        algo: ``"ppo"`` or ``"sac"``.
-        env, ppo, sac, residual: the parts above (only the chosen algo's is used).
+        algo: ``"ppo"``, ``"sac"`` (stable-baselines3) or ``"lean_ppo"`` (:mod:`training.lean_ppo`).
+        env, ppo, sac, residual, lean_ppo: the parts above (only the chosen algo's is used).
         total_timesteps: env steps over all worlds.
         seed: seeds torch, numpy and the envs (world i of the training env gets seed + i,
             the evaluation env seed + 10_000).
@@ -353,6 +420,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     residual: ResidualConfig = field(default_factory=ResidualConfig)
+    lean_ppo: LeanPPOConfig = field(default_factory=LeanPPOConfig)
     total_timesteps: int = 200_000
     seed: int = 0
     eval_freq: int = 20_000
@@ -374,23 +442,27 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be an integer >= 0 (got {getattr(self, name)!r})")
         _positive("eval_episodes", self.eval_episodes)
         _positive("torch_threads", self.torch_threads)
+        if self.algo == "lean_ppo" and self.residual.enabled:
+            raise ConfigError("algo 'lean_ppo' trains pure RL only; residual agents train with 'ppo' or 'sac'")
         if self.total_timesteps < self.rollout_steps:
             raise ConfigError(
                 f"total_timesteps must be at least one rollout of {self.rollout_steps} env steps "
-                + (f"(ppo.n_steps {self.ppo.n_steps} x env.n_envs {self.env.n_envs})" if self.algo == "ppo" else
-                   f"(sac.train_freq {self.sac.train_freq} x env.n_envs {self.env.n_envs})")
+                + f"({self._rollout_field} {self.rollout_steps // self.env.n_envs} x env.n_envs {self.env.n_envs})"
                 + f" (got {self.total_timesteps}); raise it or lower those")
 
     @property
-    def algo_config(self) -> PPOConfig | SACConfig:
-        return self.ppo if self.algo == "ppo" else self.sac
+    def algo_config(self) -> PPOConfig | SACConfig | LeanPPOConfig:
+        return getattr(self, self.algo)
 
     @property
     def rollout_steps(self) -> int:
         """Env steps (all worlds) between two of the algorithm's stops: PPO collects ``n_steps`` per
-        world before an update, SAC ``train_freq`` steps per world."""
-        per_world = self.ppo.n_steps if self.algo == "ppo" else self.sac.train_freq
-        return per_world * self.env.n_envs
+        world before an update, SAC ``train_freq`` steps per world, lean PPO ``num_steps``."""
+        return getattr(self.algo_config, self._rollout_field.partition(".")[2]) * self.env.n_envs
+
+    @property
+    def _rollout_field(self) -> str:
+        return {"ppo": "ppo.n_steps", "sac": "sac.train_freq", "lean_ppo": "lean_ppo.num_steps"}[self.algo]
 
     @property
     def planned_timesteps(self) -> int:
@@ -429,7 +501,8 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
 
-SECTIONS: dict[str, type] = {"env": EnvConfig, "ppo": PPOConfig, "sac": SACConfig, "residual": ResidualConfig}
+SECTIONS: dict[str, type] = {"env": EnvConfig, "ppo": PPOConfig, "sac": SACConfig, "residual": ResidualConfig,
+                             "lean_ppo": LeanPPOConfig}
 """The parts of a :class:`TrainConfig`, by field name."""
 
 
@@ -507,6 +580,8 @@ ENV_OVERRIDES: dict[tuple[str, str], dict[str, Any]] = {
                           "residual.actor_lr_scale": 0.1},
     ("ppo", "residual"): {"env.n_envs": 2, "env.hover_band": None, "ppo.n_steps": 1024, "eval_freq": 10_000,
                           "eval_episodes": 3},
+    # Lean PPO: many worlds (one numba call steps them all on 2 threads), torch on 2 threads.
+    ("lean_ppo", "*"): {"env.n_envs": 1024, "torch_threads": 2, "eval_freq": 500_000, "checkpoint_freq": 0},
     ("ppo", "UAVPerception/FollowObstacles-v0"): {"ppo.gamma": 0.995},
     ("ppo", "UAVPerception/FollowObstaclesRandom-v0"): {"ppo.gamma": 0.995},
 }

@@ -189,7 +189,19 @@ def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
 
 
 def train(cfg: TrainConfig) -> TrainResult:
-    """Run one training job; see the module docstring for what it writes under ``cfg.out``."""
+    """Run one training job; see the module docstring for what it writes under ``cfg.out``.
+
+    ``algo="lean_ppo"`` runs :func:`training.lean_ppo.train_lean_ppo` (the same files, its own model format).
+    """
+    if cfg.algo == "lean_ppo":
+        from .lean_ppo import train_lean_ppo
+
+        lean = train_lean_ppo(cfg)
+        out = Path(cfg.out)
+        best = out / "best_model.zip"
+        return TrainResult(out=out, final_model=out / "final_model.zip", vecnormalize=None,
+                           best_model=best if best.exists() else None, wall_time=lean.wall_time,
+                           timesteps=lean.timesteps)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     cfg.save(out / "config.json")
