@@ -358,10 +358,10 @@ class LeanPPOConfig:
 
     SECTION: ClassVar[str] = "lean_ppo"
 
-    learning_rate: float = 3e-4
+    learning_rate: float = 5e-4
     num_steps: int = 32
-    num_minibatches: int = 8
-    update_epochs: int = 5
+    num_minibatches: int = 4
+    update_epochs: int = 3
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_coef: float = 0.2
@@ -370,7 +370,7 @@ class LeanPPOConfig:
     max_grad_norm: float = 0.5
     log_std_init: float = -1.0
     actor_arch: tuple[int, ...] = (64, 64)
-    critic_arch: tuple[int, ...] = (128, 128)
+    critic_arch: tuple[int, ...] = (64, 64)
     anneal_lr: bool = False
     action_history: int = 16
     disturbance: bool = True
