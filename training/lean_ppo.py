@@ -375,7 +375,8 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> Lea
     obs, priv = torch.from_numpy(obs_np), torch.from_numpy(info["privileged"])
     if cfg.env.normalize_obs:  # the first rollout acts with the statistics of the first observations
         agent.obs_norm.update(obs)
-        agent.privileged_norm.update(priv)
+        if dims.privileged:
+            agent.privileged_norm.update(priv)
     valid = torch.ones(n, dtype=torch.bool)  # False in a world's autoreset step (no transition)
     ret_rms, ret = RunningNorm(1), torch.zeros(n, dtype=torch.float64)  # reward scaling, as VecNormalize's
     ep_return, ep_length = np.zeros(n), np.zeros(n, dtype=np.int64)
