@@ -2,7 +2,8 @@
 
 Same model, objective, constraints and bounds as :class:`~controllers.rti.RTISolver`
 (built from one :class:`~controllers.ocp.PerceptionOCP`), exact Hessian, variables scaled
-like the QP's (gamma by 1e3, gamma_dot by ``control_scale``).
+like the QP's (gamma by 1e3, gamma_dot by ``control_scale``). The cost parameters (the runtime
+weights per stage, :meth:`~controllers.ocp.PerceptionOCP.cost_parameters`) are parameters of the NLP.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from uav_perception_env.state import GAMMA_START
 
 from .ocp import PerceptionOCP
 from .qp_structure import GAMMA_SCALE
+from .weights import NMPCWeights
 
 
 @dataclass
@@ -43,22 +45,23 @@ class IpoptOCPSolver:
         dw[: ocp.nu] = ocp.options.control_scale
         self._dx, self._dw = dx, dw
         fns = ocp.stage_functions()
-        x, w, p = ocp.x, ocp.w, ocp.p
-        stage_cost = ca.Function("l", [x, w, p], [ocp.stage_cost(x, w, p)])
-        term_cost = ca.Function("lN", [x, p], [ocp.terminal_cost(x, p)])
+        x, w, p, c = ocp.x, ocp.w, ocp.p, ocp.c
+        stage_cost = ca.Function("l", [x, w, p, c], [ocp.stage_cost(x, w, p, c)])
+        term_cost = ca.Function("lN", [x, p, c], [ocp.terminal_cost(x, p, c)])
         Xs = ca.MX.sym("Xs", nx, n + 1)
         Ws = ca.MX.sym("Ws", nw, n)
         X = ca.diag(dx) @ Xs
         W = ca.diag(dw) @ Ws
         P = ca.MX.sym("P", npar, n + 1)
+        C = ca.MX.sym("C", ocp.nc, n + 1)
         x0 = ca.MX.sym("x0", nx)
-        obj = ca.sum2(stage_cost.map(n)(X[:, :n], W, P[:, :n])) + term_cost(X[:, n], P[:, n])
+        obj = ca.sum2(stage_cost.map(n)(X[:, :n], W, P[:, :n], C[:, :n])) + term_cost(X[:, n], P[:, n], C[:, n])
         dyn = fns["F"].map(n)(X[:, :n], W, P[:, :n]) - X[:, 1:]
         h = fns["h"].map(n)(X[:, :n], W, P[:, :n])
         g = ca.vertcat(X[:, 0] - x0, ca.vec(dyn), ca.vec(h))
         self._ng_eq = nx + nx * n
         self._nh = ocp.nh * n
-        nlp = {"x": ca.vertcat(ca.vec(Xs), ca.vec(Ws)), "p": ca.vertcat(x0, ca.vec(P)), "f": obj, "g": g}
+        nlp = {"x": ca.vertcat(ca.vec(Xs), ca.vec(Ws)), "p": ca.vertcat(x0, ca.vec(P), ca.vec(C)), "f": obj, "g": g}
         opts = {"expand": True, "print_time": False,
                 "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level, "sb": "yes"}}
         self.solver = ca.nlpsol("ipopt_ocp", "ipopt", nlp, opts)
@@ -74,11 +77,15 @@ class IpoptOCPSolver:
         self.lbg = np.r_[np.zeros(self._ng_eq), np.full(self._nh, -np.inf)]
         self.ubg = np.zeros(self._ng_eq + self._nh)
 
-    def solve(self, x0: np.ndarray, ps: np.ndarray, xs_guess: np.ndarray, ws_guess: np.ndarray) -> IpoptResult:
-        """Solve from the guess (xs (N+1, n_x), ws (N, n_w)) with parameters ps (N+1, n_p)."""
+    def solve(self, x0: np.ndarray, ps: np.ndarray, xs_guess: np.ndarray, ws_guess: np.ndarray,
+              cost_parameters: NMPCWeights | np.ndarray | None = None) -> IpoptResult:
+        """Solve from the guess (xs (N+1, n_x), ws (N, n_w)) with parameters ps (N+1, n_p) and the weights
+        ``cost_parameters`` (see :meth:`~controllers.ocp.PerceptionOCP.cost_parameters`; ``None``: the built ones)."""
         n = self.N
+        ocp = self.ocp
+        cs = ocp.cost_parameters(ocp.weights if cost_parameters is None else cost_parameters)
         z0 = np.r_[(xs_guess / self._dx).ravel(), (ws_guess / self._dw).ravel()]
-        par = np.r_[x0, ps.ravel()]
+        par = np.r_[x0, ps.ravel(), cs.ravel()]
         t0 = time.perf_counter()
         sol = self.solver(x0=z0, p=par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         elapsed = time.perf_counter() - t0

@@ -8,6 +8,11 @@ for soft speed and body-rate limits (``kinematic_constraints="soft"``); node N h
 Stage parameters p_i (:class:`ParameterLayout`): target position and velocity, the L obstacle
 positions, the reference p~, v~, a~, the desired target distance and d_min.
 
+Cost parameters c_i (n_c = ``len(RUNTIME_WEIGHTS)``, per stage i = 0..N): the weights of W (eq. 4.29)
+named in :data:`~controllers.weights.RUNTIME_WEIGHTS`, in that order, so that a new weight costs no
+code generation; the other weights (:data:`~controllers.weights.COMPILED_WEIGHTS`) are constants of
+the generated code. The terminal node reads only the output weights of c_N.
+
 Everything is a smooth function of the variables: norms are sqrt(||d||^2 + eps) and
 divisions are z / (z^2 + eps), so values and Jacobians stay finite at zero distance.
 """
@@ -26,13 +31,16 @@ from uav_perception_env.simulator import CONTROL_PERIOD
 from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL, state_size
 
 from .model import MODEL_ERROR_SIZE, continuous_dynamics, erk4
-from .weights import NMPCWeights, get_weights
+from .weights import COMPILED_WEIGHTS, RUNTIME_WEIGHTS, NMPCWeights, get_weights
 
 OBSTACLE_FORMS = ("norm", "squared")
 FOV_FORMS = ("linear", "fraction")
 KINEMATIC_FORMS = ("soft", "hard")
 NORM_EPS = 1e-6  # m^2, smoothing of ||d|| at d = 0
 FRACTION_EPS = 1e-4  # m^2, smoothing of x / z at z = 0
+OUTPUT_WEIGHT_NAMES = ("position",) * 3 + ("velocity",) * 3 + ("acceleration",) * 3 + (
+    "target_distance", "centering", "centering_rate")
+"""The :class:`~controllers.weights.NMPCWeights` field weighting each non-slack output of eta (eq. 4.28)."""
 
 
 @dataclass(frozen=True)
@@ -178,6 +186,8 @@ class PerceptionOCP:
         self.x = ca.SX.sym("x", self.nx)
         self.w = ca.SX.sym("w", self.nw)
         self.p = ca.SX.sym("p", self.np)
+        self.nc = len(RUNTIME_WEIGHTS)
+        self.c = ca.SX.sym("c", self.nc)
         self.u = self.w[: self.nu]
         self.s = self.w[self.nu:]
         self.x_next = erk4(platform, self.x, self.u, opts.dt, opts.integrator_steps,
@@ -252,28 +262,76 @@ class PerceptionOCP:
         return ca.vertcat(p[lay.reference_position], p[lay.reference_velocity], p[lay.reference_acceleration],
                           p[lay.target_distance], 1.0, 0.0)
 
-    def output_weights(self) -> np.ndarray:
-        """Diagonal of W (and W_N) over the non-slack outputs (eq. 4.29)."""
-        wt = self.weights
-        return np.r_[np.full(3, wt.position), np.full(3, wt.velocity), np.full(3, wt.acceleration),
-                     wt.target_distance, wt.centering, wt.centering_rate]
+    @property
+    def slack_weight_names(self) -> tuple[str, ...]:
+        """The :class:`~controllers.weights.NMPCWeights` field weighting each slack of s, in order."""
+        names = ("fov_horizontal", "fov_vertical") + ("obstacle",) * (1 + self.options.num_obstacles)
+        names += ("kinematic",) * 2 if self.soft_kinematics else ()
+        return names + (("kinematic",) if self.tilt_limit else ())
 
-    def slack_weights(self) -> np.ndarray:
+    def _weight_entries(self, names: tuple[str, ...], c: ca.SX | np.ndarray | None) -> ca.SX | np.ndarray:
+        """The weights ``names``: runtime ones read from ``c`` (the SX (n_c,), an array (..., n_c), or
+        ``None``: the built weights), compiled ones the built constants; entries on the last axis."""
+        wt = self.weights
+        if isinstance(c, ca.SX):
+            return ca.vertcat(*[c[RUNTIME_WEIGHTS.index(n)] if n in RUNTIME_WEIGHTS else getattr(wt, n)
+                                for n in names])
+        c = self.default_cost_parameters() if c is None else np.asarray(c, dtype=float)
+        lead = c.shape[:-1]
+        return np.stack([c[..., RUNTIME_WEIGHTS.index(n)] if n in RUNTIME_WEIGHTS else np.full(lead, getattr(wt, n))
+                         for n in names], axis=-1)
+
+    def output_weights(self, c: ca.SX | np.ndarray | None = None) -> ca.SX | np.ndarray:
+        """Diagonal of W (and W_N) over the non-slack outputs (eq. 4.29), for cost parameters ``c``."""
+        return self._weight_entries(OUTPUT_WEIGHT_NAMES, c)
+
+    def slack_weights(self, c: ca.SX | np.ndarray | None = None) -> ca.SX | np.ndarray:
         """w_tgt_h, w_tgt_v, w_obs (target), w_obs (obstacles) (eq. 4.14, 4.21), w_kin twice if soft,
-        w_kin once with ``max_tilt``."""
-        wt = self.weights
-        kin = np.full(2, wt.kinematic) if self.soft_kinematics else np.zeros(0)
-        tilt = np.full(1, wt.kinematic) if self.tilt_limit else np.zeros(0)
-        obstacles = np.full(1 + self.options.num_obstacles, wt.obstacle)
-        return np.r_[wt.fov_horizontal, wt.fov_vertical, obstacles, kin, tilt]
+        w_kin once with ``max_tilt``, for cost parameters ``c``."""
+        return self._weight_entries(self.slack_weight_names, c)
 
-    def input_weights(self) -> np.ndarray:
-        """Diagonal cost on w = (u, s) (Gauss-Newton Hessian of those terms, exact)."""
+    def input_weights(self, c: ca.SX | np.ndarray | None = None) -> ca.SX | np.ndarray:
+        """Diagonal cost on w = (u, s) (Gauss-Newton Hessian of those terms, exact), for cost parameters ``c``."""
         reg = self.weights.control_regularisation / self.options.control_scale**2
-        return np.r_[np.full(self.nu, reg), self.slack_weights()]
+        slack = self.slack_weights(c)
+        if isinstance(slack, ca.SX):
+            return ca.vertcat(ca.DM(np.full(self.nu, reg)), slack)
+        return np.concatenate([np.full(slack.shape[:-1] + (self.nu,), reg), slack], axis=-1)
+
+    def default_cost_parameters(self) -> np.ndarray:
+        """c (n_c,) of the weights the OCP was built with."""
+        return np.array([getattr(self.weights, n) for n in RUNTIME_WEIGHTS])
+
+    def cost_parameters(self, weights: NMPCWeights | np.ndarray) -> np.ndarray:
+        """Cost parameters over the horizon, (N + 1, n_c), from an :class:`NMPCWeights` (every stage the same)
+        or an array of c, (n_c,) or per stage (N + 1, n_c), columns in the order of ``RUNTIME_WEIGHTS``.
+
+        Raises ``ConfigError`` for a weight that is not finite and >= 0, for a wrong shape, and for an
+        :class:`NMPCWeights` whose compiled weights (``COMPILED_WEIGHTS``) differ from the built ones.
+        """
+        n = self.options.horizon
+        if isinstance(weights, NMPCWeights):
+            for name in COMPILED_WEIGHTS:
+                new, built = getattr(weights, name), getattr(self.weights, name)
+                if new != built:
+                    raise ConfigError(f"NMPCWeights.{name} is compiled into the solver (built with {built!r}); build "
+                                      f"a new NMPC to change it (got {new!r}); runtime weights: {RUNTIME_WEIGHTS}")
+            c = np.array([getattr(weights, name) for name in RUNTIME_WEIGHTS])
+        else:
+            c = np.array(weights, dtype=float)
+            if c.shape not in ((self.nc,), (n + 1, self.nc)):
+                raise ConfigError(f"cost parameters must be NMPCWeights or an array of shape ({self.nc},) or "
+                                  f"({n + 1}, {self.nc}) (columns {RUNTIME_WEIGHTS}; got shape {c.shape})")
+        c = np.array(np.broadcast_to(c, (n + 1, self.nc)))
+        bad = ~(np.isfinite(c) & (c >= 0))
+        if bad.any():
+            stage, col = (int(i) for i in np.argwhere(bad)[0])
+            raise ConfigError(f"cost parameter {RUNTIME_WEIGHTS[col]!r} at stage {stage} must be finite and >= 0 "
+                              f"(got {c[stage, col]!r})")
+        return c
 
     def _residual(self) -> ca.SX:
-        sqrt_w = np.sqrt(self.output_weights())
+        sqrt_w = ca.sqrt(self.output_weights(self.c))
         return sqrt_w * (self.output(self.x, self.p) - self.output_reference(self.p))
 
     # -- constraints g <= 0 ---------------------------------------------------------------
@@ -327,20 +385,20 @@ class PerceptionOCP:
 
     # -- CasADi functions ---------------------------------------------------------------
     def stage_functions(self) -> dict[str, ca.Function]:
-        """Value functions: dynamics F(x, w, p), residual r(x, p), constraints h(x, w, p)."""
+        """Value functions: dynamics F(x, w, p), residual r(x, p, c), constraints h(x, w, p)."""
         x, w, p = self.x, self.w, self.p
         return {
             "F": ca.Function("F", [x, w, p], [self.x_next]),
-            "r": ca.Function("r", [x, p], [self.residual]),
+            "r": ca.Function("r", [x, p, self.c], [self.residual]),
             "h": ca.Function("h", [x, w, p], [self.constraints]),
         }
 
-    def stage_cost(self, x: ca.SX, w: ca.SX, p: ca.SX) -> ca.SX:
-        """1/2 ||eta - eta~||_W^2 + 1/2 w^T diag(input_weights) w (eq. 3.13, 4.14, 4.21)."""
-        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p), ca.vertcat(x, p))
-        return 0.5 * ca.sumsqr(r) + 0.5 * ca.sum1(self.input_weights() * w**2)
+    def stage_cost(self, x: ca.SX, w: ca.SX, p: ca.SX, c: ca.SX) -> ca.SX:
+        """1/2 ||eta - eta~||_W^2 + 1/2 w^T diag(input_weights) w (eq. 3.13, 4.14, 4.21), W from ``c``."""
+        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p, self.c), ca.vertcat(x, p, c))
+        return 0.5 * ca.sumsqr(r) + 0.5 * ca.sum1(self.input_weights(c) * w**2)
 
-    def terminal_cost(self, x: ca.SX, p: ca.SX) -> ca.SX:
-        """1/2 ||eta_N - eta~_N||_{W_N}^2 (eq. 4.28-4.29)."""
-        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p), ca.vertcat(x, p))
+    def terminal_cost(self, x: ca.SX, p: ca.SX, c: ca.SX) -> ca.SX:
+        """1/2 ||eta_N - eta~_N||_{W_N}^2 (eq. 4.28-4.29), W_N from ``c``."""
+        r = ca.substitute(self.residual, ca.vertcat(self.x, self.p, self.c), ca.vertcat(x, p, c))
         return 0.5 * ca.sumsqr(r)

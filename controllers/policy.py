@@ -45,6 +45,7 @@ from .plan_check import PlanCheck
 from .prediction import PREDICTIONS, horizon_parameters, unpack
 from .qp import QPStatus
 from .rti import RTIOptions, RTISolver, StepInfo
+from .weights import NMPCWeights
 
 
 class FallbackRung(enum.Enum):
@@ -137,6 +138,7 @@ class NMPCPolicy:
         self.recovery = GeometricBaseline(platform, camera, layout, scenario, self.config.control_period,
                                           self.config.action_mode)
         self.last_info: dict[str, Any] = {}
+        self._target_distance: np.ndarray | None = None
         self.reset()
 
     @classmethod
@@ -163,6 +165,20 @@ class NMPCPolicy:
         ocp = replace(config.ocp, **ocp_kw)
         config = replace(config, ocp=ocp, action_mode=sim.action_mode, control_period=sim.control_period)
         return cls(base.platform, base.camera, layout, scenario, config, tuple(sim.preview_times))
+
+    def set_weights(self, weights: NMPCWeights | np.ndarray, target_distance: float | np.ndarray | None = None) -> None:
+        """The runtime weights (see :meth:`RTISolver.set_cost_parameters`: an :class:`NMPCWeights` or c per
+        stage) and the desired target distance d~_tgt [m] of eq. 4.26 (a number or one per stage, (N + 1,);
+        ``None``: the scenario's ``d_target``), from the next decision on; no code generation."""
+        d, stages = None, self.ocp.options.horizon + 1
+        if target_distance is not None:
+            d = np.array(target_distance, dtype=float)
+            d = np.full(stages, float(d)) if d.ndim == 0 else d
+            if d.shape != (stages,) or not np.all(np.isfinite(d) & (d > 0)):
+                raise ConfigError(f"target_distance must be a finite number > 0 m or an array of {stages} of them "
+                                  f"(got {target_distance!r})")
+        self.solver.set_cost_parameters(weights)
+        self._target_distance = d
 
     # -- episode -------------------------------------------------------------------------
     def reset(self, info: dict | None = None) -> None:
@@ -211,6 +227,8 @@ class NMPCPolicy:
                                 d_target=self.scenario.d_target, d_min=self.scenario.d_min,
                                 prediction=cfg.prediction, scenario=self.scenario,
                                 preview_times=self.preview_times, model_error=model_error)
+        if self._target_distance is not None:
+            ps[:, self.ocp.params.target_distance] = self._target_distance
         solver = self.solver
         solver.set_parameters(ps)
         if not self._started:

@@ -27,6 +27,7 @@ from .ocp import PerceptionOCP
 from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPResult, QPStatus, make_backend
 from .qp_structure import SparseQP
 from .riccati import RiccatiSettings
+from .weights import NMPCWeights
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,7 @@ class RTISolver:
         """The unscaled linearisation (cost, h, x_next), built on first use by the diagnostics."""
         if self._linearizer is None:
             self._linearizer = Linearizer(self.ocp, compiled=self.options.compiled)
+            self._linearizer.set_cost_parameters(self.stage.cost_parameters)
         return self._linearizer
 
     def _step_model(self, x: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -149,6 +151,21 @@ class RTISolver:
         if ps.shape != self.ps.shape:
             raise ValueError(f"parameters must have shape {self.ps.shape} (got {ps.shape})")
         self.ps[:] = ps
+        self._prepared = False
+
+    @property
+    def cost_parameters(self) -> np.ndarray:
+        """The runtime weights c_0..c_N, (N + 1, n_c), columns ``controllers.weights.RUNTIME_WEIGHTS``."""
+        return self.stage.cost_parameters
+
+    def set_cost_parameters(self, weights: NMPCWeights | np.ndarray) -> None:
+        """The runtime weights over the horizon: an :class:`NMPCWeights` (every stage) or c, (n_c,) or per stage
+        (N + 1, n_c); validated by :meth:`PerceptionOCP.cost_parameters`. No code generation: the compiled
+        linearisation reads them as an input."""
+        cs = self.ocp.cost_parameters(weights)
+        self.stage.set_cost_parameters(cs)
+        if self._linearizer is not None:
+            self._linearizer.set_cost_parameters(cs)
         self._prepared = False
 
     def shift(self) -> None:

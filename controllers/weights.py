@@ -27,6 +27,10 @@ class NMPCWeights:
         control_regularisation: weight on (gamma_dot / u_scale)^2, not in the thesis; a small value
             keeps the QP strictly convex in the rotor inputs whose effect the outputs do not see
             (e.g. u_{N-1}); at 1e-2 it costs 5e-3 at |gamma_dot| = u_scale, far below the other terms.
+
+    The weights named in ``RUNTIME_WEIGHTS`` are runtime parameters of the generated solver (per stage:
+    :meth:`controllers.rti.RTISolver.set_cost_parameters`); those in ``COMPILED_WEIGHTS`` (w_p, w_a, the
+    kinematic slack weight and the control regularisation) are compiled into it as constants.
     """
 
     position: float
@@ -71,6 +75,13 @@ def follower_view() -> NMPCWeights:
     distance error of 0.73 m instead of 0.80 m and with half the constraint violations.
     """
     return follower().with_changes(centering=40.0)
+
+
+RUNTIME_WEIGHTS = ("target_distance", "centering", "centering_rate", "velocity", "fov_horizontal", "fov_vertical",
+                   "obstacle")
+"""The weights that are runtime parameters of the generated solver, in the order of the cost-parameter vector c."""
+COMPILED_WEIGHTS = ("position", "acceleration", "kinematic", "control_regularisation")
+"""The weights compiled into the generated solver as constants (a change needs a new NMPC)."""
 
 
 WEIGHT_PRESETS = {"follower": follower, "follower_view": follower_view, "tracking": tracking}
