@@ -40,6 +40,7 @@ def _jacobian_functions(ocp):
     x, w, p = ocp.x, ocp.w, ocp.p
     z = ca.vertcat(x, w)
     exprs = [ocp.residual, ocp.constraints, ocp.x_next]
+    exprs = ca.substitute(exprs, [ocp.c], [ca.DM(ocp.default_cost_parameters())])  # the built weights
     return ca.Function("chk", [x, w, p], [e for ex in exprs for e in (ex, ca.jacobian(ex, z))])
 
 
