@@ -76,8 +76,8 @@ def summary(episodes: list[EpisodeMetrics]) -> dict:
 class Evaluator:
     """The worlds and their scheduled NMPCs, built once; :meth:`__call__` flies a schedule on every seed."""
 
-    def __init__(self, env_id: str, seeds: list[int], worlds: int, threads: int) -> None:
-        self.env_id, self.seeds = env_id, seeds
+    def __init__(self, env_id: str, seeds: list[int], worlds: int, threads: int, max_steps: int | None) -> None:
+        self.env_id, self.seeds, self.max_steps = env_id, seeds, max_steps
         self.envs = [make_env(env_id) for _ in range(min(worlds, len(seeds)))]
         first = ScheduledNMPCPolicy.from_env(self.envs[0], NMPCConfig(disturbance_observer=True),
                                              weights=follower_view())
@@ -89,7 +89,7 @@ class Evaluator:
     def __call__(self, schedule: PhaseSchedule) -> list[EpisodeMetrics]:
         for p in self.policies:
             p.set_schedule(schedule)
-        return run_episodes_batched(self.envs, self.batch, self.seeds, "nmpc_schedule")
+        return run_episodes_batched(self.envs, self.batch, self.seeds, "nmpc_schedule", self.max_steps)
 
     def close(self) -> None:
         self.batch.close()
@@ -107,6 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--worlds", type=int, default=8)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default: %(default)s)")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap episodes (quick checks only)")
     parser.add_argument("--out", type=Path, default=Path("results/schedule_search"))
     args = parser.parse_args(argv)
     import cma
@@ -118,7 +119,7 @@ def main(argv: list[str] | None = None) -> None:
     upper = np.array([OFFSET_BOUNDS[1] if n.endswith("offset") else LOG_BOUND for n in names])
     args.out.mkdir(parents=True, exist_ok=True)
     command = "python bench/schedule_search.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-    evaluate = Evaluator(args.env, seeds, args.worlds, args.threads)
+    evaluate = Evaluator(args.env, seeds, args.worlds, args.threads, args.max_steps)
     t0 = time.perf_counter()
     x0 = np.zeros(len(names))
     base_episodes = evaluate(PhaseSchedule.from_vector(x0, base))

@@ -94,7 +94,8 @@ class PhaseSchedule:
             entry = dict(data[name])
             offset = entry.pop("offset")
             if set(entry) != set(RUNTIME_WEIGHTS):
-                raise ConfigError(f"schedule phase {name!r} must give {RUNTIME_WEIGHTS} and 'offset' (got {sorted(entry)})")
+                raise ConfigError(f"schedule phase {name!r} must give {RUNTIME_WEIGHTS} and 'offset' "
+                                  f"(got {sorted(entry)})")
             phases[name] = (base.with_changes(**entry), offset)
         return cls(phases["approach"][0], phases["follow"][0], phases["approach"][1], phases["follow"][1],
                    data["switch_time"])
@@ -161,4 +162,16 @@ def searched_schedule() -> PhaseSchedule:
     return PhaseSchedule.from_dict(SEARCHED, follower_view())
 
 
-SEARCHED: dict[str, Any] = {}
+SEARCHED: dict[str, Any] = {
+    "switch_time": 1.5,
+    "approach": {"target_distance": 2.3458943816035913, "centering": 35.31096316930544, "centering_rate": 10.0,
+        "velocity": 0.2077287812923189, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+        "offset": 0.1300896687490467},
+    "follow": {"target_distance": 1.7022221563658628, "centering": 33.0111794674326, "centering_rate": 10.0,
+        "velocity": 0.17628044524112318, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+        "offset": -0.3500303011030134},
+}
+
+
+NAMED_SCHEDULES = {"nmpc_schedule": searched_schedule}
+"""Named policies built on a schedule (``training.config.NMPC_BASES``): name -> the schedule's preset."""

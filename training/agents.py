@@ -9,6 +9,8 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 - ``"nmpc_offset_free"``: the same NMPC with the disturbance estimate in its model
   (``NMPCConfig.disturbance_observer``)
 - ``"nmpc_offset_free_view"``: that NMPC with the ``follower_view`` weights (follow tasks)
+- ``"nmpc_schedule"``: that NMPC with the searched phase schedule of its runtime weights and desired
+  distance (:func:`controllers.schedule.searched_schedule`, follow tasks)
 - ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)
@@ -29,7 +31,8 @@ from .envs import HoverActionMap
 from .residual import BasePolicy, CorrectionShield, ResidualObservation, make_base_policy, residual_action
 from .train import ALGORITHMS, vecnormalize_path
 
-NAMED_POLICIES = ("nmpc", "nmpc_offset_free", "nmpc_offset_free_view", "geometric", "hover", "random")
+NAMED_POLICIES = ("nmpc", "nmpc_offset_free", "nmpc_offset_free_view", "nmpc_schedule", "geometric", "hover",
+                  "random")
 
 
 def resolve_model_path(path: str | Path) -> Path:

@@ -221,8 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Evaluate one policy (a named one, see --policy, or a saved model) on the "
                        "seeded scenarios; writes episodes.csv and summary.{json,csv,md} under --out.")
     e.add_argument("--policy", required=True,
-                   help="nmpc | nmpc_offset_free | nmpc_offset_free_view | geometric | hover | random | "
-                        "a model .zip/run dir")
+                   help="nmpc | nmpc_offset_free | nmpc_offset_free_view | nmpc_schedule | geometric | hover | "
+                        "random | a model .zip/run dir")
     _add_common_env(e, multiple=True)
     e.add_argument("--seeds", type=_seeds, default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
     e.add_argument("--out", required=True, help="output directory")

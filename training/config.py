@@ -40,10 +40,12 @@ NMPC_BASES: dict[str, tuple[bool, str | None]] = {
     "nmpc": (False, None),
     "nmpc_offset_free": (True, None),
     "nmpc_offset_free_view": (True, "follower_view"),
+    "nmpc_schedule": (True, "follower_view"),
 }
 """The NMPC base policies: name -> (``NMPCConfig.disturbance_observer``, weights preset; ``None``: the
 task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` is the offset-free
-NMPC with :func:`controllers.weights.follower_view` (follow tasks only)."""
+NMPC with :func:`controllers.weights.follower_view` (follow tasks only); ``nmpc_schedule`` is that NMPC
+with the phase schedule of :func:`controllers.schedule.searched_schedule` (``NAMED_SCHEDULES``)."""
 BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
 CORRECTION_SPACES = ("rotor", "collective")
 

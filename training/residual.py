@@ -92,6 +92,7 @@ def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
     """A base policy by name (one of ``training.config.BASE_POLICIES``) built from ``env``'s model."""
     if name in NMPC_BASES:
         from controllers import NMPCConfig, NMPCPolicy
+        from controllers.schedule import NAMED_SCHEDULES, ScheduledNMPCPolicy
 
         offset_free, weights = NMPC_BASES[name]
         overrides = {}
@@ -101,6 +102,10 @@ def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
                 raise ValueError(f"base policy {name!r} uses the {weights!r} weights, tuned for the follow tasks "
                                  f"(this env's task is {task!r}); use 'nmpc' or 'nmpc_offset_free'")
             overrides["weights"] = weights
+        if name in NAMED_SCHEDULES:
+            policy = ScheduledNMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=offset_free), **overrides)
+            policy.set_schedule(NAMED_SCHEDULES[name]())
+            return policy
         return NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=offset_free), **overrides)
     if name == "geometric":
         from controllers.baselines import GeometricBaseline

@@ -30,7 +30,8 @@ def _ocp(weights=None):
 
 def _guess(ocp, seed=0):
     rng = np.random.default_rng(seed)
-    xs = np.tile(hover_state(ocp.platform, np.zeros(3)), (HORIZON + 1, 1)) + 0.05 * rng.normal(size=(HORIZON + 1, ocp.nx))
+    xs = np.tile(hover_state(ocp.platform, np.zeros(3)), (HORIZON + 1, 1))
+    xs += 0.05 * rng.normal(size=(HORIZON + 1, ocp.nx))
     xs[:, 13:] = ocp.platform.hover_gamma * (1.0 + 0.05 * rng.normal(size=(HORIZON + 1, ocp.nu)))
     ws = np.abs(rng.normal(size=(HORIZON, ocp.nw)))
     lay = ocp.params

@@ -1,14 +1,21 @@
 """Phase schedule of the runtime parameters: per-stage phases, the constant schedule is the base NMPC, bad input."""
 
+import json
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import uav_perception_env  # noqa: F401  (registers the ids)
 from controllers import NMPCConfig, NMPCPolicy
-from controllers.schedule import PhaseSchedule, ScheduledNMPCPolicy, vector_names
+from controllers.schedule import NAMED_SCHEDULES, PhaseSchedule, ScheduledNMPCPolicy, searched_schedule, vector_names
 from controllers.weights import RUNTIME_WEIGHTS, follower_view
+from training.agents import NAMED_POLICIES, make_policy
+from training.evaluate import nmpc_base_of
 from uav_perception_env.errors import ConfigError
+
+RESULT = Path(__file__).resolve().parents[3] / "results" / "schedule_search" / "best.json"
 
 CONFIG = NMPCConfig(disturbance_observer=True)
 
@@ -90,3 +97,18 @@ def test_schedule_with_other_compiled_weights_or_a_non_positive_distance_is_refu
     policy.reset(info)
     with pytest.raises(ConfigError, match="target_distance"):
         policy.predict(obs)
+
+
+def test_named_schedule_is_the_committed_search_result():
+    best = json.loads(RESULT.read_text())
+    assert best["base_policy"] == "nmpc_offset_free_view" and min(best["seeds"]) >= 100 and max(best["seeds"]) <= 199
+    assert searched_schedule() == PhaseSchedule.from_dict(best["schedule"], follower_view())
+    assert NAMED_SCHEDULES["nmpc_schedule"] is searched_schedule
+
+
+def test_nmpc_schedule_is_a_named_policy_built_by_training():
+    env = gym.make("UAVPerception/FollowRandom-v0")
+    policy = make_policy("nmpc_schedule", env)
+    assert "nmpc_schedule" in NAMED_POLICIES and nmpc_base_of("nmpc_schedule") == "nmpc_schedule"
+    assert isinstance(policy, ScheduledNMPCPolicy) and policy.config.disturbance_observer
+    assert policy.schedule == searched_schedule()
