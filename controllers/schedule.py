@@ -164,12 +164,12 @@ def searched_schedule() -> PhaseSchedule:
 
 SEARCHED: dict[str, Any] = {
     "switch_time": 1.5,
-    "approach": {"target_distance": 2.3458943816035913, "centering": 35.31096316930544, "centering_rate": 10.0,
-        "velocity": 0.2077287812923189, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
-        "offset": 0.1300896687490467},
-    "follow": {"target_distance": 1.7022221563658628, "centering": 33.0111794674326, "centering_rate": 10.0,
-        "velocity": 0.17628044524112318, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
-        "offset": -0.3500303011030134},
+    "approach": {"target_distance": 1.875745213787051, "centering": 33.44557776491036, "centering_rate": 10.0,
+        "velocity": 0.137069561067676, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+        "offset": 0.6642848937730426},
+    "follow": {"target_distance": 1.2768698579107705, "centering": 61.936089004556635, "centering_rate": 10.0,
+        "velocity": 0.1315877978252315, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+        "offset": -0.1892570169071344},
 }
 
 
