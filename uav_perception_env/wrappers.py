@@ -29,6 +29,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -219,8 +220,12 @@ def _world_rows(state, step_index, period, path_t, path_p, path_v, path_n, wind,
     body = np.empty(9)
     for b in range(state.shape[0]):
         t = step_index[b] * period
-        for axis in range(3):
-            out[b, 3 + axis] = K._wind(wind, b, t, axis)
+        for axis in range(3):  # the closed form, read only (the kernels advance the gusts' phasors in place)
+            force = wind[b, 0, axis]
+            for j in range(K.NUM_GUSTS):
+                force += wind[b, K.WIND_AMP + j, axis] * math.sin(
+                    2.0 * math.pi * wind[b, K.WIND_FREQ + j, axis] * t + wind[b, K.WIND_PHASE + j, axis])
+            out[b, 3 + axis] = force
         path_state(path_t, path_p, path_v, b, 0, path_n[b, 0], t, body)
         for i in range(3):
             out[b, 6 + i] = body[i] - state[b, i]

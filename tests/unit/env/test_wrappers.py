@@ -102,8 +102,8 @@ def true_privileged(vec, info: dict, plants: list) -> np.ndarray:
         plant = plants[b]
         t = world.step_index[b] * base.sim_config.control_period
         w = world.wind[b]
-        gusts = w[1:1 + K.NUM_GUSTS] * np.sin(2 * np.pi * w[1 + K.NUM_GUSTS:1 + 2 * K.NUM_GUSTS] * t
-                                              + w[1 + 2 * K.NUM_GUSTS:])
+        amp, freq, phase = (w[k:k + K.NUM_GUSTS] for k in (K.WIND_AMP, K.WIND_FREQ, K.WIND_PHASE))
+        gusts = amp * np.sin(2 * np.pi * freq * t + phase)
         target_p, target_v, _ = world.episode_scenarios[b].target.state(t)
         rows[b] = np.concatenate([[plant.mass / nominal.mass, plant.inertia[1, 1] / nominal.inertia[1, 1],
                                    plant.thrust_coefficient / nominal.thrust_coefficient],
