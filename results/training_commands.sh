@@ -189,3 +189,17 @@ uavpe benchmark --policy nmpc --policy nmpc_offset_free --policy nmpc_offset_fre
     --env UAVPerception/FollowObstaclesRandom-v0 --seeds 0:10 --out results/view_weights/follow_obstacles_random
 # The tilt limit (OCPOptions.max_tilt) on the NMPCs and under the committed residual agents' base (results/view_weights/tilt_limit.txt)
 python bench/tilt_limit.py
+# Held-out scenario seeds 200-249 with this release's code (results/heldout/): the thesis NMPC, the offset-free NMPC with
+# the view weights and the residual SAC agents on it (4 training seeds, shown one by one and pooled); run at nice 19
+# beside other jobs, so compute_ms is not a speed measurement
+R=results/training_runs
+uavpe benchmark --policy nmpc --policy nmpc_offset_free_view \
+    --policy residual_ofv_s0_best=$R/res_sac_fr_ofv_s0/best_model.zip --policy residual_ofv_s1_best=$R/res_sac_fr_ofv_s1/best_model.zip \
+    --policy residual_ofv_s2_best=$R/res_sac_fr_ofv_s2/best_model.zip --policy residual_ofv_s3_best=$R/res_sac_fr_ofv_s3/best_model.zip \
+    --env UAVPerception/FollowRandom-v0 --seeds 200:250 --worlds 8 --threads 1 --out results/heldout/follow_random
+POOL_HELDOUT=(--pool residual_ofv_best_seeds0-3=residual_ofv_s0_best,residual_ofv_s1_best,residual_ofv_s2_best,residual_ofv_s3_best)
+uavpe report --episodes results/heldout/follow_random/episodes.csv --out results/heldout/follow_random "${POOL_HELDOUT[@]}"
+uavpe report --episodes results/heldout/follow_random/episodes.csv --out results/heldout/follow_random/vs_base \
+    --reference nmpc_offset_free_view "${POOL_HELDOUT[@]}"
+uavpe benchmark --policy nmpc --policy nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 \
+    --worlds 8 --threads 1 --out results/heldout/follow_obstacles_random
