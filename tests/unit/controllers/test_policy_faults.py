@@ -80,8 +80,9 @@ def test_batch_of_one_observation_gives_the_same_action(follow):
 
 def test_evaluate_policy_runs_the_nmpc():
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
-    env = gym.make("UAVPerception/Follow-v0", max_episode_steps=15)
+    env = Monitor(gym.make("UAVPerception/Follow-v0", max_episode_steps=15))  # SB3 reads the episodes from it
     policy = NMPCPolicy.from_env(env, horizon=20)
     mean, std = evaluate_policy(policy, env, n_eval_episodes=2)
     assert np.isfinite(mean) and std >= 0
