@@ -99,13 +99,6 @@ def gaussian(rng, b):
     return _gaussian_slow(rng, b, hz, iz)
 
 
-def draw_uniform(rng: np.random.Generator, low: float, high: float, size: int | tuple[int, ...] | None = None):
-    """``rng.uniform(low, high, size)``, the same numbers from the same stream (numpy computes
-    ``low + (high - low) * u`` from one double ``u`` per draw; a test holds the two equal bit for bit) at a
-    sixth of the cost per call: the resets draw a dozen of them per episode."""
-    return low + (high - low) * rng.random(size)
-
-
 def seed_state(rng: np.random.Generator) -> np.uint64:
     """A world's initial stream state, drawn from its generator."""
     return rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True)

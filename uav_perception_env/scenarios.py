@@ -25,8 +25,8 @@ _NEAR = 1e-9  # relative band around the obstacles' minimum start distance decid
 
 
 def unit_to_range(u: np.ndarray | float, low: float, high: float) -> np.ndarray | float:
-    """Uniform draws in [low, high) from unit draws ``u`` = ``rng.random(...)``, as ``rng.uniform`` and
-    :func:`~uav_perception_env.rng.draw_uniform` compute them: ``low + (high - low) * u``, the same bits."""
+    """Uniform draws in [low, high) from unit draws ``u`` = ``rng.random(...)``, as ``rng.uniform`` computes
+    them: ``low + (high - low) * u``, the same bits (a test holds the two equal)."""
     return low + (high - low) * u
 
 

@@ -19,8 +19,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.motion import BodyPath, path_state, waypoints
 from uav_perception_env.presets import quad_x
 from uav_perception_env.realism import ROBUSTNESS
-from uav_perception_env.rng import draw_uniform
-from uav_perception_env.scenarios import SCENARIOS
+from uav_perception_env.scenarios import SCENARIOS, unit_to_range
 
 RANDOM_IDS = sorted(env_id for env_id in uav_perception_env.ENV_IDS if "Random" in env_id)
 DERIVED = ("force_matrix", "torque_matrix", "allocation_matrix", "inertia_inv", "hover_gamma")
@@ -56,14 +55,14 @@ def assert_scenarios_equal(a, b):
             assert x == y, f.name
 
 
-def test_draw_uniform_is_generator_uniform_bit_for_bit():
+def test_unit_to_range_is_generator_uniform_bit_for_bit():
     bounds = np.random.default_rng(0)
     first, second = np.random.default_rng(1), np.random.default_rng(1)
     for _ in range(2000):
         low, high = np.sort(bounds.uniform(-10, 10, 2) * 10.0 ** bounds.uniform(-3, 3)).tolist()
         low = 0 if bounds.random() < 0.3 and high > 0 else low
-        assert draw_uniform(first, low, high) == second.uniform(low, high)
-        np.testing.assert_array_equal(draw_uniform(first, low, high, (3, 2)), second.uniform(low, high, (3, 2)))
+        assert unit_to_range(first.random(), low, high) == second.uniform(low, high)
+        np.testing.assert_array_equal(unit_to_range(first.random((3, 2)), low, high), second.uniform(low, high, (3, 2)))
     assert first.random() == second.random()  # the same stream consumed
 
 

@@ -13,7 +13,6 @@ from uav_perception_env.motion import BodyPath
 from uav_perception_env.platform import hover_gammas
 from uav_perception_env.presets import quad_x, tilted_hexa
 from uav_perception_env.realism import NUM_GUSTS, ROBUSTNESS
-from uav_perception_env.rng import draw_uniform
 from uav_perception_env.scenarios import MAX_OBSTACLE_DRAWS, SCENARIOS
 
 NAMES = ("follow_random", "follow_obstacles_random", "track_trajectory_random")
@@ -23,9 +22,9 @@ def scalar_layout(base, rng):
     """``Randomization.apply`` before the batched path: one draw after the other."""
     r = base.randomization
     start = np.asarray(base.start_position, float).copy()
-    start[:2] += draw_uniform(rng, -r.start_jitter, r.start_jitter, 2)
+    start[:2] += rng.uniform(-r.start_jitter, r.start_jitter, 2)
     jitter = np.zeros((base.target.num_knots, 3))
-    jitter[:, :2] = draw_uniform(rng, -r.target_jitter, r.target_jitter, (base.target.num_knots, 2))
+    jitter[:, :2] = rng.uniform(-r.target_jitter, r.target_jitter, (base.target.num_knots, 2))
     target = BodyPath(base.target.times, base.target.positions + jitter, base.target.velocities)
     guide = base.reference if base.task == "track" else target
     lag = 0.0 if base.task == "track" else r.crossing_lag
@@ -33,10 +32,10 @@ def scalar_layout(base, rng):
     for _ in range(int(rng.integers(r.obstacle_count[0], r.obstacle_count[1] + 1))):
         for _attempt in range(MAX_OBSTACLE_DRAWS):
             attempts += 1
-            t_cross = draw_uniform(rng, *r.crossing_window) * base.duration
+            t_cross = rng.uniform(*r.crossing_window) * base.duration
             point = guide.state(max(t_cross - lag, 0.0))[0]
-            heading = draw_uniform(rng, 0, 2 * np.pi)
-            speed = draw_uniform(rng, *r.obstacle_speed)
+            heading = rng.uniform(0, 2 * np.pi)
+            speed = rng.uniform(*r.obstacle_speed)
             velocity = speed * np.array([np.cos(heading), np.sin(heading), 0.0])
             position = point - velocity * t_cross
             if np.linalg.norm(position - start) > 2.0 * base.d_min:
@@ -48,16 +47,15 @@ def scalar_layout(base, rng):
 
 def scalar_plant_and_wind(realism, platform, rng):
     """``Realism.sample_platform`` and ``sample_wind`` before the batched path."""
-    plant = platform.with_changes(mass=platform.mass * draw_uniform(rng, *realism.mass_scale),
-                                  inertia=platform.inertia * draw_uniform(rng, *realism.inertia_scale),
-                                  thrust_coefficient=platform.thrust_coefficient * draw_uniform(
-                                      rng, *realism.thrust_scale))
+    plant = platform.with_changes(mass=platform.mass * rng.uniform(*realism.mass_scale),
+                                  inertia=platform.inertia * rng.uniform(*realism.inertia_scale),
+                                  thrust_coefficient=platform.thrust_coefficient * rng.uniform(*realism.thrust_scale))
     wind = np.zeros((1 + 3 * NUM_GUSTS, 3))
-    heading = draw_uniform(rng, 0, 2 * np.pi)
-    wind[0, :2] = draw_uniform(rng, 0, realism.wind_force) * np.array([np.cos(heading), np.sin(heading)])
-    wind[1:1 + NUM_GUSTS] = realism.gust_force / NUM_GUSTS * draw_uniform(rng, 0.5, 1.0, (NUM_GUSTS, 3))
-    wind[1 + NUM_GUSTS:1 + 2 * NUM_GUSTS] = draw_uniform(rng, *realism.gust_frequency, (NUM_GUSTS, 3))
-    wind[1 + 2 * NUM_GUSTS:] = draw_uniform(rng, 0, 2 * np.pi, (NUM_GUSTS, 3))
+    heading = rng.uniform(0, 2 * np.pi)
+    wind[0, :2] = rng.uniform(0, realism.wind_force) * np.array([np.cos(heading), np.sin(heading)])
+    wind[1:1 + NUM_GUSTS] = realism.gust_force / NUM_GUSTS * rng.uniform(0.5, 1.0, (NUM_GUSTS, 3))
+    wind[1 + NUM_GUSTS:1 + 2 * NUM_GUSTS] = rng.uniform(*realism.gust_frequency, (NUM_GUSTS, 3))
+    wind[1 + 2 * NUM_GUSTS:] = rng.uniform(0, 2 * np.pi, (NUM_GUSTS, 3))
     return plant, wind
 
 
