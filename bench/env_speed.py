@@ -2,21 +2,30 @@
 then every registered id at 4096 worlds, with ideal and camera sensing, as a ratio to the nominal
 ``FollowObstacles-v0`` measured in the same run (target: >= 0.6 on every row).
 
-Usage::
+Usage, from the repository root (``python -m`` imports this checkout's package; ``python bench/env_speed.py``
+imports the installed one, which may be another checkout's: the output's first line names it)::
 
-    python bench/env_speed.py                      # default sizes, ~2 s per measurement
-    python bench/env_speed.py --seconds 5 --num-envs 1 64 1024 4096
-    python bench/env_speed.py --ids-only           # only the table of every id at 4096 worlds
+    python -m bench.env_speed                      # default sizes, ~2 s per measurement
+    python -m bench.env_speed --seconds 5 --num-envs 1 64 1024 4096
+    python -m bench.env_speed --ids-only           # only the table of every id at 4096 worlds
+    python -m bench.env_speed --ids-only --repeats 5
+    python -m bench.env_speed --kernels            # the serial kernel of every id and its parts, ~1 min
 
 Every env gets a constant action (the hover command for the UAV envs); episodes that end are
 reset, as in training. The first call (numba compilation, first reset) is excluded. A vector
-env's rate is ``num_envs * vector steps / s``.
+env's rate is ``num_envs * vector steps / s``. The table of every id is measured in interleaved
+rounds (:func:`run_ids`): each id's ratio is taken against the baseline measured just before and
+just after it, and the table shows the median over the rounds and their range, so that a machine
+whose speed drifts during the run moves both sides of a ratio alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -55,37 +64,53 @@ def time_single(env: gym.Env, action: np.ndarray, seconds: float) -> float:
 def time_vector(num_envs: int, action: np.ndarray, seconds: float, env_id: str = ENV_ID, **kwargs) -> float:
     """Env steps per second of the batched vector env with ``num_envs`` worlds (autoresets included)."""
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
-    actions = np.tile(action, (num_envs, 1))
+    rate, _ = time_vector_env(env, action, seconds)
+    env.close()
+    return rate
+
+
+def time_vector_env(env: gym.vector.VectorEnv, action: np.ndarray, seconds: float) -> tuple[float, float]:
+    """Env steps per second of a built vector env from ``reset(seed=0)`` (autoresets included), over wall-clock
+    and over this process's CPU time (all threads): ``(wall rate, CPU rate)``. The CPU rate leaves out the time
+    the process waited for a core, so on a machine shared with other jobs it moves less than the wall rate."""
+    actions = np.tile(action, (env.num_envs, 1))
     env.reset(seed=0)
     env.step(actions)  # warm-up: compilation, thread pool start
-    calls, start = 0, time.perf_counter()
+    calls, start, cpu = 0, time.perf_counter(), time.process_time()
     while True:
         env.step(actions)
         calls += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds and calls >= 5:
-            env.close()
-            return num_envs * calls / elapsed
+            return env.num_envs * calls / elapsed, env.num_envs * calls / max(time.process_time() - cpu, 1e-9)
 
 
 def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = ENV_ID, **kwargs) -> float:
     """Serial kernel cost [us per world-step], best of ``repeats`` (a steadier signal than wall-clock rates;
     no autoresets: it isolates the compiled step, noise and sensing included, from the Python resets)."""
-
     env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point", **kwargs)
+    cost = time_kernel_env(env, repeats)
+    env.close()
+    return cost
+
+
+def time_kernel_env(env: gym.vector.VectorEnv, repeats: int = 20) -> float:
+    """:func:`time_kernel_serial` of a built vector env: every world stepped in this thread from the state after
+    ``reset(seed=0)`` and one step, that state (and the random streams, filters and gust phasors the step
+    advances) restored before each of the ``repeats`` steps timed."""
     w = env.unwrapped._world
     env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
     w._step_shard(0, w.num_blocks)  # the whole batch in this thread; compilation
-    state, step_index = w.state.copy(), w.step_index.copy()
+    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
     best = np.inf
     for _ in range(repeats):
-        w.state[:], w.step_index[:] = state, step_index
+        for a, copy in saved:
+            a[:] = copy
         start = time.perf_counter()
         w._step_shard(0, w.num_blocks)
         best = min(best, time.perf_counter() - start)
-    env.close()
-    return best / num_worlds * 1e6
+    return best / w.num_worlds * 1e6
 
 
 def time_reset_world(env_id: str = ENV_ID, num_worlds: int = 64, resets: int = 640, group: int = 8,
@@ -121,38 +146,146 @@ def run(num_envs: list[int], seconds: float) -> list[tuple[str, float]]:
     return rows
 
 
-def run_ids(seconds: float, num_envs: int = 4096) -> list[tuple[str, str, float, float, float]]:
-    """(id, sensing, steps/s, serial kernel us per world-step, reset ms per world) of every registered id at
-    ``num_envs`` worlds; the nominal ``ENV_ID`` with ideal sensing is measured first and again last (the
-    ratios' baseline is their mean)."""
+@dataclass
+class IdRow:
+    """One id and sensing at 4096 worlds over the rounds of :func:`run_ids`: per round its rate [steps/s], its rate
+    and CPU rate over the nominal baseline's measured just before and just after it, its serial kernel cost
+    [us per world-step] and the baseline's kernel cost over it (> 1: slower than the baseline); then its reset
+    cost [ms per world]."""
+
+    env_id: str
+    sensing: str
+    rates: list[float] = field(default_factory=list)
+    ratios: list[float] = field(default_factory=list)
+    cpu_ratios: list[float] = field(default_factory=list)
+    kernels: list[float] = field(default_factory=list)
+    kernel_ratios: list[float] = field(default_factory=list)
+    reset_ms: float = np.nan
+
+    @property
+    def ratio(self) -> float:
+        """The median over the rounds of the rate over the adjacent baselines."""
+        return float(np.median(self.ratios))
+
+
+def run_ids(seconds: float, num_envs: int = 4096, repeats: int = 3) -> tuple[list[IdRow], list[float]]:
+    """Every registered id with either sensing at ``num_envs`` worlds against the nominal ``ENV_ID`` (ideal
+    sensing), interleaved: each round measures the baseline, an id, the baseline, the next id, ..., the
+    baseline (the ids in an order rotated by one per round), every id and the baseline from ``reset(seed=0)``
+    for ``seconds``, and gives each id the ratio of its rate to the mean of the two baseline measurements
+    around it; :class:`IdRow` keeps every round's numbers, the table their medians. The baseline is itself a
+    row (its ratio shows the bench's own spread). Returns the rows and the baseline's rates."""
     action = hover_action(gym.make(ENV_ID).unwrapped.platform)
+    rows = [IdRow(env_id, sensing) for env_id in sorted(uav_perception_env.ENV_IDS) for sensing in SENSING_MODES]
+    envs = {(r.env_id, r.sensing): gym.make_vec(r.env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                                                sensing=r.sensing) for r in rows}
+    base_env = envs[(ENV_ID, "ideal")]
 
-    def row(env_id: str, sensing: str) -> tuple[str, str, float, float, float]:
-        return (env_id, sensing, time_vector(num_envs, action, seconds, env_id, sensing=sensing),
-                time_kernel_serial(num_envs, env_id=env_id, sensing=sensing),
-                time_reset_world(env_id, sensing=sensing))
+    def measure(env) -> tuple[float, float, float]:
+        rate, cpu_rate = time_vector_env(env, action, seconds)
+        return rate, cpu_rate, time_kernel_env(env)
 
-    rows = [row(ENV_ID, "ideal")]
+    baseline_rates = []
+    for k in range(repeats):
+        before = measure(base_env)
+        baseline_rates.append(before[0])
+        for row in rows[k % len(rows):] + rows[:k % len(rows)]:
+            rate, cpu_rate, kernel = measure(envs[(row.env_id, row.sensing)])
+            after = measure(base_env)
+            baseline_rates.append(after[0])
+            row.rates.append(rate)
+            row.ratios.append(rate / (0.5 * (before[0] + after[0])))
+            row.cpu_ratios.append(cpu_rate / (0.5 * (before[1] + after[1])))
+            row.kernels.append(kernel)
+            row.kernel_ratios.append(kernel / (0.5 * (before[2] + after[2])))
+            before = after
+    for env in envs.values():
+        env.close()
+    for row in rows:
+        row.reset_ms = time_reset_world(row.env_id, sensing=row.sensing)
+    return rows, baseline_rates
+
+
+def ids_table(rows: list[IdRow], baseline_rates: list[float], num_envs: int = 4096) -> str:
+    """The medians over the rounds of every id's rate, ratio (with its range over the rounds), CPU ratio and
+    kernel cost (``kernel x``: the id's serial kernel time over the baseline's, > 1 is slower)."""
+    rounds = len(rows[0].ratios)
+    lines = [f"nominal {ENV_ID} (ideal sensing) at {num_envs} worlds: median {np.median(baseline_rates):,.0f} steps/s "
+             f"over its {len(baseline_rates)} measurements ({min(baseline_rates):,.0f} to {max(baseline_rates):,.0f}); "
+             f"{rounds} rounds, medians", "",
+             f"| id | sensing | steps/s at {num_envs} | ratio | ratio range | CPU ratio | kernel us/world-step | "
+             "kernel x | reset ms/world |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r.env_id} | {r.sensing} | {np.median(r.rates):,.0f} | {r.ratio:.2f} | "
+                     f"{min(r.ratios):.2f}-{max(r.ratios):.2f} | {np.median(r.cpu_ratios):.2f} | "
+                     f"{np.median(r.kernels):.3f} | {np.median(r.kernel_ratios):.2f} | {r.reset_ms:.3f} |")
+    return "\n".join(lines)
+
+
+KERNEL_PARTS = ("noise", "wind", "camera")
+
+
+def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3, chunk: int = 128
+                 ) -> list[tuple[str, str, dict]]:
+    """The serial kernel of every id and sensing [us per world-step] and what its parts cost: the kernel with the
+    realism's observation noise, the wind or the camera sensor switched off (their rows of ``sensor`` and
+    ``plant`` zeroed, the same compiled code), the part's cost being the difference.
+
+    Timed in thread CPU time (a descheduled thread's wait left out) on chunks of ``chunk`` worlds (a fraction
+    of a millisecond, which a busy machine interrupts less often than a whole batch), each chunk the best of
+    ``rounds`` x ``repeats`` steps from one state (streams, filters and phasors restored), less the best of an
+    empty call (the dispatch), the variants interleaved round by round; the kernel's time is the sum over the
+    chunks."""
+    from uav_perception_env import kernels
+    from uav_perception_env.lane_integrator import LANES
+    from uav_perception_env.sensing import S_CAMERA, S_NOISE
+
+    out = []
     for env_id in sorted(uav_perception_env.ENV_IDS):
         for sensing in SENSING_MODES:
-            rows.append(row(env_id, sensing))
-    rows.append(row(ENV_ID, "ideal"))
-    return rows
+            env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point", sensing=sensing)
+            w = env.unwrapped._world
+            env.reset(seed=0)
+            w.action[:] = hover_action(env.unwrapped.platform)
+            for _ in range(5):
+                w._step_shard(0, w.num_blocks)
+            saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind, w.sensor, w.plant)]
+            off = {"all": (), "noise": ((w.sensor, S_NOISE),), "wind": ((w.plant, (slice(None), kernels.P_HAS_WIND)),),
+                   "camera": ((w.sensor, S_CAMERA),), "empty": ()}
+            per = chunk // LANES
+            chunks = [(lo, min(lo + per, w.num_blocks)) for lo in range(0, w.num_blocks, per)]
+            best = {name: [np.inf] * len(chunks) for name in off}
+            for _ in range(rounds):
+                for name, zeroed in off.items():
+                    for _ in range(repeats):
+                        for a, copy in saved:
+                            a[:] = copy
+                        for a, index in zeroed:
+                            a[index] = 0.0
+                        for c, (lo, hi) in enumerate(chunks):
+                            if name == "empty":
+                                lo = hi
+                            start = time.thread_time()
+                            w._step_shard(lo, hi)
+                            best[name][c] = min(best[name][c], time.thread_time() - start)
+            for a, copy in saved:
+                a[:] = copy
+            env.close()
+            us = {name: sum(t - e for t, e in zip(best[name], best["empty"], strict=True)) / num_worlds * 1e6
+                  for name in off}
+            out.append((env_id, sensing, {"all": us["all"], **{p: us["all"] - us[p] for p in KERNEL_PARTS}}))
+    return out
 
 
-def ids_table(rows: list[tuple[str, str, float, float, float]], num_envs: int = 4096) -> str:
-    """Every id's rate and kernel cost as ratios to the nominal ``ENV_ID`` (the kernel ratio is the
-    nominal kernel time over the id's: > 1 is faster)."""
-    baseline = 0.5 * (rows[0][2] + rows[-1][2])
-    kernel = 0.5 * (rows[0][3] + rows[-1][3])
-    lines = [f"nominal {ENV_ID} at {num_envs} worlds: {baseline:,.0f} steps/s, serial kernel {kernel:.3f} us per "
-             f"world-step (mean of the first and last measurement: {rows[0][2]:,.0f} and {rows[-1][2]:,.0f} "
-             "steps/s)", "",
-             f"| id | sensing | steps/s at {num_envs} | ratio | kernel us/world-step | kernel ratio | reset ms/world |",
+def kernel_parts_table(rows: list[tuple[str, str, dict]]) -> str:
+    """:func:`kernel_parts` as a table, the cost of the whole kernel also over the nominal ``ENV_ID``'s."""
+    nominal = next(parts["all"] for env_id, sensing, parts in rows if env_id == ENV_ID and sensing == "ideal")
+    lines = ["| id | sensing | kernel us/world-step | x nominal | noise | wind | camera |",
              "|---|---|---:|---:|---:|---:|---:|"]
-    for env_id, sensing, rate, kernel_us, reset_ms in rows[1:-1]:
-        lines.append(f"| {env_id} | {sensing} | {rate:,.0f} | {rate / baseline:.2f} | {kernel_us:.3f} | "
-                     f"{kernel / kernel_us:.2f} | {reset_ms:.3f} |")
+    for env_id, sensing, parts in rows:
+        lines.append(f"| {env_id} | {sensing} | {parts['all']:.3f} | {parts['all'] / nominal:.2f} | "
+                     + " | ".join(f"{parts[p]:.3f}" for p in KERNEL_PARTS) + " |")
     return "\n".join(lines)
 
 
@@ -164,17 +297,26 @@ def markdown_table(rows: list[tuple[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> list[tuple[str, float]]:
+def main(argv: list[str] | None = None) -> list:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="measuring time per row [s]")
     parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 64, 1024, 4096],
                         help="vector env sizes to measure")
     parser.add_argument("--ids-only", action="store_true", help="only the table of every id at 4096 worlds")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved rounds of the table of every id")
+    parser.add_argument("--kernels", action="store_true",
+                        help="only the serial kernel of every id and the cost of its parts (noise, wind, camera)")
     args = parser.parse_args(argv)
-    id_rows = run_ids(args.seconds)
-    print(ids_table(id_rows))
-    worst = min(r[2] for r in id_rows[1:-1]) / (0.5 * (id_rows[0][2] + id_rows[-1][2]))
-    print(f"\nworst ratio {worst:.2f} (target {RATIO_TARGET}: {'met' if worst >= RATIO_TARGET else 'missed'})\n")
+    print(f"measuring {Path(uav_perception_env.__file__).parent} (load average {os.getloadavg()[0]:.1f})")
+    if args.kernels:
+        print(kernel_parts_table(kernel_parts()))
+        print(f"\nload average {os.getloadavg()[0]:.1f}")
+        return []
+    id_rows, baseline_rates = run_ids(args.seconds, repeats=args.repeats)
+    print(ids_table(id_rows, baseline_rates))
+    worst = min(r.ratio for r in id_rows)
+    print(f"\nworst ratio {worst:.2f} (target {RATIO_TARGET}: {'met' if worst >= RATIO_TARGET else 'missed'}); "
+          f"load average {os.getloadavg()[0]:.1f}\n")
     if args.ids_only:
         return id_rows
     rows = run(args.num_envs, args.seconds)

@@ -41,14 +41,13 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from numba.extending import register_jitable
 
 from ._numba_cache import inlined
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
 from .lane_integrator import LANES, block_rows
 from .motion import path_state
 from .observation import field_index
-from .rng import gaussian
+from .rng import gaussian_next
 from .sensing import (
     F_SINCE,
     F_SLOTS,
@@ -314,7 +313,7 @@ def _observe(b, t, x, path_t, path_p, path_v, path_n, world, config, cam_q, cam_
     return tx, ty, tz, cx, cy, cz
 
 
-@register_jitable
+@inlined
 def _sense(b, x, tx, ty, tz, cx, cy, cz, step, config, cam_q, cam_offset, sensor, off, obs, metrics, filt, rng,
            kf):
     """Camera sensing of world b at control step ``step`` (0: reset), see :mod:`~uav_perception_env.sensing`:
@@ -374,16 +373,18 @@ def _sense(b, x, tx, ty, tz, cx, cy, cz, step, config, cam_q, cam_offset, sensor
     metrics[M_EST_ERR, b] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@register_jitable
+@inlined
 def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
     """Realism's observation noise on world b: std ``noise_std`` per entry (normal draws from its
-    stream); padding (absent obstacles, a missing reference) is no measurement and stays zero."""
+    stream, entry by entry; the stream's state kept in a register over the loop); padding (absent
+    obstacles, a missing reference) is no measurement and stays zero."""
     i_rel = off[OF_OBSTACLE_REL]
     i_vel = off[OF_OBSTACLE_VEL]
     i_mask = off[OF_OBSTACLE_MASK]
     i_ref = off[OF_REFERENCE_REL]
     i_ref_end = off[OF_REFERENCE_VEL]
     has_ref = world[b, W_HAS_REF] > 0.5
+    state = rng[b]
     for i in range(noise_std.shape[0]):
         std = noise_std[i]
         if std == 0.0:
@@ -394,7 +395,9 @@ def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
             continue
         if i_ref <= i < i_ref_end and not has_ref:
             continue
-        obs[b, i] += std * gaussian(rng, b)
+        g, state = gaussian_next(state)
+        obs[b, i] += std * g
+    rng[b] = state
 
 
 @inlined

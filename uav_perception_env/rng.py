@@ -52,51 +52,80 @@ ZIGGURAT_K, ZIGGURAT_W, ZIGGURAT_F = _ziggurat_tables()
 
 
 @inlined
-def next_uint64(rng, b):
-    """Advance world b's state in ``rng`` (uint64 array) and return the next 64 random bits."""
-    s = rng[b] + _GAMMA
-    rng[b] = s
+def _mix(s):
+    """splitmix64's output of the state ``s`` (uint64): 64 random bits."""
     z = (s ^ (s >> _S30)) * _MIX1
     z = (z ^ (z >> _S27)) * _MIX2
     return z ^ (z >> _S31)
 
 
 @inlined
+def _unit(z):
+    """A uniform in [0, 1) from 64 random bits (their high 53)."""
+    return float(z >> _S11) * _TWO_POW_M53
+
+
+@inlined
+def next_uint64(rng, b):
+    """Advance world b's state in ``rng`` (uint64 array) and return the next 64 random bits."""
+    s = rng[b] + _GAMMA
+    rng[b] = s
+    return _mix(s)
+
+
+@inlined
 def uniform(rng, b):
     """A uniform draw in [0, 1) (53 bits)."""
-    return float(next_uint64(rng, b) >> _S11) * _TWO_POW_M53
+    return _unit(next_uint64(rng, b))
 
 
 @register_jitable
-def _gaussian_slow(rng, b, hz, iz):
-    """The ziggurat's wedges and tail (about 2.5 % of the draws)."""
+def _gaussian_slow(s, hz, iz):
+    """The ziggurat's wedges and tail (about 2.5 % of the draws), from state ``s``: (draw, state after it)."""
     while True:
         x = hz * ZIGGURAT_W[iz]
         if iz == 0:  # the tail beyond r (Marsaglia 1964)
             while True:
-                x = -math.log(1.0 - uniform(rng, b)) / ZIGGURAT_R
-                y = -math.log(1.0 - uniform(rng, b))
+                s += _GAMMA
+                x = -math.log(1.0 - _unit(_mix(s))) / ZIGGURAT_R
+                s += _GAMMA
+                y = -math.log(1.0 - _unit(_mix(s)))
                 if y + y >= x * x:
                     break
-            return ZIGGURAT_R + x if hz > 0 else -ZIGGURAT_R - x
-        if ZIGGURAT_F[iz] + uniform(rng, b) * (ZIGGURAT_F[iz - 1] - ZIGGURAT_F[iz]) < math.exp(-0.5 * x * x):
-            return x
-        z = next_uint64(rng, b)
+            return (ZIGGURAT_R + x if hz > 0 else -ZIGGURAT_R - x), s
+        s += _GAMMA
+        if ZIGGURAT_F[iz] + _unit(_mix(s)) * (ZIGGURAT_F[iz - 1] - ZIGGURAT_F[iz]) < math.exp(-0.5 * x * x):
+            return x, s
+        s += _GAMMA
+        z = _mix(s)
         iz = np.int64(z & _LAYER_BITS)
         hz = np.int64(z >> _S32) - _TWO_POW_31
         if abs(hz) < ZIGGURAT_K[iz]:
-            return hz * ZIGGURAT_W[iz]
+            return hz * ZIGGURAT_W[iz], s
+
+
+@inlined
+def gaussian_next(s):
+    """A standard normal draw (ziggurat) from a world's stream state ``s`` and the state after it, ``(x, s)``.
+
+    The same draws as :func:`gaussian`; a loop of draws keeps the state in a register and stores it once
+    (``rng[b] = s`` after the loop) instead of a load and a store of ``rng[b]`` per draw.
+    """
+    s += _GAMMA
+    z = _mix(s)
+    iz = np.int64(z & _LAYER_BITS)
+    hz = np.int64(z >> _S32) - _TWO_POW_31
+    if abs(hz) < ZIGGURAT_K[iz]:
+        return hz * ZIGGURAT_W[iz], s
+    return _gaussian_slow(s, hz, iz)
 
 
 @inlined
 def gaussian(rng, b):
-    """A standard normal draw (ziggurat)."""
-    z = next_uint64(rng, b)
-    iz = np.int64(z & _LAYER_BITS)
-    hz = np.int64(z >> _S32) - _TWO_POW_31
-    if abs(hz) < ZIGGURAT_K[iz]:
-        return hz * ZIGGURAT_W[iz]
-    return _gaussian_slow(rng, b, hz, iz)
+    """A standard normal draw (ziggurat) from world b's stream in ``rng``."""
+    x, s = gaussian_next(rng[b])
+    rng[b] = s
+    return x
 
 
 def seed_state(rng: np.random.Generator) -> np.uint64:

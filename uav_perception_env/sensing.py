@@ -35,11 +35,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba.extending import register_jitable
 
 from ._numba_cache import inlined
 from .errors import ConfigError, require
-from .rng import gaussian, uniform
+from .rng import gaussian_next, uniform
 
 SENSING_MODES = ("ideal", "camera")
 MAX_LATENCY = 20  # control periods; the delay line has latency + 1 slots per world
@@ -139,7 +138,7 @@ def filter_size(sensing: Sensing | None) -> int:
     return F_SLOTS + SLOT_SIZE * ((0 if sensing is None else sensing.latency) + 1)
 
 
-@register_jitable
+@inlined
 def measure(rng, b, px, py, pz, rx, ry, rz, sensor, filt, slot):
     """Write a measurement of r = (rx, ry, rz), taken from own position p, into ``filt[b, slot:]``:
     y = p + z in W and its covariance R (see module)."""
@@ -159,9 +158,10 @@ def measure(rng, b, px, py, pz, rx, ry, rz, sensor, filt, slot):
     n1 = math.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
     e1x, e1y, e1z = e1x / n1, e1y / n1, e1z / n1
     e2x, e2y, e2z = uy * e1z - uz * e1y, uz * e1x - ux * e1z, ux * e1y - uy * e1x
-    g1 = gaussian(rng, b)
-    g2 = gaussian(rng, b)
-    g3 = gaussian(rng, b)
+    g1, state = gaussian_next(rng[b])
+    g2, state = gaussian_next(state)
+    g3, state = gaussian_next(state)
+    rng[b] = state
     sb = d * sensor[S_BEARING]
     sr = d * sensor[S_RANGE]
     zx = rx + sb * (g1 * e1x + g2 * e2x) + sr * g3 * ux
@@ -201,7 +201,7 @@ def dropped(rng, b, sensor):
     return sensor[S_DROPOUT] > 0.0 and uniform(rng, b) < sensor[S_DROPOUT]
 
 
-@register_jitable
+@inlined
 def kf_init(b, filt, slot, sensor):
     """Estimate (position y, velocity 0) and covariance from the measurement in ``filt[b, slot:]``."""
     for i in range(F_SINCE):
@@ -214,7 +214,7 @@ def kf_init(b, filt, slot, sensor):
         filt[b, F_P + 6 * (3 + a) + 3 + a] = sensor[S_V0] * sensor[S_V0]
 
 
-@register_jitable
+@inlined
 def kf_predict(b, filt, period, q):
     """One control period of the constant-velocity model (see module).
 
@@ -245,7 +245,7 @@ def kf_predict(b, filt, period, q):
             filt[b, p0 + 6 * (3 + c) + a] = filt[b, p0 + 6 * a + 3 + c]
 
 
-@register_jitable
+@inlined
 def kf_update(b, filt, slot, tau, kf):
     """Update with the measurement y in ``filt[b, slot:]`` taken tau ago (H = [I, -tau I]); ``kf`` is
     scratch of ``KF_SCRATCH`` entries."""

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import threading
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numba
 import numpy as np
@@ -36,6 +37,7 @@ SIMULATION_RATE = 200.0  # Hz, section 5.1
 CONTROL_PERIOD = 0.015  # s, the NMPC's step (section 5.1)
 PREVIEW_TIMES = (0.0, 0.25, 0.5)  # s, reference points in the observation
 PARALLEL_MIN_WORLDS = 256
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -117,10 +119,10 @@ _pool_lock = threading.Lock()
 
 
 def _thread_pool() -> ThreadPoolExecutor:
-    """The process-wide pool that steps shards: ``numba.get_num_threads() - 1`` threads (NUMBA_NUM_THREADS),
-    the calling thread being the last one."""
+    """The process-wide pool that steps shards: ``numba.get_num_threads()`` threads (NUMBA_NUM_THREADS), one per
+    shard when the calling thread has other work (:meth:`WorldBatch.step`'s ``during``), one idle otherwise."""
     global _pool, _pool_size
-    threads = max(numba.get_num_threads() - 1, 1)
+    threads = numba.get_num_threads()
     with _pool_lock:
         if _pool is None or _pool_size != threads:
             if _pool is not None:
@@ -141,6 +143,25 @@ def plant_columns(plants: Sequence[Platform]) -> np.ndarray:
 def plant_column(plant: Platform) -> np.ndarray:
     """The plant's parameter column of the lane integrator (:func:`plant_columns` of one plant)."""
     return plant_columns([plant])[0]
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeDraws:
+    """The episodes :meth:`WorldBatch.draw_episodes` drew for ``worlds`` (W,), ready to be written by
+    :meth:`WorldBatch.start_episodes`: each world's scenario and plant, the seeds of their streams (``None``
+    without observation noise or camera sensing), the drawn layouts (``None`` without randomization), the
+    kernel's wind rows (W, WIND_ROWS, 3) and whether each has wind, the start states (W, n_x) or one for all,
+    the integrator's plant columns (W, ...) or one for all."""
+
+    worlds: np.ndarray
+    scenarios: list[Scenario]
+    plants: list[Platform]
+    seeds: list | None
+    layouts: object
+    wind_rows: np.ndarray
+    has_wind: np.ndarray
+    x0: np.ndarray
+    columns: np.ndarray
 
 
 class WorldBatch:
@@ -251,7 +272,8 @@ class WorldBatch:
 
     def reset_worlds(self, worlds: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
         """Draw a new episode for each world ``worlds[i]`` from ``rngs[i]`` and put its state at the start: at
-        rest, level, rotors at the drawn plant's hover rate (its ``hover_gamma``).
+        rest, level, rotors at the drawn plant's hover rate (its ``hover_gamma``); :meth:`draw_episodes`, then
+        :meth:`start_episodes`.
 
         Each world consumes its generator as a reset of that world alone would, one draw after the other:
         the scenario's (:meth:`~uav_perception_env.scenarios.Randomization.draw`), the plant's and the wind's
@@ -260,6 +282,12 @@ class WorldBatch:
         them at once (an autoreset draws every world that ended in the step together). The rows of the
         unrandomized scenario and the nominal plant are built once and copied.
         """
+        self.start_episodes(self.draw_episodes(worlds, rngs))
+
+    def draw_episodes(self, worlds: np.ndarray, rngs: Sequence[np.random.Generator]) -> EpisodeDraws:
+        """The first part of :meth:`reset_worlds`: every draw and all that is computed from them, nothing of the
+        batch's arrays written, so that it can run while :meth:`step` steps the other worlds (the vector env's
+        autoreset does)."""
         worlds = np.asarray(worlds, dtype=np.int64)
         num, scenario, realism = worlds.size, self.scenario, self.realism
         n_plant, n_wind = realism.plant_draws, realism.wind_draws
@@ -269,23 +297,12 @@ class WorldBatch:
         else:
             layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
             scenarios = layouts.scenarios(scenario)
-        if self.needs_stream:  # drawn last, and only when used: the other draws are those of before
-            self.rng[worlds] = [seed_state(rng) for rng in rngs]
+        # drawn last, and only when used: the other draws are those of before
+        seeds = [seed_state(rng) for rng in rngs] if self.needs_stream else None
         plants = realism.plants(self.platform, draws[:, :n_plant])
         wind = realism.winds(draws[:, n_plant:])
-        for b, drawn, plant in zip(worlds.tolist(), scenarios, plants, strict=True):
-            self.episode_scenarios[b] = drawn
-            self.episode_platforms[b] = plant
-        self.wind[worlds] = self._wind_rows(wind)
-        self.plant[worlds, K.P_HAS_WIND] = wind.any(axis=(1, 2))
-        nominal_x0, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
-        self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
-            path_t, path_p, path_v, path_n)
-        self.world[worlds] = nominal_world  # a draw keeps its scenario's limits
-        if layouts is not None:
-            self._write_drawn_paths(worlds, layouts)
         if layouts is None and not n_plant:
-            x0, columns = nominal_x0, self._nominal_column
+            x0, columns = self._nominal_rows[0], self._nominal_column
         else:
             if layouts is None:
                 start, yaw = np.asarray(scenario.start_position, float), scenario.initial_yaw()
@@ -293,6 +310,26 @@ class WorldBatch:
                 start, yaw = layouts.start, layouts.yaw
             x0 = self._start_states(start, yaw, np.array([plant.hover_gamma for plant in plants]))
             columns = self._nominal_column if not n_plant else plant_columns(plants)
+        return EpisodeDraws(worlds, scenarios, plants, seeds, layouts, self._wind_rows(wind), wind.any(axis=(1, 2)),
+                            x0, columns)
+
+    def start_episodes(self, draws: EpisodeDraws) -> None:
+        """The second part of :meth:`reset_worlds`: the drawn episodes written into their worlds' rows (state,
+        paths, plant, wind, stream, the integrator's columns), each world at its start."""
+        worlds, layouts, x0 = draws.worlds, draws.layouts, draws.x0
+        if draws.seeds is not None:
+            self.rng[worlds] = draws.seeds
+        for b, drawn, plant in zip(worlds.tolist(), draws.scenarios, draws.plants, strict=True):
+            self.episode_scenarios[b] = drawn
+            self.episode_platforms[b] = plant
+        self.wind[worlds] = draws.wind_rows
+        self.plant[worlds, K.P_HAS_WIND] = draws.has_wind
+        _, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
+        self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
+            path_t, path_p, path_v, path_n)
+        self.world[worlds] = nominal_world  # a draw keeps its scenario's limits
+        if layouts is not None:
+            self._write_drawn_paths(worlds, layouts)
         self.state[worlds] = x0
         self.step_index[worlds] = 0
         self.max_steps[worlds] = self._max_steps
@@ -300,7 +337,7 @@ class WorldBatch:
         lay = self.lane_layout
         self._lanes3[block, :lay.nx, j] = x0
         self._lanes3[block, lay.u:lay.mass, j] = 0.0
-        self._lanes3[block, lay.mass:, j] = columns
+        self._lanes3[block, lay.mass:, j] = draws.columns
         self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
         self.metrics[:, worlds] = 0.0
         self.terms[:, worlds] = 0.0
@@ -386,7 +423,7 @@ class WorldBatch:
               self.noise_std, self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances,
               np.empty(self.state.shape[1]), np.empty(9), np.empty(KF_SCRATCH))
 
-    def step(self) -> None:
+    def step(self, during: Callable[[], T] | None = None) -> T | None:
         """Advance the active worlds by one control period using ``self.action``.
 
         Per block of the lane integrator: the rotor inputs into the block (``kernels.prepare_worlds``),
@@ -395,26 +432,46 @@ class WorldBatch:
         GIL. With several shards (one per thread, whole blocks each) the first runs in this thread,
         the others in the pool. (More shards than threads, for balance on a busy machine, measured
         slower: 2.3 ms against 1.7 ms for 4096 worlds with 4 and 2 shards on 2 cores.)
+
+        ``during``, if given, is called in this thread while every shard runs in the pool, and its result is
+        returned: the vector env draws its autoresets there (:meth:`draw_episodes`, Python that would
+        otherwise leave the other cores idle after the step). It must not touch the batch's arrays. The
+        shards have started their compiled call (the GIL released) before it is called.
         """
         first_call = not self._step_blocks.overloads
-        if self._num_shards == 1 or first_call:  # the first call compiles, in this thread
+        if first_call or (during is None and self._num_shards == 1):  # the first call compiles, in this thread
             self._step_shard(0, self.num_blocks)
-        else:
-            n = self.num_blocks
-            bounds = [(i * n // self._num_shards, (i + 1) * n // self._num_shards) for i in range(self._num_shards)]
-            pool = _thread_pool()
+            return None if during is None else during()
+        n = self.num_blocks
+        bounds = [(i * n // self._num_shards, (i + 1) * n // self._num_shards) for i in range(self._num_shards)]
+        pool = _thread_pool()
+        if during is None:
             futures = [pool.submit(self._step_shard, lo, hi) for lo, hi in bounds[1:]]
             self._step_shard(*bounds[0])
             for f in futures:
                 f.result()
+            return None
+        started = [threading.Event() for _ in bounds]
+        futures = [pool.submit(self._step_shard, lo, hi, event)
+                   for (lo, hi), event in zip(bounds, started, strict=True)]
+        try:
+            for event in started:
+                event.wait()
+            return during()
+        finally:
+            for f in futures:
+                f.result()
 
-    def _step_shard(self, block_lo: int, block_hi: int) -> None:
-        """Step the worlds of blocks ``block_lo:block_hi`` in one compiled call (``step_blocks``).
+    def _step_shard(self, block_lo: int, block_hi: int, started: threading.Event | None = None) -> None:
+        """Step the worlds of blocks ``block_lo:block_hi`` in one compiled call (``step_blocks``), ``started``
+        set just before it.
 
         The kernels get the whole batch arrays and the range: slices would cost a view per array
         per step, and the scratch buffers are this call's own (one call per thread).
         """
         x, u, body = np.empty(self.state.shape[1]), np.empty(self.action.shape[1]), np.empty(9)
+        if started is not None:
+            started.set()
         _call(self._step_blocks, block_lo, block_hi, self.state, self.action, self.step_index, self.active,
               self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
               self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise_std,

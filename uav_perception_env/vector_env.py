@@ -93,13 +93,15 @@ class UAVPerceptionVectorEnv(VectorEnv):
             raise ValueError("actions must be finite (got NaN or inf)")
         resetting = self._autoreset
         np.logical_not(resetting, out=world.active)
-        world.step()
         if resetting.any():
             ended = np.flatnonzero(resetting)
-            world.reset_worlds(ended, [self._rngs[b] for b in ended])  # all together, each from its own generator
+            # all together, each from its own generator, drawn while the compiled step runs (it leaves them alone)
+            world.start_episodes(world.step(during=lambda: world.draw_episodes(ended, [self._rngs[b] for b in ended])))
             world.observe(resetting)
             world.reward[resetting] = 0.0
             world.termination[resetting] = 0
+        else:
+            world.step()
         terminated = world.termination != 0
         truncated = (world.step_index >= world.max_steps) & ~terminated
         if self.max_episode_steps is not None:
