@@ -94,13 +94,15 @@ def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = 
     return cost
 
 
-def time_kernel_env(env: gym.vector.VectorEnv, repeats: int = 20) -> float:
+def time_kernel_env(env: gym.vector.VectorEnv, repeats: int = 20, reset: bool = True) -> float:
     """:func:`time_kernel_serial` of a built vector env: every world stepped in this thread from the state after
-    ``reset(seed=0)`` and one step, that state (and the random streams, filters and gust phasors the step
-    advances) restored before each of the ``repeats`` steps timed."""
+    ``reset(seed=0)`` (or, with ``reset=False``, the env's current state) and one step, that state (and the random
+    streams, filters and gust phasors the step advances) restored before each of the ``repeats`` steps timed."""
     w = env.unwrapped._world
-    env.reset(seed=0)
+    if reset:
+        env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
+    w.active[:] = True
     w._step_shard(0, w.num_blocks)  # the whole batch in this thread; compilation
     saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
     best = np.inf
@@ -183,7 +185,7 @@ def run_ids(seconds: float, num_envs: int = 4096, repeats: int = 3) -> tuple[lis
 
     def measure(env) -> tuple[float, float, float]:
         rate, cpu_rate = time_vector_env(env, action, seconds)
-        return rate, cpu_rate, time_kernel_env(env)
+        return rate, cpu_rate, time_kernel_env(env, reset=False)  # from where the rate's steps left the worlds
 
     baseline_rates = []
     for k in range(repeats):

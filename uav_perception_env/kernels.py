@@ -25,7 +25,8 @@ Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
   (:meth:`~uav_perception_env.observation.ObservationLayout.offsets`, -1 if absent): the layout is
   the one place a field is defined, the kernels write at its offsets.
 - ``sensor`` (SENSOR_SIZE,): camera sensing on/off and its parameters, observation noise on/off
-  (:mod:`~uav_perception_env.sensing`); ``noise_std`` (n_obs,): the realism's per-entry noise std.
+  (:mod:`~uav_perception_env.sensing`); ``noise`` (3, n): the realism's noisy entries, their flags and stds
+  (:meth:`~uav_perception_env.observation.ObservationLayout.noise_plan`).
 - ``filt`` (B, F): each world's target filter and delay line; ``rng`` (B,) uint64: each world's
   random stream (:mod:`~uav_perception_env.rng`), seeded at reset.
 - outputs: ``obs`` (B, n_obs) float32; ``metrics`` (METRICS_SIZE, B) and ``terms`` (REWARD_SIZE, B),
@@ -46,7 +47,7 @@ from ._numba_cache import inlined
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
 from .lane_integrator import LANES, block_rows
 from .motion import path_state
-from .observation import field_index
+from .observation import NOISE_FLAG, NOISE_INDEX, NOISE_STD, field_index
 from .rng import gaussian_next
 from .sensing import (
     F_SINCE,
@@ -374,29 +375,18 @@ def _sense(b, x, tx, ty, tz, cx, cy, cz, step, config, cam_q, cam_offset, sensor
 
 
 @inlined
-def _add_noise(b, noise_std, off, obs, world, max_obs, rng):
-    """Realism's observation noise on world b: std ``noise_std`` per entry (normal draws from its
-    stream, entry by entry; the stream's state kept in a register over the loop); padding (absent
-    obstacles, a missing reference) is no measurement and stays zero."""
-    i_rel = off[OF_OBSTACLE_REL]
-    i_vel = off[OF_OBSTACLE_VEL]
-    i_mask = off[OF_OBSTACLE_MASK]
-    i_ref = off[OF_REFERENCE_REL]
-    i_ref_end = off[OF_REFERENCE_VEL]
-    has_ref = world[b, W_HAS_REF] > 0.5
+def _add_noise(b, noise, obs, rng):
+    """Realism's observation noise on world b (:meth:`~uav_perception_env.observation.ObservationLayout.noise_plan`):
+    each noisy entry, in vector order, gets std times a normal draw from the world's stream (its state kept in a
+    register over the loop), unless its flag entry is 0: padding (an absent obstacle, a missing reference) is no
+    measurement and stays zero."""
     state = rng[b]
-    for i in range(noise_std.shape[0]):
-        std = noise_std[i]
-        if std == 0.0:
-            continue
-        if i_rel <= i < i_rel + 3 * max_obs and obs[b, i_mask + (i - i_rel) // 3] < 0.5:
-            continue
-        if i_vel <= i < i_vel + 3 * max_obs and obs[b, i_mask + (i - i_vel) // 3] < 0.5:
-            continue
-        if i_ref <= i < i_ref_end and not has_ref:
+    for k in range(noise.shape[1]):
+        flag = int(noise[NOISE_FLAG, k])
+        if flag >= 0 and obs[b, flag] < 0.5:
             continue
         g, state = gaussian_next(state)
-        obs[b, i] += std * g
+        obs[b, int(noise[NOISE_INDEX, k])] += noise[NOISE_STD, k] * g
     rng[b] = state
 
 
@@ -488,8 +478,8 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
 
 
 @inlined
-def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs, world, metrics,
-                       max_obs, filt, rng, kf):
+def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise, off, obs, metrics, filt, rng,
+                       kf):
     """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
     if sensor[S_CAMERA] > 0.5:
         _sense(b, x, target[0], target[1], target[2], target[3], target[4], target[5], step, config, cam_q,
@@ -498,11 +488,11 @@ def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, no
         metrics[M_TARGET_VISIBLE, b] = 1.0
         metrics[M_EST_ERR, b] = 0.0
     if sensor[S_NOISE] > 0.5:
-        _add_noise(b, noise_std, off, obs, world, max_obs, rng)
+        _add_noise(b, noise, obs, rng)
 
 
 def observe_range_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                       off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+                       off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
     """Observation (sensing and noise included) and metrics of the active worlds among ``lo:hi`` at their
     state and step index (step 0, a reset, starts the target filter under camera sensing); ``x`` (n_x),
     ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch.
@@ -519,12 +509,12 @@ def observe_range_impl(lo, hi, state, step_index, active, world, path_t, path_p,
                 x[i] = state[b, i]
             target = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q,
                               cam_offset, preview, off, obs, metrics, obstacle_distances, body)
-            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise_std, off, obs,
-                               world, metrics, obstacle_distances.shape[1], filt, rng, kf)
+            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise, off, obs,
+                               metrics, filt, rng, kf)
 
 
 def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                       weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
+                       weights, lanes, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, terms,
                        reward, termination, x, body, kf):
     """Last part of a step for the active worlds among ``lo:hi``: the integrated state read back (the
     step index advanced), then :func:`observe_range` (observation, sensing, noise, metrics), then
@@ -538,7 +528,7 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
                 state[b, i] = lanes[base + i * LANES]
             step_index[b] += 1
     observe_range(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
-                  sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
+                  sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
     for b in range(lo, hi):
         if active[b]:
             for i in range(nx):
@@ -549,7 +539,7 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
 
 
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
-                        sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+                        sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
     """Fill observation and metrics of the active worlds without stepping (at reset: step 0 starts the
     target filter under camera sensing): :func:`observe_range`, block by block as ``step_blocks`` calls it
     (a literal 0 as ``lo`` would type, and compile, a second specialisation of it)."""
@@ -557,7 +547,7 @@ def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v
     for block in range((n + LANES - 1) // LANES):
         lo = block * LANES
         observe_range(lo, min(lo + LANES, n), state, step_index, active, world, path_t, path_p, path_v, path_n, config,
-                      cam, preview, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
+                      cam, preview, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
 
 
 def _drop_stale_cache() -> None:

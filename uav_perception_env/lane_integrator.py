@@ -218,7 +218,7 @@ KERNELS_DIGEST = "{kernels_digest}"
 
 @numba.njit({NUMBA_OPTIONS}, _nrt=False)
 def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wind, world, path_t, path_p, path_v,
-                path_n, config, cam, preview, weights, lanes, fext, off, sensor, noise_std, filt, rng, obs, metrics,
+                path_n, config, cam, preview, weights, lanes, fext, off, sensor, noise, filt, rng, obs, metrics,
                 obstacle_distances, terms, reward, termination, x, u, body, kf):
     substeps = int(config[C_SUBSTEPS])
     dt = config[C_PERIOD] / substeps
@@ -230,7 +230,7 @@ def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wi
         integrate_lanes(lanes[block * {rows}:(block + 1) * {rows}], fext[block * wind_rows:(block + 1) * wind_rows],
                         dt, substeps, 1)
         finish_worlds(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                      weights, lanes, off, sensor, noise_std, filt, rng, obs, metrics, obstacle_distances, terms,
+                      weights, lanes, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, terms,
                       reward, termination, x, body, kf)
 '''
     return generate_source(num_rotors) + driver

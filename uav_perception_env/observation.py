@@ -42,6 +42,9 @@ class FieldSpec:
             observation noise applies), or ``None``.
         camera_only: present only under camera sensing.
         rows3: reshaped to (..., n, 3) by :meth:`ObservationLayout.unpack`.
+        flag: the flag field whose entries say which of this field's entries hold a measurement (one flag
+            per group of ``size / flag size`` entries: ``obstacle_mask`` per obstacle, ``has_reference``), or
+            ``None``: padding is no measurement and gets no noise (:meth:`ObservationLayout.noise_plan`).
     """
 
     name: str
@@ -53,6 +56,7 @@ class FieldSpec:
     noise: str | None = None
     camera_only: bool = False
     rows3: bool = False
+    flag: str | None = None
 
 
 FIELD_SPECS: tuple[FieldSpec, ...] = (
@@ -72,18 +76,19 @@ FIELD_SPECS: tuple[FieldSpec, ...] = (
     FieldSpec("target_time_since_seen", lambda k, l, p: 1, "1", "s",
               "age of the newest measurement in the filter (capture to now)", "time", camera_only=True),
     FieldSpec("obstacle_rel_positions", lambda k, l, p: 3 * l, "L_max x 3", "m",
-              "p_obs_l - p (zero where masked)", "relative", "position", rows3=True),
+              "p_obs_l - p (zero where masked)", "relative", "position", rows3=True, flag="obstacle_mask"),
     FieldSpec("obstacle_velocities", lambda k, l, p: 3 * l, "L_max x 3", "m/s",
-              "obstacle velocities (zero where masked)", "speed", "velocity", rows3=True),
+              "obstacle velocities (zero where masked)", "speed", "velocity", rows3=True, flag="obstacle_mask"),
     FieldSpec("obstacle_mask", lambda k, l, p: l, "L_max", "-", "1 for a present obstacle, 0 for padding", "flag"),
     FieldSpec("reference_rel_positions", lambda k, l, p: 3 * p, "P x 3", "m",
               "p_ref(t + tau_j) - p for the preview times (zero without reference)", "relative", "position",
-              rows3=True),
+              rows3=True, flag="has_reference"),
     FieldSpec("reference_velocity", lambda k, l, p: 3, "3", "m/s", "v_ref(t)", "speed"),
     FieldSpec("has_reference", lambda k, l, p: 1, "1", "-", "1 if the scenario has a reference trajectory", "flag"),
     FieldSpec("time", lambda k, l, p: 1, "1", "s", "time since reset", "time"),
 )
 FIELD_NAMES: tuple[str, ...] = tuple(spec.name for spec in FIELD_SPECS)
+NOISE_INDEX, NOISE_FLAG, NOISE_STD = 0, 1, 2  # rows of ObservationLayout.noise_plan
 """Every field in vector order; ``FIELD_NAMES.index(name)`` indexes :meth:`ObservationLayout.offsets`."""
 
 
@@ -158,6 +163,22 @@ class ObservationLayout:
         for spec, sl in zip(self.specs, self.slices.values(), strict=True):
             std[sl] = by_kind[spec.noise]
         return std
+
+    def noise_plan(self, std: np.ndarray) -> np.ndarray:
+        """The kernels' observation noise (float64, (3, n)): for each of the n entries with a std > 0 (``std``, as
+        :meth:`noise_std` gives it), in vector order, its index (row ``NOISE_INDEX``), the index of the flag
+        entry that says it holds a measurement this step or -1 (``NOISE_FLAG``, :attr:`FieldSpec.flag`), and its
+        std (``NOISE_STD``). The kernel walks the n entries only, one normal draw each whose flag is not 0."""
+        flag = np.full(self.size, -1.0)
+        for spec, sl in zip(self.specs, self.slices.values(), strict=True):
+            if spec.flag is not None and sl.stop > sl.start:
+                flags = self.slices[spec.flag]
+                group = (sl.stop - sl.start) // (flags.stop - flags.start)
+                flag[sl] = flags.start + np.arange(sl.stop - sl.start) // group
+        entries = np.flatnonzero(np.asarray(std) > 0.0)
+        plan = np.empty((3, entries.size))
+        plan[NOISE_INDEX], plan[NOISE_FLAG], plan[NOISE_STD] = entries, flag[entries], np.asarray(std)[entries]
+        return plan
 
     def own_state(self, obs: np.ndarray) -> np.ndarray:
         """The plant state x = (p, q, v, omega, gamma) the observation carries (float64, n_x).

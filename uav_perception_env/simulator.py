@@ -246,6 +246,7 @@ class WorldBatch:
             sl = self.layout.slices
             self.noise_std[sl["target_rel_position"]] = 0.0
             self.noise_std[sl["target_velocity"]] = 0.0
+        self.noise = self.layout.noise_plan(self.noise_std)  # the kernels' form
         noisy = bool(self.noise_std.any())
         self.sensor = ideal_sensor_row(noisy) if sensing is None else sensing.as_array(noisy)
         self.needs_stream = noisy or sensing is not None
@@ -420,7 +421,7 @@ class WorldBatch:
         """Fill ``obs`` and ``metrics`` for the worlds in ``mask`` (after a reset)."""
         _call(K.observe_worlds, self.state, self.step_index, mask, self.world, self.path_t, self.path_p,
               self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.offsets, self.sensor,
-              self.noise_std, self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances,
+              self.noise, self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances,
               np.empty(self.state.shape[1]), np.empty(9), np.empty(KF_SCRATCH))
 
     def step(self, during: Callable[[], T] | None = None) -> T | None:
@@ -474,6 +475,6 @@ class WorldBatch:
             started.set()
         _call(self._step_blocks, block_lo, block_hi, self.state, self.action, self.step_index, self.active,
               self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
-              self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise_std,
+              self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise,
               self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
               self.termination, x, u, body, np.empty(KF_SCRATCH))

@@ -139,3 +139,26 @@ def test_observation_noise_is_one_draw_per_measured_entry_in_order(env_id):
         assert len(counts) > 1  # the draws skip padding: worlds with other obstacle counts draw other numbers
     finally:
         env.close()
+
+
+def test_noise_plan_lists_the_noisy_entries_with_the_flag_that_gates_each():
+    """``ObservationLayout.noise_plan``: the entries with a std, in order, each obstacle entry gated by its slot's
+    mask, each reference entry by ``has_reference``, the others by nothing (-1)."""
+    from uav_perception_env.observation import NOISE_FLAG, NOISE_INDEX, NOISE_STD, ObservationLayout
+
+    layout = ObservationLayout(4, 3, (0.0, 0.25, 0.5), camera_sensing=True)
+    std = layout.noise_std(0.01, 0.02)
+    plan = layout.noise_plan(std)
+    sl = layout.slices
+    np.testing.assert_array_equal(plan[NOISE_INDEX], np.flatnonzero(std))
+    np.testing.assert_array_equal(plan[NOISE_STD], std[std > 0])
+    flags = dict(zip(plan[NOISE_INDEX].astype(int).tolist(), plan[NOISE_FLAG].astype(int).tolist(), strict=True))
+    mask, has_ref = sl["obstacle_mask"].start, sl["has_reference"].start
+    for field in ("obstacle_rel_positions", "obstacle_velocities"):
+        start = sl[field].start
+        assert [flags[start + j] for j in range(9)] == [mask + j // 3 for j in range(9)]
+    assert {flags[i] for i in range(sl["reference_rel_positions"].start, sl["reference_rel_positions"].stop)} == {
+        has_ref}
+    for field in ("position", "velocity", "target_rel_position", "target_velocity"):
+        assert {flags[i] for i in range(sl[field].start, sl[field].stop)} == {-1}
+    assert layout.noise_plan(np.zeros(layout.size)).shape == (3, 0)
