@@ -97,22 +97,48 @@ def time_kernel_serial(num_worlds: int = 4096, repeats: int = 20, env_id: str = 
 def time_kernel_env(env: gym.vector.VectorEnv, repeats: int = 20, reset: bool = True) -> float:
     """:func:`time_kernel_serial` of a built vector env: every world stepped in this thread from the state after
     ``reset(seed=0)`` (or, with ``reset=False``, the env's current state) and one step, that state (and the random
-    streams, filters and gust phasors the step advances) restored before each of the ``repeats`` steps timed."""
+    streams, filters and gust phasors the step advances) restored before each of the ``repeats`` steps timed
+    (:func:`kernel_costs`)."""
     w = env.unwrapped._world
     if reset:
         env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
     w.active[:] = True
     w._step_shard(0, w.num_blocks)  # the whole batch in this thread; compilation
-    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
-    best = np.inf
-    for _ in range(repeats):
-        for a, copy in saved:
-            a[:] = copy
-        start = time.perf_counter()
-        w._step_shard(0, w.num_blocks)
-        best = min(best, time.perf_counter() - start)
-    return best / w.num_worlds * 1e6
+    return kernel_costs(w, {"all": ()}, rounds=repeats)["all"]
+
+
+def kernel_costs(w, variants: dict[str, tuple], rounds: int = 20, repeats: int = 1, chunk: int = 128
+                 ) -> dict[str, float]:
+    """The serial kernel's cost [us per world-step] of the world batch ``w`` from its current state, for each
+    variant: a tuple of (array, index) entries zeroed before stepping (a part switched off), ``()`` for none.
+
+    Timed in thread CPU time (a descheduled thread's wait left out) on chunks of ``chunk`` worlds (a fraction
+    of a millisecond, which a busy machine interrupts less often than a whole batch), each chunk the best of
+    ``rounds`` x ``repeats`` steps from the same state (streams, filters and phasors restored), less the best
+    of an empty call (the dispatch); the variants interleaved round by round; the sum over the chunks."""
+    from uav_perception_env.lane_integrator import LANES
+
+    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind, w.sensor, w.plant)]
+    per = max(chunk // LANES, 1)
+    chunks = [(lo, min(lo + per, w.num_blocks)) for lo in range(0, w.num_blocks, per)]
+    best = {name: [np.inf] * len(chunks) for name in (*variants, "empty")}
+    for _ in range(rounds):
+        for name, zeroed in (*variants.items(), ("empty", ())):
+            for _ in range(repeats):
+                for a, copy in saved:
+                    a[:] = copy
+                for a, index in zeroed:
+                    a[index] = 0.0
+                for c, (lo, hi) in enumerate(chunks):
+                    lo = hi if name == "empty" else lo
+                    start = time.thread_time()
+                    w._step_shard(lo, hi)
+                    best[name][c] = min(best[name][c], time.thread_time() - start)
+    for a, copy in saved:
+        a[:] = copy
+    return {name: sum(t - e for t, e in zip(best[name], best["empty"], strict=True)) / w.num_worlds * 1e6
+            for name in variants}
 
 
 def time_reset_world(env_id: str = ENV_ID, num_worlds: int = 64, resets: int = 640, group: int = 8,
@@ -228,19 +254,12 @@ def ids_table(rows: list[IdRow], baseline_rates: list[float], num_envs: int = 40
 KERNEL_PARTS = ("noise", "wind", "camera")
 
 
-def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3, chunk: int = 128
-                 ) -> list[tuple[str, str, dict]]:
+def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3) -> list[tuple[str, str, dict]]:
     """The serial kernel of every id and sensing [us per world-step] and what its parts cost: the kernel with the
     realism's observation noise, the wind or the camera sensor switched off (their rows of ``sensor`` and
-    ``plant`` zeroed, the same compiled code), the part's cost being the difference.
-
-    Timed in thread CPU time (a descheduled thread's wait left out) on chunks of ``chunk`` worlds (a fraction
-    of a millisecond, which a busy machine interrupts less often than a whole batch), each chunk the best of
-    ``rounds`` x ``repeats`` steps from one state (streams, filters and phasors restored), less the best of an
-    empty call (the dispatch), the variants interleaved round by round; the kernel's time is the sum over the
-    chunks."""
+    ``plant`` zeroed, the same compiled code), the part's cost being the difference (:func:`kernel_costs`,
+    after 5 steps from ``reset(seed=0)``)."""
     from uav_perception_env import kernels
-    from uav_perception_env.lane_integrator import LANES
     from uav_perception_env.sensing import S_CAMERA, S_NOISE
 
     out = []
@@ -252,30 +271,10 @@ def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3, chu
             w.action[:] = hover_action(env.unwrapped.platform)
             for _ in range(5):
                 w._step_shard(0, w.num_blocks)
-            saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind, w.sensor, w.plant)]
-            off = {"all": (), "noise": ((w.sensor, S_NOISE),), "wind": ((w.plant, (slice(None), kernels.P_HAS_WIND)),),
-                   "camera": ((w.sensor, S_CAMERA),), "empty": ()}
-            per = chunk // LANES
-            chunks = [(lo, min(lo + per, w.num_blocks)) for lo in range(0, w.num_blocks, per)]
-            best = {name: [np.inf] * len(chunks) for name in off}
-            for _ in range(rounds):
-                for name, zeroed in off.items():
-                    for _ in range(repeats):
-                        for a, copy in saved:
-                            a[:] = copy
-                        for a, index in zeroed:
-                            a[index] = 0.0
-                        for c, (lo, hi) in enumerate(chunks):
-                            if name == "empty":
-                                lo = hi
-                            start = time.thread_time()
-                            w._step_shard(lo, hi)
-                            best[name][c] = min(best[name][c], time.thread_time() - start)
-            for a, copy in saved:
-                a[:] = copy
+            us = kernel_costs(w, {"all": (), "noise": ((w.sensor, S_NOISE),),
+                                  "wind": ((w.plant, (slice(None), kernels.P_HAS_WIND)),),
+                                  "camera": ((w.sensor, S_CAMERA),)}, rounds, repeats)
             env.close()
-            us = {name: sum(t - e for t, e in zip(best[name], best["empty"], strict=True)) / num_worlds * 1e6
-                  for name in off}
             out.append((env_id, sensing, {"all": us["all"], **{p: us["all"] - us[p] for p in KERNEL_PARTS}}))
     return out
 
