@@ -7,7 +7,8 @@ Times are measured from Python around ``NMPCPolicy.predict`` (everything: observ
 parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
 parameters and initial guess) every ``--ipopt-every`` steps of the same run; the ratio uses
 the medians. The Python share is the part of a step outside the compiled C (the stage-QP
-linearisation, the QP solver, the model step in ``shift``), timed around those calls; p99/median
+linearisation, the QP solver, the model step in ``shift``, the per-step glue of :mod:`controllers.glue`), timed
+around those calls; p99/median
 measures the tail. The machine may be shared: run it a couple of times. The thread-CPU rows (the step and
 its Python part in this thread's CPU time, which other processes do not inflate) bound what a
 second thread can overlap under load: the Python part holds the GIL.
@@ -44,8 +45,8 @@ class CTimer:
         self.seconds = 0.0
         self.cpu_seconds = 0.0  # this thread's CPU time inside them (what other processes take is not in it)
 
-    def wrap(self, owner: object, attr: str) -> None:
-        fun = getattr(owner, attr)
+    def timed(self, fun):
+        """``fun`` with its time added to the totals."""
 
         def timed(*args):
             t0, c0 = time.perf_counter(), time.thread_time()
@@ -54,7 +55,10 @@ class CTimer:
             self.cpu_seconds += time.thread_time() - c0
             return out
 
-        setattr(owner, attr, timed)
+        return timed
+
+    def wrap(self, owner: object, attr: str) -> None:
+        setattr(owner, attr, self.timed(getattr(owner, attr)))
 
 
 def compiled_calls(policy: NMPCPolicy) -> CTimer:
@@ -67,6 +71,15 @@ def compiled_calls(policy: NMPCPolicy) -> CTimer:
     # the Riccati backend calls the C solver through the call object bound in setup (RiccatiLibrary.bind)
     if hasattr(solver.backend, "_solve_c"):
         timer.wrap(solver.backend, "_solve_c")
+    # the per-step glue in C (controllers.glue; its shift calls the model step from C, not through _fun)
+    for glue, calls in ((solver.glue, ("_apply", "_shift")), (policy._glue, ("_peaks_plan", "_peaks_state"))):
+        if glue is not None:
+            for attr in calls:
+                timer.wrap(glue, attr)
+    if policy._glue is not None:
+        calls = policy._glue._observe
+        for key in calls:
+            calls[key] = timer.timed(calls[key])
     return timer
 
 

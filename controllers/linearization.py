@@ -217,6 +217,11 @@ class StageLinearizer:
         return self._native is not None
 
     @property
+    def inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The input buffers xs (N+1, n_x), ws (N, n_w), ps (N+1, n_p): :meth:`evaluate` of these copies nothing."""
+        return self._xs, self._ws, self._ps
+
+    @property
     def cost_parameters(self) -> np.ndarray:
         """The cost parameters c_0..c_N, (N + 1, n_c) (a copy)."""
         return self._cs.copy()
@@ -232,9 +237,9 @@ class StageLinearizer:
 
         Returns whether every entry of the stage QP is finite.
         """
-        np.copyto(self._xs, xs)
-        np.copyto(self._ws, ws)
-        np.copyto(self._ps, ps)
+        for buf, a in ((self._xs, xs), (self._ws, ws), (self._ps, ps)):
+            if a is not buf:
+                np.copyto(buf, a)
         if self._native is not None:
             self._native()
         else:

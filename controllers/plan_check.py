@@ -66,19 +66,27 @@ class Envelope:
         if x.ndim == 1:  # one state (the measured x_0): its few entries as Python floats, no array calls
             v = x.tolist()
             if not math.isfinite(sum(v)):
-                return "non-finite state"
+                return self.verdict(platform, None)
             peak = [abs(a) for a in v[VEL.start:RATE.stop]]
-            c = _cos_tilt_scalar(v[QUAT])
+            c: float | None = _cos_tilt_scalar(v[QUAT])
         else:
             if not np.isfinite(x).all():
-                return "non-finite state"
+                return self.verdict(platform, None)
             # per-axis maxima of |v| and |omega| in one reduction (VEL and RATE are adjacent)
             peak = np.abs(x[:, VEL.start:RATE.stop]).max(axis=0).tolist()
             c = None
-        speed = max(peak[: VEL.stop - VEL.start])
+        n_v = VEL.stop - VEL.start
+        return self.verdict(platform, (max(peak[:n_v]), max(peak[n_v:]), c), x)
+
+    def verdict(self, platform: Platform, peaks: tuple[float, float, float | None] | None,
+                x: np.ndarray | None = None) -> str:
+        """:meth:`violation` from the states' peaks (max |v_j|, max |omega_j|, min cos tilt), ``None`` for a
+        non-finite state (:meth:`controllers.glue.ObservationGlue.peaks`); a cos of ``None`` is taken from x."""
+        if peaks is None:
+            return "non-finite state"
+        speed, rate, c = peaks
         if speed > self.speed_factor * platform.max_speed:
             return f"speed {speed:.2f} m/s > {self.speed_factor * platform.max_speed:.2f}"
-        rate = max(peak[VEL.stop - VEL.start:])
         if rate > self.body_rate_factor * platform.max_body_rate:
             return f"body rate {rate:.2f} rad/s > {self.body_rate_factor * platform.max_body_rate:.2f}"
         # the tilt's arccos only near or past the limit (its cosine, arccos decreasing, with a round-off margin)

@@ -40,6 +40,7 @@ from uav_perception_env.state import GAMMA_START, hover_state
 
 from .baselines import GeometricBaseline
 from .disturbance import ModelErrorObserver
+from .glue import ObservationGlue
 from .ocp import OCPOptions, PerceptionOCP
 from .plan_check import PlanCheck
 from .prediction import PREDICTIONS, horizon_parameters, unpack
@@ -131,6 +132,11 @@ class NMPCPolicy:
         self.preview_times = tuple(preview_times)
         self.ocp = PerceptionOCP(platform, camera, self.config.ocp)
         self.solver = RTISolver(self.ocp, self.config.rti)
+        # observation to x_0 and p_0..p_N, and the envelope checks, in C next to the solver's own glue
+        horizon = self.config.ocp.horizon
+        self._glue = (ObservationGlue(layout, self.ocp.params, horizon, self.config.ocp.dt, self.solver.ps,
+                                      self.solver.xs, self.config.plan_check.first_node(horizon))
+                      if self.solver.glue is not None else None)
         self.scenario = scenario
         self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
                                             self.config.disturbance_time_constant)
@@ -218,19 +224,25 @@ class NMPCPolicy:
 
     def _predict(self, observation: np.ndarray) -> np.ndarray:
         t_start = time.perf_counter()
-        fields = unpack(self.layout, observation)
-        x0 = self.layout.own_state(observation)
         cfg = self.config
+        solver, glue = self.solver, self._glue
         model_error = None
         if self.observer is not None:
             model_error = self.observer.update(observation) if self._started else self.observer.reset(observation)
-        ps = horizon_parameters(fields, self.ocp.params, cfg.ocp.horizon, cfg.ocp.dt,
-                                d_target=self.scenario.d_target, d_min=self.scenario.d_min,
-                                prediction=cfg.prediction, scenario=self.scenario,
-                                preview_times=self.preview_times, model_error=model_error)
+        scenario = self.scenario
+        if glue is not None:  # x_0 and (where affine) the parameters straight into the solver's buffer
+            affine = not glue.load(observation) and cfg.prediction == "constant_velocity" and scenario.reference is None
+            x0 = glue.observe(affine, scenario.d_target, scenario.d_min, model_error)
+        else:
+            x0, affine = self.layout.own_state(observation), False
+        if affine:
+            ps = solver.ps
+        else:
+            ps = horizon_parameters(unpack(self.layout, observation), self.ocp.params, cfg.ocp.horizon, cfg.ocp.dt,
+                                    d_target=scenario.d_target, d_min=scenario.d_min, prediction=cfg.prediction,
+                                    scenario=scenario, preview_times=self.preview_times, model_error=model_error)
         if self._target_distance is not None:
             ps[:, self.ocp.params.target_distance] = self._target_distance
-        solver = self.solver
         solver.set_parameters(ps)
         if not self._started:
             solver.initialize(x0)
@@ -247,13 +259,17 @@ class NMPCPolicy:
         accepted, plan_check = step.accepted, ""
         check = cfg.plan_check
         if check.enabled:
+            pf = self.platform
             if accepted:
-                plan_check = check.plan.violation(self.platform, solver.xs[check.first_node(self.ocp.options.horizon):])
+                plan_check = (check.plan.violation(pf, solver.xs[check.first_node(self.ocp.options.horizon):])
+                              if glue is None else check.plan.verdict(pf, glue.plan_peaks()))
                 accepted = not plan_check
-            state_check = check.state.violation(self.platform, x0)
+            peaks0 = None if glue is None else glue.state_peaks()
+            state_check = check.state.violation(pf, x0) if glue is None else check.state.verdict(pf, peaks0)
             if state_check or plan_check:
                 self._recovering = True
-            elif self._recovering and accepted and not check.recovered.violation(self.platform, x0):
+            elif self._recovering and accepted and not (check.recovered.violation(pf, x0) if glue is None
+                                                        else check.recovered.verdict(pf, peaks0)):
                 self._recovering = False
             plan_check = plan_check or state_check
         rung = FallbackRung.NONE
@@ -292,7 +308,8 @@ class NMPCPolicy:
         if not reinitialised:
             solver.shift()
         times["total"] = time.perf_counter() - t_start
-        self._record(step, accepted, rung, times, predicted=predicted, slacks=slacks, control=u0, parameters=ps,
+        self._record(step, accepted, rung, times, predicted=predicted, slacks=slacks, control=u0,
+                     parameters=ps.copy() if ps is solver.ps else ps,
                      model_error=model_error, plan_check=plan_check, fault="")
         return action
 

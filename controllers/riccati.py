@@ -238,6 +238,11 @@ class RiccatiBackend:
                    "s": self.s, "lam": self._lam, "t": self._t, "work": self._work, "info": self._info}
         self._solve_c = self._lib.bind(N, self.settings, buffers)
 
+    @property
+    def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The solver's output buffers x ((N+1) n_x), u (N n_u), s (N n_s), scaled, overwritten by each solve."""
+        return self._parts
+
     def solve(self) -> QPResult:
         """Solve the bound QP; ``z`` is (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) stacked, scaled."""
         t0 = time.perf_counter()

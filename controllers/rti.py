@@ -22,6 +22,7 @@ import numpy as np
 from uav_perception_env.errors import ConfigError
 
 from .codegen import compile_native, compiler_available
+from .glue import StepGlue
 from .linearization import Linearizer, StageLinearizer
 from .ocp import PerceptionOCP
 from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPResult, QPStatus, make_backend
@@ -43,6 +44,10 @@ class RTIOptions:
         compiled: evaluate the linearisation from gcc-compiled C (cached), else CasADi's VM.
         accept_primal_residual: an iteration-capped QP solution is applied if its primal
             residual is below this (the units of the QP rows: m, rad/s, scaled gamma).
+        glue: the per-step work between the compiled calls (the QP step on the guess, the shift, and in
+            :class:`~controllers.policy.NMPCPolicy` x_0, the parameters and the envelope checks) in C
+            (:mod:`controllers.glue`, the same numbers as the numpy code); used where the linearisation
+            and the model step are compiled and the backend is ``"riccati"``. ``False``: numpy.
     """
 
     qp_backend: str | object = "auto"
@@ -52,6 +57,7 @@ class RTIOptions:
     riccati: RiccatiSettings = field(default_factory=RiccatiSettings)
     compiled: bool = True
     accept_primal_residual: float = 5e-2
+    glue: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.accept_primal_residual) and self.accept_primal_residual > 0):
@@ -101,15 +107,21 @@ class RTISolver:
             self.qp = SparseQP(self.stage.qp, self.stage.patterns)
         n = ocp.options.horizon
         self.N = n
-        self.xs = np.zeros((n + 1, ocp.nx))
-        self.ws = np.zeros((n, ocp.nw))
-        self.ps = np.zeros((n + 1, ocp.np))
+        # the guess and the parameters are the linearisation's own input buffers (no copy per step)
+        self.xs, self.ws, self.ps = self.stage.inputs
         self._F = ocp.stage_functions()["F"]
         self._F_in = [np.zeros(ocp.nx), np.zeros(ocp.nw), np.zeros(ocp.np)]
         self._F_out = [np.zeros(ocp.nx)]
         self._F_native = compile_native(self._F) if self.options.compiled else None
         if self._F_native is not None:
             self._F_native.bind(self._F_in, self._F_out)
+        # the per-step glue in C (controllers.glue) where the linearisation, the model step and the QP are compiled
+        parts = getattr(self.backend, "solution_parts", None)
+        self.glue: StepGlue | None = None
+        if (self.options.glue and self.stagewise and parts is not None and self._F_native is not None
+                and self.stage.compiled):
+            self.glue = StepGlue(self.stage.qp, parts, self.xs, self.ws, self.ps, self._F_native, self._F_in,
+                                 self._F_out[0])
         self._is_setup = False
         self._prepared = False
         self._finite = False
@@ -147,10 +159,11 @@ class RTISolver:
 
     def set_parameters(self, ps: np.ndarray) -> None:
         """Stage parameters over the horizon, (N + 1, n_p) (see :class:`~controllers.ocp.ParameterLayout`)."""
-        ps = np.asarray(ps, dtype=float)
-        if ps.shape != self.ps.shape:
-            raise ValueError(f"parameters must have shape {self.ps.shape} (got {ps.shape})")
-        self.ps[:] = ps
+        if ps is not self.ps:  # ``self.ps`` itself: written in place (controllers.glue.ObservationGlue)
+            ps = np.asarray(ps, dtype=float)
+            if ps.shape != self.ps.shape:
+                raise ValueError(f"parameters must have shape {self.ps.shape} (got {ps.shape})")
+            self.ps[:] = ps
         self._prepared = False
 
     @property
@@ -170,6 +183,12 @@ class RTISolver:
 
     def shift(self) -> None:
         """Shift the guess one interval (u_{N-1} repeated, x_N propagated) and the duals."""
+        self._prepared = False
+        if self.glue is not None:  # the stage backend keeps no duals
+            flag = self.glue.shift()
+            if flag != 0:
+                raise RuntimeError(f"{self._F_native.name}: compiled evaluation returned {flag}")
+            return
         self.xs[:-1] = self.xs[1:]
         self.ws[:-1] = self.ws[1:]
         x_last = self._step_model(self.xs[-2], self.ws[-1], self.ps[-2])
@@ -230,10 +249,16 @@ class RTISolver:
                            message=f"{type(exc).__name__}: {exc}")
         accepted = res.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE) or (
             res.status.usable and res.primal_residual <= self.options.accept_primal_residual)
-        if accepted and not np.isfinite(np.add.reduce(res.z) + np.add.reduce(res.y)):
+        if accepted and self.glue is None and not np.isfinite(np.add.reduce(res.z) + np.add.reduce(res.y)):
             res.status, accepted = QPStatus.NON_FINITE, False
         step_norm = float("nan")
-        if accepted:
+        if accepted and self.glue is not None:  # the step on the guess in C, from the solver's own buffers
+            norm = self.glue.apply()
+            if norm is None:
+                res.status, accepted = QPStatus.NON_FINITE, False
+            else:
+                step_norm = norm
+        elif accepted:
             z = res.z if self.stagewise else self.qp.stage_solution(res.z)
             dx, dw = self.stage.qp.deltas(z)
             self.xs += dx

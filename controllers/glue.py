@@ -1,0 +1,182 @@
+"""The per-step glue of the RTI NMPC in compiled C (``controllers/rti_glue.c``): a step is a few foreign calls.
+
+Between the compiled linearisation and the QP solver, a control step used to run ~15 small Python
+functions (observation to x_0, the stage parameters, the QP step on the guess, the shift with its
+model step, the envelope checks), each a handful of numpy calls of 2-10 us; together ~1 ms, held
+under the GIL. Here each of them is one ctypes call on buffers bound once, computing the same
+floating-point operations in the same order (``-ffp-contract=off``), so the closed loop is the
+one of the numpy code to the bit (``tests/unit/controllers/test_glue.py``):
+
+- :meth:`ObservationGlue.observe`: x_0 (:meth:`ObservationLayout.own_state`) and the
+  constant-velocity parameters p_0..p_N (:func:`controllers.prediction.horizon_parameters`'s affine
+  part) straight into the solver's parameter buffer;
+- :meth:`ObservationGlue.peaks`: max |v_j|, max |omega_j| and min cos(tilt) of the plan or of x_0
+  (:class:`~controllers.plan_check.Envelope` turns them into its verdict);
+- :meth:`StepGlue.apply`: the QP solution's finiteness, max |z| and the full step on the guess
+  (:meth:`StageQP.deltas`);
+- :meth:`StepGlue.shift`: the guess shifted with x_N from the compiled model step (:meth:`RTISolver.shift`).
+
+The numpy code stays: it is the path without a C compiler and for the cases the C does not cover
+(the scenario's known paths, a reference trajectory), and the reference the tests compare with.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from uav_perception_env.observation import ObservationLayout
+from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL
+
+from .build import cache_key, compile_shared, cpu_identity, load_library
+from .codegen import NativeFunction
+from .model import MODEL_ERROR_SIZE
+from .ocp import ParameterLayout
+from .prediction import PARKED_DISTANCE
+from .qp_structure import StageQP
+
+SOURCE = Path(__file__).with_name("rti_glue.c")
+# -ffp-contract=off: a*b + c is two roundings, as numpy computes it (the bit-identity with the numpy code)
+FLAGS = ("-O2", "-march=native", "-ffp-contract=off", "-fno-math-errno")
+STATE_FIELDS = ("position", "quaternion", "velocity", "body_rates", "rotor_rates")
+PARAMETER_FIELDS = ("position", "target_rel_position", "target_velocity", "obstacle_rel_positions",
+                    "obstacle_velocities", "obstacle_mask")
+_d = ctypes.POINTER(ctypes.c_double)
+
+if (QUAT.start, VEL.start, RATE.start, GAMMA_START) != (3, 7, 10, 13):  # the C source's QUAT0, VEL0, RATE0, GAMMA0
+    raise ImportError("controllers/rti_glue.c's state offsets no longer match uav_perception_env.state")
+
+
+@functools.cache
+def glue_library() -> ctypes.CDLL:
+    """The glue compiled with gcc (cached; the key is the source, flags and CPU identity) and loaded."""
+
+    def write_source(tmp: Path) -> Path:
+        return Path(shutil.copy(SOURCE, tmp / SOURCE.name))
+
+    lib = load_library(compile_shared("rti_glue", cache_key(SOURCE.read_text(), repr(FLAGS), cpu_identity()),
+                                      write_source, FLAGS))
+    for name in ("glue_apply", "glue_shift", "glue_peaks"):  # glue_observe returns nothing
+        getattr(lib, name).restype = ctypes.c_int
+    return lib
+
+
+def _ptr(a: np.ndarray) -> ctypes._Pointer:
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise ValueError("glue buffers must be C-contiguous float64")
+    return a.ctypes.data_as(_d)
+
+
+def _offsets(layout: ObservationLayout, names: tuple[str, ...]) -> np.ndarray:
+    return np.array([layout.slices[name].start for name in names], dtype=np.int64)
+
+
+class ObservationGlue:
+    """x_0 and the constant-velocity stage parameters from an observation; the envelope peaks of the plan and x_0.
+
+    ``ps`` (N + 1, n_p) is the solver's parameter buffer, written in place; ``xs[plan_from:]`` the plan the
+    envelope check reads. x_0 is a buffer of this object, overwritten by the next observation.
+    """
+
+    def __init__(self, layout: ObservationLayout, params: ParameterLayout, horizon: int, dt: float,
+                 ps: np.ndarray, xs: np.ndarray, plan_from: int) -> None:
+        if ps.shape != (horizon + 1, params.size) or xs.ndim != 2 or xs.shape[0] != horizon + 1:
+            raise ValueError(f"ObservationGlue: ps and xs must have shapes ({horizon + 1}, {params.size}) and "
+                             f"({horizon + 1}, n_x) (got {ps.shape}, {xs.shape})")
+        if not 0 <= plan_from <= horizon:
+            raise ValueError(f"ObservationGlue: plan_from must be in [0, {horizon}] (got {plan_from})")
+        lib = glue_library()
+        self.obs = np.zeros(layout.size)  # the observation as float64 (np.asarray(obs, float64) of unpack)
+        self.x0 = np.zeros(GAMMA_START + layout.num_rotors)
+        self.model_error = np.zeros(MODEL_ERROR_SIZE)
+        self._scalars = np.array([dt, 0.0, 0.0, PARKED_DISTANCE])  # dt, d_target, d_min, parked distance
+        self._scratch = np.zeros(2 * params.size)
+        self._peaks = np.zeros(3)
+        self._has_reference = layout.slices["has_reference"].start
+        columns = np.array([params.target_position.start, params.target_velocity.start, params.obstacles.start,
+                            params.reference_position.start, params.target_distance, params.d_min,
+                            params.model_error.start], dtype=np.int64)
+        state_offsets, obs_offsets = _offsets(layout, STATE_FIELDS), _offsets(layout, PARAMETER_FIELDS)
+        self._keep = (ps, xs, columns, state_offsets, obs_offsets)
+        vp = ctypes.c_void_p
+        head = (_ptr(self.obs), vp(state_offsets.ctypes.data), ctypes.c_int(layout.num_rotors), _ptr(self.x0))
+        layout_args = (vp(obs_offsets.ctypes.data), ctypes.c_int(layout.max_obstacles), vp(columns.ctypes.data),
+                       ctypes.c_int(params.num_obstacles), ctypes.c_int(MODEL_ERROR_SIZE), ctypes.c_int(params.size),
+                       ctypes.c_int(horizon), _ptr(self._scalars))
+        tail = (_ptr(self._scratch), _ptr(self._scratch[params.size:]), _ptr(ps))
+        fun = lib.glue_observe
+        # (with the parameters, with a model error) -> the bound call
+        self._observe = {(False, False): functools.partial(fun, *head, 0, *layout_args, None, *tail),
+                         (True, False): functools.partial(fun, *head, 1, *layout_args, None, *tail),
+                         (True, True): functools.partial(fun, *head, 1, *layout_args, _ptr(self.model_error), *tail)}
+        nx = xs.shape[1]
+        self._peaks_plan = functools.partial(lib.glue_peaks, horizon + 1 - plan_from, nx, _ptr(xs[plan_from:]),
+                                             _ptr(self._peaks))
+        self._peaks_state = functools.partial(lib.glue_peaks, 1, nx, _ptr(self.x0), _ptr(self._peaks))
+
+    def load(self, observation: np.ndarray) -> bool:
+        """Take one observation (obs_dim,); whether it carries a reference preview (the numpy parameters then)."""
+        if observation.shape != self.obs.shape:
+            raise ValueError(f"observation must have shape {self.obs.shape} (got {observation.shape})")
+        np.copyto(self.obs, observation)
+        return self.obs[self._has_reference] > 0.5
+
+    def observe(self, parameters: bool, d_target: float = 0.0, d_min: float = 0.0,
+                model_error: np.ndarray | None = None) -> np.ndarray:
+        """x_0 of the loaded observation (:meth:`ObservationLayout.own_state`) and, where ``parameters``, p_0..p_N
+        into ``ps``: :func:`~controllers.prediction.horizon_parameters` at constant velocity without a reference."""
+        s = self._scalars
+        s[1], s[2] = d_target, d_min
+        if model_error is not None:
+            np.copyto(self.model_error, model_error)
+        self._observe[parameters, parameters and model_error is not None]()
+        return self.x0
+
+    def _verdict(self, finite: int) -> tuple[float, float, float] | None:
+        p = self._peaks
+        return (float(p[0]), float(p[1]), float(p[2])) if finite else None
+
+    def plan_peaks(self) -> tuple[float, float, float] | None:
+        """(max |v_j|, max |omega_j|, min cos tilt) of xs[plan_from:] (``None`` if an entry is not finite), the
+        input of :meth:`~controllers.plan_check.Envelope.verdict`."""
+        return self._verdict(self._peaks_plan())
+
+    def state_peaks(self) -> tuple[float, float, float] | None:
+        """The same for x_0."""
+        return self._verdict(self._peaks_state())
+
+
+class StepGlue:
+    """The QP step on the guess and the shift of one :class:`~controllers.rti.RTISolver`, on its buffers."""
+
+    def __init__(self, qp: StageQP, parts: tuple[np.ndarray, ...], xs: np.ndarray,
+                 ws: np.ndarray, ps: np.ndarray, model: NativeFunction, model_in: list[np.ndarray],
+                 model_out: np.ndarray) -> None:
+        lib = glue_library()
+        n, nx, nu, ns = qp.N, qp.nx, qp.nu, qp.ns
+        if xs.shape != (n + 1, nx) or ws.shape != (n, nu + ns) or ps.shape[0] != n + 1:
+            raise ValueError("StepGlue: xs, ws, ps must be (N + 1, n_x), (N, n_w), (N + 1, n_p)")
+        self._norm = np.zeros(1)
+        self._keep = (qp, parts, xs, ws, ps, model, model_in, model_out)
+        self._scales = (qp.scale_x, np.ascontiguousarray(qp.scale_u), np.ascontiguousarray(qp.scale_s))
+        self._apply = functools.partial(lib.glue_apply, n, nx, nu, ns, *(_ptr(a) for a in parts),
+                                        *(_ptr(s) for s in self._scales), _ptr(xs), _ptr(ws), _ptr(self._norm))
+        fun = ctypes.cast(model._fun, ctypes.c_void_p)
+        arg, res, iw, w, _ = model._call
+        self._shift = functools.partial(lib.glue_shift, n, nx, nu + ns, ps.shape[1], _ptr(xs), _ptr(ws), _ptr(ps),
+                                        fun, arg, res, iw, w, *(_ptr(a) for a in model_in), _ptr(model_out))
+
+    def apply(self) -> float | None:
+        """The full step of the QP solution in ``parts`` (x, u, s) on the guess; max |z|, or ``None`` (guess
+        untouched) if an entry is not finite."""
+        if not self._apply():
+            return None
+        return float(self._norm[0])
+
+    def shift(self) -> int:
+        """:meth:`RTISolver.shift` of the guess (u_{N-1} repeated, x_N propagated); the model step's flag."""
+        return int(self._shift())
