@@ -23,7 +23,6 @@ the plan's prediction of the rotor rates, and ``last_info["fault"]`` says so.
 from __future__ import annotations
 
 import enum
-import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -369,20 +368,17 @@ class NMPCPolicy:
     def _action(self, u0: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """Map u_0 = gamma_dot to the env's normalised action (exact inverse of the plant's mapping)."""
         pf = self.platform
+        gamma = np.maximum(x0[GAMMA_START:], 0.0)
         if not np.isfinite(np.add.reduce(u0)):
             u0 = self._hover_input(x0)
+        # np.minimum(np.maximum(.)) is np.clip without its Python-level dispatch (same values, NaN kept)
         if self.config.action_mode == "rate":
-            # the K entries as Python floats: the numpy expression's operations in its order, no array calls
-            # (gamma_next = max(gamma, 0) + u0 dt; Omega = sqrt(gamma_next clipped to [omega_min^2, omega_max^2]))
-            dt, lo, hi = self.config.control_period, pf.omega_min**2, pf.omega_max**2
-            cmd = [math.sqrt(min(max(max(g, 0.0) + u * dt, lo), hi))
-                   for g, u in zip(x0[GAMMA_START:].tolist(), u0.tolist(), strict=True)]
-            a = rate_action(pf, cmd).tolist()
+            gamma_next = gamma + u0 * self.config.control_period
+            cmd = np.sqrt(np.minimum(np.maximum(gamma_next, pf.omega_min**2), pf.omega_max**2))
+            a = rate_action(pf, cmd)
         else:
-            gamma = np.maximum(x0[GAMMA_START:], 0.0)
-            a = acceleration_action(pf, u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2)))).tolist()
-        # min(max(.)) keeps a NaN as np.clip does
-        return np.array([min(max(v, -1.0), 1.0) for v in a], dtype=np.float32)
+            a = acceleration_action(pf, u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2))))
+        return np.minimum(np.maximum(a, -1.0), 1.0).astype(np.float32)
 
     @property
     def qp_status(self) -> QPStatus | None:

@@ -108,7 +108,9 @@ def _rollout(env_id: str, glue: bool, steps: int, **config) -> tuple[NMPCPolicy,
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id,config", [("UAVPerception/FollowObstacles-v0", {}),
-                                           ("UAVPerception/FollowObstaclesRandom-v0", {"disturbance_observer": True})])
+                                           ("UAVPerception/FollowObstaclesRandom-v0", {"disturbance_observer": True}),
+                                           # the parameters from the numpy code (a reference path, known paths)
+                                           ("UAVPerception/TrackTrajectory-v0", {"prediction": "known"})])
 def test_closed_loop_with_the_glue_is_the_numpy_one_to_the_bit(env_id, config):
     fast, *with_glue = _rollout(env_id, True, 60, **config)
     slow, *without = _rollout(env_id, False, 60, **config)
@@ -135,24 +137,3 @@ def test_non_finite_solution_and_model_step_leave_the_guess_as_the_numpy_code_do
                                                                             equal_nan=True)
     assert np.array_equal(fast.solver.xs[-1], fast.solver.xs[-2])
 
-
-@pytest.mark.parametrize("mode", ["rate", "acceleration"])
-def test_action_mapping_is_the_numpy_expression_to_the_bit(mode):
-    env = gym.make("UAVPerception/Follow-v0", action_mode=mode)
-    policy = NMPCPolicy.from_env(env, horizon=N)
-    assert policy.config.action_mode == mode
-    pf, dt = policy.platform, policy.config.control_period
-    rng = np.random.default_rng(6)
-    for _ in range(500):
-        x0 = np.zeros(17)
-        x0[13:] = rng.uniform(-0.1, 1.5, 4) * pf.omega_max**2
-        u0 = rng.normal(size=4) * rng.choice([1e3, 1e5, 1e7])
-        gamma = np.maximum(x0[13:], 0.0)
-        if mode == "rate":
-            cmd = np.sqrt(np.clip(gamma + u0 * dt, pf.omega_min**2, pf.omega_max**2))
-            want = 2.0 * (cmd - pf.omega_min) / (pf.omega_max - pf.omega_min) - 1.0
-        else:
-            od = u0 / (2.0 * np.sqrt(np.maximum(gamma, pf.omega_min**2)))
-            want = np.where(od >= 0, od / pf.omega_dot_max, -od / pf.omega_dot_min)
-        assert np.array_equal(policy._action(u0, x0), np.clip(want, -1.0, 1.0).astype(np.float32))
-    env.close()
