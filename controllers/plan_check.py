@@ -81,7 +81,7 @@ class Envelope:
     def verdict(self, platform: Platform, peaks: tuple[float, float, float | None] | None,
                 x: np.ndarray | None = None) -> str:
         """:meth:`violation` from the states' peaks (max |v_j|, max |omega_j|, min cos tilt), ``None`` for a
-        non-finite state (:meth:`controllers.glue.ObservationGlue.peaks`); a cos of ``None`` is taken from x."""
+        non-finite state (:meth:`controllers.glue.ObservationGlue.plan_peaks`); a cos of ``None`` is taken from x."""
         if peaks is None:
             return "non-finite state"
         speed, rate, c = peaks

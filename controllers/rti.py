@@ -195,7 +195,6 @@ class RTISolver:
         self.xs[-1] = x_last if np.isfinite(np.add.reduce(x_last)) else self.xs[-2]
         if self._y is not None:
             self._y = self.qp.shift_duals(self._y)
-        self._prepared = False
 
     # -- RTI phases ----------------------------------------------------------------------
     def prepare(self) -> dict:
