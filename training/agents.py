@@ -15,7 +15,8 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)
 - a path to a ``.zip`` saved by :func:`training.train.train` (or a run directory: its ``best_model.zip``);
-  a lean PPO run's (:mod:`training.lean_ppo`) acts through :class:`training.lean_ppo.LeanAgentPolicy`
+  a lean PPO run's (:mod:`training.lean_ppo`) acts through :class:`training.lean_ppo.LeanAgentPolicy`, an
+  NMPC-parameter run's (:mod:`training.params`) through :class:`training.params.ParamsAgentPolicy`
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 from .config import BASE_POLICIES, TrainConfig
@@ -63,6 +65,23 @@ def saved_config(model_path: str | Path) -> TrainConfig:
     return TrainConfig.load(_run_dir(resolve_model_path(model_path)) / "config.json")
 
 
+def load_agent(model_path: str | Path) -> tuple[TrainConfig, BaseAlgorithm, VecNormalize | None]:
+    """A saved SB3 agent (``.zip`` or run directory): its config, the model on the CPU and the frozen
+    observation statistics saved with it (``None`` if the run did not normalise observations)."""
+    path = resolve_model_path(model_path)
+    config = saved_config(path)
+    model = ALGORITHMS[config.algo].load(path, device="cpu")
+    obs_rms = None
+    if config.env.normalize_obs:
+        vn_path = vecnormalize_path(path)
+        if not vn_path.exists():
+            raise ValueError(f"the run normalised observations but {vn_path} is missing")
+        with vn_path.open("rb") as f:
+            obs_rms = pickle.load(f)
+        obs_rms.training = False
+    return config, model, obs_rms
+
+
 class AgentPolicy:
     """A saved agent acting on raw env observations (``reset(info)``, ``predict(obs)``).
 
@@ -75,16 +94,7 @@ class AgentPolicy:
 
     def __init__(self, model_path: str | Path, env: gym.Env, base: BasePolicy | None = None) -> None:
         self.model_path = resolve_model_path(model_path)
-        self.config = saved_config(self.model_path)
-        self.model = ALGORITHMS[self.config.algo].load(self.model_path, device="cpu")
-        self.obs_rms: VecNormalize | None = None
-        vn_path = vecnormalize_path(self.model_path)
-        if self.config.env.normalize_obs:
-            if not vn_path.exists():
-                raise ValueError(f"the run normalised observations but {vn_path} is missing")
-            with vn_path.open("rb") as f:
-                self.obs_rms = pickle.load(f)
-            self.obs_rms.training = False
+        self.config, self.model, self.obs_rms = load_agent(self.model_path)
         self.residual = self.config.residual.enabled
         res = self.config.residual
         if base is not None and not self.residual:
@@ -166,8 +176,13 @@ def make_policy(spec: str, env: gym.Env) -> BasePolicy:
         return RandomPolicy(env)
     if spec in BASE_POLICIES:
         return make_base_policy(spec, env)
-    if saved_config(spec).algo == "lean_ppo":
+    config = saved_config(spec)
+    if config.algo == "lean_ppo":
         from .lean_ppo import LeanAgentPolicy
 
         return LeanAgentPolicy(spec, env)
+    if config.params.enabled:
+        from .params import ParamsAgentPolicy
+
+        return ParamsAgentPolicy(spec, env)
     return AgentPolicy(spec, env)

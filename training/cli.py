@@ -200,7 +200,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ppo, sac (stable-baselines3) or lean_ppo (training.lean_ppo: torch PPO over many batched "
                         "worlds, action history, asymmetric critic; pure RL) (default: sac with --residual, else ppo)")
     t.add_argument("--residual", action="store_true", help="train a residual agent on top of --base")
-    t.add_argument("--base", choices=BASE_POLICIES, default="nmpc", help="residual base policy (default: nmpc)")
+    t.add_argument("--nmpc-params", action="store_true",
+                   help="train SAC whose action is the NMPC's parameter vector, held params.hold control steps "
+                        "(training.params; --base nmpc_offset_free_view)")
+    t.add_argument("--base", choices=BASE_POLICIES, default=None,
+                   help="residual base policy (default: nmpc), or the NMPC of --nmpc-params "
+                        "(default: nmpc_offset_free_view)")
     _add_common_env(t, multiple=False)
     t.add_argument("--timesteps", type=_count(1), default=200_000,
                    help="env steps over all worlds, at least one rollout (PPO: n_steps x n_envs), rounded up to "
@@ -225,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "seeded scenarios; writes episodes.csv and summary.{json,csv,md} under --out.")
     e.add_argument("--policy", required=True,
                    help="nmpc | nmpc_offset_free | nmpc_offset_free_view | nmpc_schedule | geometric | hover | "
-                        "random | a model .zip/run dir")
+                        "random | a model .zip/run dir (residual, pure RL or --nmpc-params)")
     _add_common_env(e, multiple=True)
     e.add_argument("--seeds", type=_seeds, default="0:10", help="'0:10', '0,3,7' (default: %(default)s)")
     e.add_argument("--out", required=True, help="output directory")
@@ -285,7 +290,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .envs import env_spec_kwargs
     from .train import train
 
-    algo = args.algo or ("sac" if args.residual else "ppo")
+    algo = args.algo or ("sac" if args.residual or args.nmpc_params else "ppo")
     overrides = {k.replace(".", "__"): v for k, v in _unique(args.overrides, "--set").items()}
     flags = {"env__n_envs": args.n_envs, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes,
              "env__hover_band": args.hover_band, "residual__scale": args.residual_scale,
@@ -294,7 +299,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.no_hover_band:
         overrides["env__hover_band"] = None
     overrides.update(total_timesteps=args.timesteps, seed=args.seed, out=args.out, progress_bar=not args.no_progress)
-    cfg = default_config(algo, args.env, residual=args.residual, base=args.base, **overrides)
+    if args.nmpc_params and args.residual:
+        raise ValueError("--nmpc-params and --residual are two kinds of agent: give one")
+    base = args.base or ("nmpc_offset_free_view" if args.nmpc_params else "nmpc")
+    cfg = default_config(algo, args.env, residual=args.residual, base=base, params=args.nmpc_params, **overrides)
     cfg.env.env_kwargs.update(_env_kwargs(args))
     env_spec_kwargs(cfg.env.env_id, cfg.env.env_kwargs)
     if cfg.init_model is not None and not Path(cfg.init_model).is_file():

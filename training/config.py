@@ -47,6 +47,9 @@ task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` 
 NMPC with :func:`controllers.weights.follower_view` (follow tasks only); ``nmpc_schedule`` is that NMPC
 with the phase schedule of :func:`controllers.schedule.searched_schedule` (``NAMED_SCHEDULES``)."""
 BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
+PARAMS_BASES: dict[str, str] = {"nmpc_offset_free_view": "nmpc_schedule"}
+"""The bases of an NMPC-parameter agent (:mod:`training.params`): base NMPC -> the scheduled policy of
+``NMPC_BASES`` whose schedule is its action 0 (the search's solution on that base)."""
 CORRECTION_SPACES = ("rotor", "collective")
 
 
@@ -329,6 +332,50 @@ class ResidualConfig:
 
 
 @dataclass
+class ParamsConfig:
+    """An agent whose action is the NMPC's parameter vector, held ``hold`` control steps (:mod:`training.params`).
+
+    Attributes:
+        enabled: train an NMPC-parameter agent (SAC only; not with ``residual.enabled``).
+        base: the base NMPC, one of ``PARAMS_BASES``; action 0 is its searched phase schedule.
+        hold: M, control steps each action is held (the agent decides every M x 0.015 s), >= 1.
+        log_scale_bound: the action's log-factors on the searched weights lie in [-b, b], b in (0, 3]
+            (1: factors e^-1 to e^1, 0.37x to 2.7x).
+        offset_bound: the desired-distance offset on the searched one lies in [-b, b] m, b in (0, 2].
+        actor_delay: agent steps (all worlds) during which only the critic learns (the critic's warm-up,
+            :class:`training.train.PolicyWarmupSAC`), >= 0.
+        actor_lr_scale: the actor's learning rate relative to ``SACConfig.learning_rate``, in (0, 1].
+        threads: the NMPC batch's threads (``None``: one per CPU, at most one per world).
+    """
+
+    SECTION: ClassVar[str] = "params"
+
+    enabled: bool = False
+    base: str = "nmpc_offset_free_view"
+    hold: int = 10
+    log_scale_bound: float = 1.0
+    offset_bound: float = 0.5
+    actor_delay: int = 0
+    actor_lr_scale: float = 1.0
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        _validate_fields(self)
+        if self.hold < 1:
+            raise ConfigError(f"params.hold must be an integer >= 1 control steps (got {self.hold!r})")
+        if not 0 < self.log_scale_bound <= 3:
+            raise ConfigError(f"params.log_scale_bound must be in (0, 3] (got {self.log_scale_bound!r})")
+        if not 0 < self.offset_bound <= 2:
+            raise ConfigError(f"params.offset_bound must be in (0, 2] m (got {self.offset_bound!r})")
+        if self.actor_delay < 0:
+            raise ConfigError(f"params.actor_delay must be an integer >= 0 (got {self.actor_delay!r})")
+        if not 0 < self.actor_lr_scale <= 1:
+            raise ConfigError(f"params.actor_lr_scale must be in (0, 1] (got {self.actor_lr_scale!r})")
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError(f"params.threads must be an integer >= 1 or null (got {self.threads!r})")
+
+
+@dataclass
 class LeanPPOConfig:
     """The lean torch PPO over the batched vector env (:mod:`training.lean_ppo`), and what its agent sees.
 
@@ -423,6 +470,7 @@ class TrainConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     residual: ResidualConfig = field(default_factory=ResidualConfig)
     lean_ppo: LeanPPOConfig = field(default_factory=LeanPPOConfig)
+    params: ParamsConfig = field(default_factory=ParamsConfig)
     total_timesteps: int = 200_000
     seed: int = 0
     eval_freq: int = 20_000
@@ -446,6 +494,9 @@ class TrainConfig:
         _positive("torch_threads", self.torch_threads)
         if self.algo == "lean_ppo" and self.residual.enabled:
             raise ConfigError("algo 'lean_ppo' trains pure RL only; residual agents train with 'ppo' or 'sac'")
+        if self.params.enabled and (self.algo != "sac" or self.residual.enabled):
+            raise ConfigError(f"params.enabled trains SAC on the NMPC's parameters: algo must be 'sac' (got "
+                              f"{self.algo!r}) and residual.enabled false (got {self.residual.enabled!r})")
         if self.total_timesteps < self.rollout_steps:
             raise ConfigError(
                 f"total_timesteps must be at least one rollout of {self.rollout_steps} env steps "
@@ -459,8 +510,15 @@ class TrainConfig:
     @property
     def rollout_steps(self) -> int:
         """Env steps (all worlds) between two of the algorithm's stops: PPO collects ``n_steps`` per
-        world before an update, SAC ``train_freq`` steps per world, lean PPO ``num_steps``."""
-        return getattr(self.algo_config, self._rollout_field.partition(".")[2]) * self.env.n_envs
+        world before an update, SAC ``train_freq`` steps per world (agent steps of ``params.hold`` env
+        steps each for an NMPC-parameter agent), lean PPO ``num_steps``."""
+        return (getattr(self.algo_config, self._rollout_field.partition(".")[2]) * self.env.n_envs
+                * self.env_steps_per_transition)
+
+    @property
+    def env_steps_per_transition(self) -> int:
+        """Env steps per world behind one agent transition: ``params.hold`` for an NMPC-parameter agent, else 1."""
+        return self.params.hold if self.params.enabled else 1
 
     @property
     def _rollout_field(self) -> str:
@@ -504,7 +562,7 @@ class TrainConfig:
 
 
 SECTIONS: dict[str, type] = {"env": EnvConfig, "ppo": PPOConfig, "sac": SACConfig, "residual": ResidualConfig,
-                             "lean_ppo": LeanPPOConfig}
+                             "lean_ppo": LeanPPOConfig, "params": ParamsConfig}
 """The parts of a :class:`TrainConfig`, by field name."""
 
 
@@ -518,7 +576,8 @@ def _field_types() -> dict[str, Any]:
 
 FIELDS: dict[str, Any] = _field_types()
 """Every settable field path (``"total_timesteps"``, ``"sac.batch_size"``, ...) -> its annotation."""
-CHOICES.update({"algo": ALGOS, "residual.base": BASE_POLICIES, "residual.space": CORRECTION_SPACES})
+CHOICES.update({"algo": ALGOS, "residual.base": BASE_POLICIES, "residual.space": CORRECTION_SPACES,
+                "params.base": tuple(PARAMS_BASES)})
 
 
 def _unknown_field(path: str) -> ConfigError:
@@ -580,6 +639,15 @@ ENV_OVERRIDES: dict[tuple[str, str], dict[str, Any]] = {
                           "sac.ent_coef": "auto_0.01", "eval_freq": 10_000, "eval_episodes": 3,
                           "residual.disturbance": True, "residual.actor_delay": 15_000,
                           "residual.actor_lr_scale": 0.1},
+    # The NMPC-parameter agent (training.params): 8 worlds whose NMPCs decide in one batch, one decision per
+    # 10 control steps (0.15 s); one gradient update of 256 per agent step (8 per step of all worlds, one per
+    # 10 env steps per world); warm-up with the initial policy (action 0 = the searched schedule, noise std
+    # e^-1 ~ 0.37 of the bounds before tanh), the critic alone for the first 2k agent steps; gamma 0.95
+    # per 0.15 s decision (a 3 s horizon: the approach is 1.5 s); small nets.
+    ("sac", "params"): {"env.n_envs": 8, "env.hover_band": None, "sac.learning_starts": 400,
+                        "sac.gradient_steps": 8, "sac.batch_size": 256, "sac.gamma": 0.95, "sac.net_arch": (64, 64),
+                        "sac.log_std_init": -1.0, "sac.ent_coef": "auto_0.01", "params.actor_delay": 2_000,
+                        "eval_freq": 0, "eval_episodes": 2, "checkpoint_freq": 0},
     ("ppo", "residual"): {"env.n_envs": 2, "env.hover_band": None, "ppo.n_steps": 1024, "eval_freq": 10_000,
                           "eval_episodes": 3},
     # Lean PPO: many worlds (one numba call steps them all on 2 threads), torch on 2 threads.
@@ -597,15 +665,20 @@ def _set_path(cfg: TrainConfig, path: str, value: Any) -> None:
 
 
 def default_config(algo: str = "ppo", env_id: str = "UAVPerception/Follow-v0", residual: bool = False,
-                   base: str = "nmpc", **overrides: Any) -> TrainConfig:
-    """The tuned configuration for ``algo`` on ``env_id`` (residual on ``base`` if ``residual``).
+                   base: str = "nmpc", params: bool = False, **overrides: Any) -> TrainConfig:
+    """The tuned configuration for ``algo`` on ``env_id`` (residual on ``base`` if ``residual``; with
+    ``params`` an agent setting the parameters of the NMPC ``base``, :class:`ParamsConfig`).
 
     ``overrides`` are field paths with dots replaced by double underscores, e.g.
     ``default_config("sac", total_timesteps=1000, sac__batch_size=64)``. Raises :class:`ConfigError`
     for an unknown field or a value of the wrong type or range.
     """
-    cfg = TrainConfig(algo=algo, env=EnvConfig(env_id=env_id), residual=ResidualConfig(enabled=residual, base=base))
-    for key in (("*",), (env_id,), ("residual",) if residual else ()):
+    if params:
+        cfg = TrainConfig(algo=algo, env=EnvConfig(env_id=env_id), residual=ResidualConfig(enabled=residual),
+                          params=ParamsConfig(enabled=True, base=base))
+    else:
+        cfg = TrainConfig(algo=algo, env=EnvConfig(env_id=env_id), residual=ResidualConfig(enabled=residual, base=base))
+    for key in (("*",), (env_id,), ("residual",) if residual else (), ("params",) if params else ()):
         if not key:
             continue
         for path, value in ENV_OVERRIDES.get((algo, key[0]), {}).items():

@@ -298,6 +298,10 @@ def _residual_env_fn(cfg: TrainConfig, evaluation: bool = False) -> Callable[[],
 
 def _raw_vec_env(cfg: TrainConfig, n_envs: int, seed: int, subprocess: bool, evaluation: bool) -> VecEnv:
     env_cfg: EnvConfig = cfg.env
+    if cfg.params.enabled:
+        from .params import make_params_vec_env
+
+        return make_params_vec_env(cfg, n_envs, seed, evaluation)
     if cfg.residual.enabled:
         fns = [_residual_env_fn(cfg, evaluation) for _ in range(n_envs)]
         res = cfg.residual

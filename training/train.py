@@ -176,15 +176,16 @@ def build_agent(cfg: TrainConfig, venv) -> BaseAlgorithm:
     """The SB3 agent for ``cfg`` on ``venv``, seeded, logging to ``<out>/tb``."""
     kwargs = cfg.algo_config.sb3_kwargs()
     cls = ALGORITHMS[cfg.algo]
-    if cfg.algo == "sac" and cfg.residual.enabled:
+    if cfg.algo == "sac" and (cfg.residual.enabled or cfg.params.enabled):
         cls = PolicyWarmupSAC
-        kwargs.update(actor_delay=cfg.residual.actor_delay, actor_lr_scale=cfg.residual.actor_lr_scale)
+        warm = cfg.params if cfg.params.enabled else cfg.residual
+        kwargs.update(actor_delay=warm.actor_delay, actor_lr_scale=warm.actor_lr_scale)
     model = cls("MlpPolicy", venv, seed=cfg.seed, device=cfg.device, verbose=0,
                 tensorboard_log=str(Path(cfg.out) / "tb"), **kwargs)
     if cfg.init_model is not None:
         init_from_saved(model, venv, cfg.init_model)
     elif isinstance(model, SAC):
-        init_sac_actor(model, cfg.sac.log_std_init, zero_mean=cfg.residual.enabled)
+        init_sac_actor(model, cfg.sac.log_std_init, zero_mean=cfg.residual.enabled or cfg.params.enabled)
     return model
 
 
@@ -213,7 +214,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     venv = make_vec_env(cfg)
     model = build_agent(cfg, venv)
 
-    n_envs = venv.num_envs
+    # The callbacks count vector-env steps; an NMPC-parameter agent's is params.hold env steps per world.
+    n_envs = venv.num_envs * cfg.env_steps_per_transition
     callbacks: list[BaseCallback] = [EnvMetricsCallback()]
     eval_env = None
     if cfg.eval_freq > 0:
@@ -227,11 +229,12 @@ def train(cfg: TrainConfig) -> TrainResult:
         callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
                                             name_prefix="model", save_vecnormalize=True))
     if cfg.progress_bar:
-        callbacks.append(TqdmCallback(cfg.planned_timesteps))
+        callbacks.append(TqdmCallback(cfg.planned_timesteps // cfg.env_steps_per_transition))
 
     t0 = time.perf_counter()
-    model.learn(total_timesteps=cfg.total_timesteps, callback=CallbackList(callbacks),
-                tb_log_name=f"{cfg.algo}{'_residual' if cfg.residual.enabled else ''}_s{cfg.seed}")
+    kind = "_residual" if cfg.residual.enabled else "_params" if cfg.params.enabled else ""
+    model.learn(total_timesteps=-(-cfg.total_timesteps // cfg.env_steps_per_transition),
+                callback=CallbackList(callbacks), tb_log_name=f"{cfg.algo}{kind}_s{cfg.seed}")
     wall = time.perf_counter() - t0
 
     model.save(out / "final_model.zip")
@@ -245,7 +248,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     best = out / "best_model.zip"
     return TrainResult(out=out, final_model=out / "final_model.zip", vecnormalize=vecnorm_path,
                        best_model=best if best.exists() else None, wall_time=wall,
-                       timesteps=int(model.num_timesteps))
+                       timesteps=int(model.num_timesteps) * cfg.env_steps_per_transition)
 
 
 def evaluations_path(run_dir: str | Path, what: str = "run_dir") -> Path:

@@ -1,0 +1,156 @@
+"""The NMPC-parameter agent (training.params): action 0 is the searched schedule, the hold, saving and evaluation."""
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecNormalize
+from training_test_utils import tiny_config
+
+from controllers.schedule import SEARCH_WEIGHTS, searched_schedule
+from training.agents import make_policy
+from training.cli import main
+from training.config import ParamsConfig, default_config
+from training.envs import make_env
+from training.monitor import EpisodeMetricsWrapper
+from training.params import TIME_FEATURES, ParamsController, ParamsVecEnv, action_names, shifted_schedule
+from training.residual import make_base_policy
+from training.train import train
+from uav_perception_env.errors import ConfigError
+
+ENV_ID = "UAVPerception/FollowRandom-v0"
+
+
+def _envs(n, limit):
+    return [EpisodeMetricsWrapper(make_env(ENV_ID, max_episode_steps=limit)) for _ in range(n)]
+
+
+def _reference(seed, steps, limit):
+    """The scheduled NMPC (``nmpc_schedule``) alone on one env: its commands, rewards, observations, and the
+    next episode's first observation."""
+    env = make_env(ENV_ID, max_episode_steps=limit)
+    obs, info = env.reset(seed=seed)
+    policy = make_base_policy("nmpc_schedule", env)
+    policy.reset(info)
+    commands, rewards, observations = [], [], []
+    for _ in range(steps):
+        action, _ = policy.predict(obs)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        commands.append(action)
+        rewards.append(reward)
+        observations.append(obs)
+        assert not terminated
+    assert truncated
+    return np.array(commands), np.array(rewards), np.array(observations), env.reset()[0]
+
+
+def test_action_zero_is_the_scheduled_nmpc_and_an_episode_ends_inside_a_hold():
+    # Hold 5 over 12-step episodes: holds of 5, 5, then 2 steps that end the episode (time limit).
+    hold, limit = 5, 12
+    venv = ParamsVecEnv(_envs(2, limit), ParamsConfig(enabled=True, hold=hold), threads=2)
+    venv.seed(1000)
+    first = venv.reset()
+    obs_dim = venv.envs[0].observation_space.shape[0]
+    zero = np.zeros((2, len(action_names())), np.float32)
+    results = [venv.step(zero) for _ in range(3)]
+    venv.close()
+    for i in range(2):
+        commands, rewards, observations, next_first = _reference(1000 + i, limit, limit)
+        spans = [(0, 5), (5, 10), (10, 12)]
+        for (lo, hi), (obs, reward, done, infos) in zip(spans, results, strict=True):
+            info = infos[i]
+            assert info["hold_steps"] == hi - lo
+            np.testing.assert_array_equal(info["hold_actions"][:hi - lo], commands[lo:hi])
+            assert np.all(np.isnan(info["hold_actions"][hi - lo:]))
+            assert reward[i] == pytest.approx(float(np.sum(rewards[lo:hi], dtype=np.float32)), rel=1e-6)
+            assert bool(done[i]) == (hi == limit)
+            if hi < limit:
+                np.testing.assert_array_equal(obs[i, :obs_dim], observations[hi - 1])
+                assert obs[i, obs_dim] == pytest.approx(hi * 0.015)
+        _, _, _, infos = results[-1]
+        terminal = infos[i]["terminal_observation"]
+        np.testing.assert_array_equal(terminal[:obs_dim], observations[-1])
+        assert terminal[obs_dim:obs_dim + len(TIME_FEATURES)] == pytest.approx([limit * 0.015, 1.0])
+        assert infos[i]["TimeLimit.truncated"] is True
+        # Same-step autoreset: the next episode's first observation, at t = 0 (the approach) and action 0.
+        np.testing.assert_array_equal(results[-1][0][i, :obs_dim], next_first)
+        np.testing.assert_array_equal(results[-1][0][i, obs_dim:], [0.0, 1.0, *np.zeros(zero.shape[1])])
+        np.testing.assert_array_equal(first[i, :obs_dim], make_env(ENV_ID).reset(seed=1000 + i)[0])
+
+
+def test_an_action_scales_the_searched_weights_of_both_phases_and_offsets_the_distance():
+    start = searched_schedule()
+    assert shifted_schedule(start, np.zeros(len(action_names()))) == start
+    a = np.array([0.5, -0.25, 0.1, -0.2], np.float32)
+    controller = ParamsController(make_env(ENV_ID), ParamsConfig(enabled=True))
+    controller.set_action(a)
+    held = controller.policy.schedule
+    for phase in ("approach", "follow"):
+        for name, log_factor in zip(SEARCH_WEIGHTS, a[:3], strict=True):
+            assert getattr(getattr(held, phase), name) == pytest.approx(getattr(getattr(start, phase), name)
+                                                                        * np.exp(log_factor))
+        assert getattr(held, f"{phase}_offset") == pytest.approx(getattr(start, f"{phase}_offset") - 0.2)
+    assert held.follow.obstacle == start.follow.obstacle  # the weights outside the action stay
+    with pytest.raises(ValueError, match="params action must lie in"):
+        controller.set_action(np.array([1.5, 0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="4 finite values"):
+        controller.set_action(np.zeros(3))
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("hold", 0, r"params.hold must be an integer >= 1"),
+    ("log_scale_bound", 4.0, r"params.log_scale_bound must be in \(0, 3\]"),
+    ("offset_bound", 0.0, r"params.offset_bound must be in \(0, 2\] m"),
+    ("base", "nmpc", r"params.base must be one of \('nmpc_offset_free_view',\)"),
+    ("actor_lr_scale", 2.0, r"params.actor_lr_scale must be in \(0, 1\]"),
+])
+def test_bad_options_name_the_parameter_and_its_range(field, value, message):
+    with pytest.raises(ConfigError, match=message):
+        ParamsConfig(enabled=True, **{field: value})
+    with pytest.raises(ConfigError, match=message):
+        default_config("sac", ENV_ID, base="nmpc_offset_free_view", params=True, **{f"params__{field}": value})
+
+
+def test_params_needs_sac_without_residual(capsys):
+    with pytest.raises(ConfigError, match="algo must be 'sac'"):
+        default_config("ppo", ENV_ID, base="nmpc_offset_free_view", params=True)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--nmpc-params", "--residual", "--env", ENV_ID, "--out", "/tmp/never"])
+    assert exit_info.value.code == 2
+    assert "--nmpc-params and --residual" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_saved_run_loads_and_evaluates_to_the_training_env_actions(tmp_path):
+    # A short run (some actor updates), then its final model through make_policy against the training env
+    # (one world, the saved statistics) driven by the same model.
+    cfg = tiny_config("sac", tmp_path / "run", env_id=ENV_ID, base="nmpc_offset_free_view", params=True,
+                      total_timesteps=160, eval_freq=0, checkpoint_freq=0, env__n_envs=2, env__max_episode_steps=20,
+                      params__hold=5, params__actor_delay=0, sac__learning_starts=4, sac__batch_size=8,
+                      sac__gradient_steps=4)
+    result = train(cfg)
+    assert result.timesteps == 160
+    policy = make_policy(str(result.final_model), make_env(ENV_ID, max_episode_steps=20))
+    venv = VecNormalize.load(str(tmp_path / "run" / "vecnormalize.pkl"),
+                             ParamsVecEnv(_envs(1, 20), cfg.params, threads=1))
+    venv.training, venv.norm_reward = False, False
+    seed = 123
+    venv.seed(seed)
+    obs = venv.reset()
+    trained, params = [], []
+    for _ in range(4):
+        action, _ = policy.model.predict(obs, deterministic=True)
+        params.append(action[0])
+        obs, _, done, infos = venv.step(action)
+        trained.append(infos[0]["hold_actions"][:infos[0]["hold_steps"]])
+    venv.close()
+    env = make_env(ENV_ID, max_episode_steps=20)
+    obs, info = env.reset(seed=seed)
+    policy.reset(info)
+    evaluated = []
+    for k in range(20):
+        action, _ = policy.predict(obs)
+        if k % 5 == 0:
+            np.testing.assert_array_equal(policy.last_info["params"], params[k // 5])
+        evaluated.append(action)
+        obs, *_ = env.step(action)
+    np.testing.assert_array_equal(np.concatenate(trained), np.array(evaluated))
+    assert np.abs(np.array(params)).max() > 0  # the actor moved off action 0
