@@ -5,6 +5,8 @@ Examples::
     uavpe train --algo ppo --env UAVPerception/Follow-v0 --timesteps 1500000 --seed 0 --out runs/ppo
     uavpe train --algo sac --residual --env UAVPerception/FollowObstacles-v0 --timesteps 200000 --seed 0 \\
         --out runs/x
+    uavpe train --algo sac --nmpc-params --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 \\
+        --timesteps 24000 --seed 0 --out runs/params
     uavpe evaluate --policy runs/x/best_model.zip --env UAVPerception/FollowObstacles-v0 --seeds 0:10 \\
         --out runs/x/eval
     uavpe benchmark --policy nmpc --policy geometric --policy residual=runs/x --env UAVPerception/Follow-v0 \\
@@ -203,9 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--nmpc-params", action="store_true",
                    help="train SAC whose action is the NMPC's parameter vector, held params.hold control steps "
                         "(training.params; --base nmpc_offset_free_view)")
-    t.add_argument("--base", choices=BASE_POLICIES, default=None,
-                   help="residual base policy (default: nmpc), or the NMPC of --nmpc-params "
-                        "(default: nmpc_offset_free_view)")
+    t.add_argument("--base", choices=BASE_POLICIES, default="nmpc",
+                   help="residual base policy, or the NMPC of --nmpc-params (nmpc_offset_free_view) "
+                        "(default: nmpc)")
     _add_common_env(t, multiple=False)
     t.add_argument("--timesteps", type=_count(1), default=200_000,
                    help="env steps over all worlds, at least one rollout (PPO: n_steps x n_envs), rounded up to "
@@ -301,8 +303,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides.update(total_timesteps=args.timesteps, seed=args.seed, out=args.out, progress_bar=not args.no_progress)
     if args.nmpc_params and args.residual:
         raise ValueError("--nmpc-params and --residual are two kinds of agent: give one")
-    base = args.base or ("nmpc_offset_free_view" if args.nmpc_params else "nmpc")
-    cfg = default_config(algo, args.env, residual=args.residual, base=base, params=args.nmpc_params, **overrides)
+    cfg = default_config(algo, args.env, residual=args.residual, base=args.base, params=args.nmpc_params, **overrides)
     cfg.env.env_kwargs.update(_env_kwargs(args))
     env_spec_kwargs(cfg.env.env_id, cfg.env.env_kwargs)
     if cfg.init_model is not None and not Path(cfg.init_model).is_file():

@@ -154,3 +154,10 @@ def test_a_saved_run_loads_and_evaluates_to_the_training_env_actions(tmp_path):
         obs, *_ = env.step(action)
     np.testing.assert_array_equal(np.concatenate(trained), np.array(evaluated))
     assert np.abs(np.array(params)).max() > 0  # the actor moved off action 0
+
+
+def test_cli_nmpc_params_names_the_base_it_needs(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--nmpc-params", "--env", ENV_ID, "--out", "/tmp/never"])
+    assert exit_info.value.code == 2
+    assert "params.base must be one of ('nmpc_offset_free_view',) (got 'nmpc')" in capsys.readouterr().err

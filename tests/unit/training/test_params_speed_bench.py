@@ -1,0 +1,35 @@
+"""bench/params_training_speed.py trains both settings, times their phases and reports the ratio."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+@pytest.mark.slow
+def test_params_training_speed_bench_runs(tmp_path):
+    out = tmp_path / "speed.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "params_training_speed.py"), "--worlds", "2", "--hold", "5",
+           "--steps", "20", "--residual-steps", "4", "--batch-size", "8", "--residual-batch-size", "8",
+           "--gradient-steps", "2", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(out.read_text())
+    assert result["residual"]["vec_env"] == "DummyVecEnv" and result["params"]["vec_env"] == "ParamsVecEnv"
+    assert result["params"]["updates_per_env_step"] == pytest.approx(0.2)
+    assert result["residual"]["updates_per_env_step"] == 1
+    # The params window is whole steps of all worlds: 2 worlds x 5 control steps, 20 env steps.
+    assert result["params"]["env_steps"] == 20
+    for name in ("residual", "params"):
+        r = result[name]
+        assert r["env_steps_per_s"] > 0
+        assert r["seconds"]["nmpc"] > 0 and r["seconds"]["sac_updates"] > 0
+        assert sum(r["fraction"].values()) == pytest.approx(1.0)
+    rates = [result[name]["env_steps_per_s"] for name in ("params", "residual")]
+    assert result["speedup"] == pytest.approx(rates[0] / rates[1])
