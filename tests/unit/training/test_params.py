@@ -1,5 +1,6 @@
 """The NMPC-parameter agent (training.params): action 0 is the searched schedule, the hold, saving and evaluation."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecNormalize
@@ -74,6 +75,38 @@ def test_action_zero_is_the_scheduled_nmpc_and_an_episode_ends_inside_a_hold():
         np.testing.assert_array_equal(results[-1][0][i, :obs_dim], next_first)
         np.testing.assert_array_equal(results[-1][0][i, obs_dim:], [0.0, 1.0, *np.zeros(zero.shape[1])])
         np.testing.assert_array_equal(first[i, :obs_dim], make_env(ENV_ID).reset(seed=1000 + i)[0])
+
+
+class _CrashAt(gym.Wrapper):
+    """Ends the episode as terminated (a crash) at step ``step`` (what a collision does)."""
+
+    def __init__(self, env, step):
+        super().__init__(env)
+        self.step_at, self.count = step, 0
+
+    def reset(self, **kwargs):
+        self.count = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.count += 1
+        return obs, reward, terminated or self.count == self.step_at, truncated, info
+
+
+def test_a_termination_inside_a_hold_is_not_a_truncation():
+    venv = ParamsVecEnv([_CrashAt(make_env(ENV_ID), 7)], ParamsConfig(enabled=True, hold=5), threads=1)
+    venv.seed(1000)
+    venv.reset()
+    zero = np.zeros((1, len(action_names())), np.float32)
+    _, _, done, _ = venv.step(zero)
+    assert not done[0]
+    _, reward, done, infos = venv.step(zero)
+    venv.close()
+    commands, rewards, observations, _ = _reference(1000, 12, 12)
+    assert done[0] and infos[0]["hold_steps"] == 2 and infos[0]["TimeLimit.truncated"] is False
+    assert reward[0] == pytest.approx(float(np.sum(rewards[5:7], dtype=np.float32)), rel=1e-6)
+    np.testing.assert_array_equal(infos[0]["terminal_observation"][:observations.shape[1]], observations[6])
 
 
 def test_an_action_scales_the_searched_weights_of_both_phases_and_offsets_the_distance():
