@@ -448,7 +448,7 @@ class TrainConfig:
 
     Attributes:
         algo: ``"ppo"``, ``"sac"`` (stable-baselines3) or ``"lean_ppo"`` (:mod:`training.lean_ppo`).
-        env, ppo, sac, residual, lean_ppo: the parts above (only the chosen algo's is used).
+        env, ppo, sac, residual, lean_ppo, params: the parts above (only the chosen algo's is used).
         total_timesteps: env steps over all worlds.
         seed: seeds torch, numpy and the envs (world i of the training env gets seed + i,
             the evaluation env seed + 10_000).

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[3]
 def test_params_training_speed_bench_runs(tmp_path):
     out = tmp_path / "speed.json"
     cmd = [sys.executable, str(ROOT / "bench" / "params_training_speed.py"), "--worlds", "2", "--hold", "5",
-           "--steps", "20", "--residual-steps", "4", "--batch-size", "8", "--residual-batch-size", "8",
+           "--steps", "10", "--residual-steps", "2", "--batch-size", "4", "--residual-batch-size", "4",
            "--gradient-steps", "2", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
@@ -24,8 +24,8 @@ def test_params_training_speed_bench_runs(tmp_path):
     assert result["residual"]["vec_env"] == "DummyVecEnv" and result["params"]["vec_env"] == "ParamsVecEnv"
     assert result["params"]["updates_per_env_step"] == pytest.approx(0.2)
     assert result["residual"]["updates_per_env_step"] == 1
-    # The params window is whole steps of all worlds: 2 worlds x 5 control steps, 20 env steps.
-    assert result["params"]["env_steps"] == 20
+    # The params window is whole steps of all worlds: one step of 2 worlds x 5 control steps.
+    assert result["params"]["env_steps"] == 10
     for name in ("residual", "params"):
         r = result[name]
         assert r["env_steps_per_s"] > 0
