@@ -346,6 +346,9 @@ class ParamsConfig:
             :class:`training.train.PolicyWarmupSAC`), >= 0.
         actor_lr_scale: the actor's learning rate relative to ``SACConfig.learning_rate``, in (0, 1].
         threads: the NMPC batch's threads (``None``: one per CPU, at most one per world).
+        violation_penalty: training-only shaping ``-w n`` per control step, ``n`` the obstacle, speed and
+            body-rate constraints violated (the benchmark's definition, as ``residual.violation_penalty``:
+            the env's reward prices none but obstacle proximity), >= 0; 0 keeps the env's reward.
     """
 
     SECTION: ClassVar[str] = "params"
@@ -358,9 +361,12 @@ class ParamsConfig:
     actor_delay: int = 0
     actor_lr_scale: float = 1.0
     threads: int | None = None
+    violation_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         _validate_fields(self)
+        if self.violation_penalty < 0:
+            raise ConfigError(f"params.violation_penalty must be >= 0 (got {self.violation_penalty!r})")
         if self.hold < 1:
             raise ConfigError(f"params.hold must be an integer >= 1 control steps (got {self.hold!r})")
         if not 0 < self.log_scale_bound <= 3:

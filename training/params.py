@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 from controllers.schedule import SEARCH_WEIGHTS, PhaseSchedule
 
 from .config import PARAMS_BASES, ParamsConfig, TrainConfig
-from .residual import make_base_policy
+from .residual import PENALISED_VIOLATIONS, make_base_policy
 
 TRAIN_SEED_OFFSET = 1000
 """Training world i's first episode is seeded ``TRAIN_SEED_OFFSET + seed + i``: no training episode is a
@@ -151,13 +151,18 @@ class ParamsVecEnv(VecEnv):
         envs: one env per world (e.g. ``make_env`` wrapped in ``EpisodeMetricsWrapper``).
         config: the :class:`~training.config.ParamsConfig`.
         threads: the NMPC batch's threads (``None``: one per CPU, at most one per world).
+        violation_penalty: subtract ``w n`` per control step, ``n`` the number of ``PENALISED_VIOLATIONS``
+            violated (``info["constraint_violations"]``); 0 (evaluation) keeps the env's reward.
     """
 
-    def __init__(self, envs: list[gym.Env], config: ParamsConfig, threads: int | None = None) -> None:
+    def __init__(self, envs: list[gym.Env], config: ParamsConfig, threads: int | None = None,
+                 violation_penalty: float = 0.0) -> None:
         from .evaluate import WorldPolicies
 
         if not envs:
             raise ValueError("ParamsVecEnv needs at least one env (got 0)")
+        if not (np.isfinite(violation_penalty) and violation_penalty >= 0):
+            raise ValueError(f"violation_penalty must be finite and >= 0 (got {violation_penalty!r})")
         self.envs = list(envs)
         self.config = config
         self.controllers = [ParamsController(env, config) for env in self.envs]
@@ -165,6 +170,7 @@ class ParamsVecEnv(VecEnv):
         first = self.controllers[0]
         super().__init__(len(envs), first.observation_space(envs[0].observation_space), first.space)
         self.hold = config.hold
+        self.violation_penalty = float(violation_penalty)
         self.num_rotors = envs[0].action_space.shape[0]
         self._obs: list[np.ndarray | None] = [None] * self.num_envs
         self._actions = np.zeros((self.num_envs, *first.space.shape), np.float32)
@@ -215,6 +221,9 @@ class ParamsVecEnv(VecEnv):
                 obs, reward, terminated, truncated, info = self.envs[i].step(action)
                 self.controllers[i].steps += 1
                 commands[i, k] = action
+                if self.violation_penalty > 0:
+                    cv = info["constraint_violations"]
+                    reward = float(reward) - self.violation_penalty * sum(bool(cv[v]) for v in PENALISED_VIOLATIONS)
                 rewards[i] += np.float32(reward)
                 steps[i] += 1
                 infos[i] = info
@@ -300,12 +309,13 @@ class ParamsAgentPolicy:
 def make_params_vec_env(cfg: TrainConfig, n_envs: int, seed: int, evaluation: bool) -> ParamsVecEnv:
     """The :class:`ParamsVecEnv` of ``cfg`` (``training.envs.make_vec_env`` wraps it in ``VecMonitor`` and
     ``VecNormalize``): ``n_envs`` worlds with the episode metrics of :mod:`training.monitor`; training world i
-    seeded ``TRAIN_SEED_OFFSET + seed + i``, evaluation worlds ``seed + i``."""
+    seeded ``TRAIN_SEED_OFFSET + seed + i`` with ``params.violation_penalty``, evaluation worlds ``seed + i`` on
+    the env's reward."""
     from .envs import make_env
     from .monitor import EpisodeMetricsWrapper
 
     envs = [EpisodeMetricsWrapper(make_env(cfg.env.env_id, cfg.env.env_kwargs, None, cfg.env.max_episode_steps))
             for _ in range(n_envs)]
-    venv = ParamsVecEnv(envs, cfg.params, cfg.params.threads)
+    venv = ParamsVecEnv(envs, cfg.params, cfg.params.threads, 0.0 if evaluation else cfg.params.violation_penalty)
     venv.seed(seed if evaluation else TRAIN_SEED_OFFSET + seed)
     return venv

@@ -109,6 +109,31 @@ def test_a_termination_inside_a_hold_is_not_a_truncation():
     np.testing.assert_array_equal(infos[0]["terminal_observation"][:observations.shape[1]], observations[6])
 
 
+class _BodyRateViolated(gym.Wrapper):
+    """Marks the body-rate bound violated at every step (what an aggressive flight does)."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["constraint_violations"] = {**info["constraint_violations"], "body_rate": True}
+        return obs, reward, terminated, truncated, info
+
+
+def test_the_violation_penalty_prices_each_violated_step_and_is_checked():
+    config = ParamsConfig(enabled=True, hold=5)
+    venv = ParamsVecEnv([_BodyRateViolated(make_env(ENV_ID))], config, threads=1, violation_penalty=0.75)
+    venv.seed(1000)
+    venv.reset()
+    _, reward, _, _ = venv.step(np.zeros((1, len(action_names())), np.float32))
+    venv.close()
+    _, rewards, _, _ = _reference(1000, 12, 12)
+    expected = float(np.sum(np.float32(rewards[:5] - 0.75), dtype=np.float32))
+    assert reward[0] == pytest.approx(expected, rel=1e-6)
+    with pytest.raises(ValueError, match="violation_penalty must be finite and >= 0"):
+        ParamsVecEnv([make_env(ENV_ID)], config, violation_penalty=-1.0)
+    with pytest.raises(ConfigError, match="params.violation_penalty must be >= 0"):
+        ParamsConfig(violation_penalty=-0.5)
+
+
 def test_an_action_scales_the_searched_weights_of_both_phases_and_offsets_the_distance():
     start = searched_schedule()
     assert shifted_schedule(start, np.zeros(len(action_names()))) == start
