@@ -8,7 +8,7 @@ approach phase (episode time t < ``switch_time``) and of the follow phase after 
 :class:`ScheduledNMPCPolicy` applies them per stage (stage i of the horizon at t + i dt takes the
 phase of that time) through :meth:`~controllers.policy.NMPCPolicy.set_weights`, without code
 generation. :func:`searched_schedule` is the best schedule of the CMA-ES search of
-``bench/schedule_search.py`` (``results/schedule_search/``), the ``nmpc_schedule`` policy.
+``bench/schedule_search.py`` on an env (``results/schedule_search/<env>/``), the ``nmpc_schedule`` policy.
 """
 
 from __future__ import annotations
@@ -156,22 +156,38 @@ class ScheduledNMPCPolicy(NMPCPolicy):
         return super().predict(observation, state, None, deterministic)
 
 
-def searched_schedule() -> PhaseSchedule:
-    """The best schedule of the CMA-ES search (``results/schedule_search/best.json``) on the
-    ``follower_view`` weights of ``nmpc_offset_free_view``: the ``nmpc_schedule`` policy."""
-    return PhaseSchedule.from_dict(SEARCHED, follower_view())
+SEARCH_ENV = "UAVPerception/FollowRandom-v0"
+"""The env of the first search: :func:`searched_schedule`'s default."""
 
 
-SEARCHED: dict[str, Any] = {
-    "switch_time": 1.5,
-    "approach": {"target_distance": 1.875745213787051, "centering": 33.44557776491036, "centering_rate": 10.0,
-        "velocity": 0.137069561067676, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
-        "offset": 0.6642848937730426},
-    "follow": {"target_distance": 1.2768698579107705, "centering": 61.936089004556635, "centering_rate": 10.0,
-        "velocity": 0.1315877978252315, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
-        "offset": -0.1892570169071344},
+def searched_schedule(env_id: str | None = SEARCH_ENV) -> PhaseSchedule:
+    """The best schedule of the CMA-ES search on ``env_id`` (``results/schedule_search/<env>/best.json``)
+    on the ``follower_view`` weights of ``nmpc_offset_free_view``: the ``nmpc_schedule`` policy.
+
+    Raises:
+        ConfigError: ``env_id`` has no searched schedule (the ids of :data:`SEARCHED` have one); a
+            schedule is searched per env and is not carried over to another.
+    """
+    if env_id not in SEARCHED:
+        raise ConfigError(f"no searched schedule for env {env_id!r}: nmpc_schedule runs on {sorted(SEARCHED)} "
+                          f"(search one with bench/schedule_search.py --env {env_id})")
+    return PhaseSchedule.from_dict(SEARCHED[env_id], follower_view())
+
+
+SEARCHED: dict[str, dict[str, Any]] = {
+    "UAVPerception/FollowRandom-v0": {
+        "switch_time": 1.5,
+        "approach": {"target_distance": 1.875745213787051, "centering": 33.44557776491036, "centering_rate": 10.0,
+            "velocity": 0.137069561067676, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+            "offset": 0.6642848937730426},
+        "follow": {"target_distance": 1.2768698579107705, "centering": 61.936089004556635, "centering_rate": 10.0,
+            "velocity": 0.1315877978252315, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
+            "offset": -0.1892570169071344},
+    },
 }
+"""Env id -> the ``schedule`` entry of that env's ``best.json`` (:meth:`PhaseSchedule.to_dict`)."""
 
 
 NAMED_SCHEDULES = {"nmpc_schedule": searched_schedule}
-"""Named policies built on a schedule (``training.config.NMPC_BASES``): name -> the schedule's preset."""
+"""Named policies built on a schedule (``training.config.NMPC_BASES``): name -> the schedule's preset,
+called with the env id the policy runs on."""

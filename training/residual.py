@@ -104,7 +104,7 @@ def make_base_policy(name: str, env: gym.Env) -> BasePolicy:
             overrides["weights"] = weights
         if name in NAMED_SCHEDULES:
             policy = ScheduledNMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=offset_free), **overrides)
-            policy.set_schedule(NAMED_SCHEDULES[name]())
+            policy.set_schedule(NAMED_SCHEDULES[name](env.spec.id if env.spec is not None else None))
             return policy
         return NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=offset_free), **overrides)
     if name == "geometric":

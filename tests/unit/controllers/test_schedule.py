@@ -9,13 +9,21 @@ import pytest
 
 import uav_perception_env  # noqa: F401  (registers the ids)
 from controllers import NMPCConfig, NMPCPolicy
-from controllers.schedule import NAMED_SCHEDULES, PhaseSchedule, ScheduledNMPCPolicy, searched_schedule, vector_names
+from controllers.schedule import (
+    NAMED_SCHEDULES,
+    SEARCH_ENV,
+    SEARCHED,
+    PhaseSchedule,
+    ScheduledNMPCPolicy,
+    searched_schedule,
+    vector_names,
+)
 from controllers.weights import RUNTIME_WEIGHTS, follower_view
 from training.agents import NAMED_POLICIES, make_policy
 from training.evaluate import nmpc_base_of
 from uav_perception_env.errors import ConfigError
 
-RESULT = Path(__file__).resolve().parents[3] / "results" / "schedule_search" / "best.json"
+RESULTS = Path(__file__).resolve().parents[3] / "results" / "schedule_search"
 
 CONFIG = NMPCConfig(disturbance_observer=True)
 
@@ -99,16 +107,28 @@ def test_schedule_with_other_compiled_weights_or_a_non_positive_distance_is_refu
         policy.predict(obs)
 
 
-def test_named_schedule_is_the_committed_search_result():
-    best = json.loads(RESULT.read_text())
-    assert best["base_policy"] == "nmpc_offset_free_view" and min(best["seeds"]) >= 100 and max(best["seeds"]) <= 199
-    assert searched_schedule() == PhaseSchedule.from_dict(best["schedule"], follower_view())
+@pytest.mark.parametrize("env_id", sorted(SEARCHED))
+def test_each_searched_schedule_is_its_envs_committed_search_result(env_id):
+    best = json.loads((RESULTS / env_id.split("/")[-1] / "best.json").read_text())
+    assert best["env_id"] == env_id and best["base_policy"] == "nmpc_offset_free_view"
+    assert min(best["seeds"]) >= 100 and max(best["seeds"]) <= 199
+    assert searched_schedule(env_id) == PhaseSchedule.from_dict(best["schedule"], follower_view())
     assert NAMED_SCHEDULES["nmpc_schedule"] is searched_schedule
 
 
-def test_nmpc_schedule_is_a_named_policy_built_by_training():
-    env = gym.make("UAVPerception/FollowRandom-v0")
+def test_searched_schedule_defaults_to_the_first_searched_env():
+    assert searched_schedule() == searched_schedule(SEARCH_ENV) == searched_schedule("UAVPerception/FollowRandom-v0")
+
+
+@pytest.mark.parametrize("env_id", sorted(SEARCHED))
+def test_nmpc_schedule_is_a_named_policy_with_its_envs_schedule(env_id):
+    env = gym.make(env_id)
     policy = make_policy("nmpc_schedule", env)
     assert "nmpc_schedule" in NAMED_POLICIES and nmpc_base_of("nmpc_schedule") == "nmpc_schedule"
     assert isinstance(policy, ScheduledNMPCPolicy) and policy.config.disturbance_observer
-    assert policy.schedule == searched_schedule()
+    assert policy.schedule == searched_schedule(env_id)
+
+
+def test_nmpc_schedule_on_an_env_without_a_searched_schedule_is_refused():
+    with pytest.raises(ConfigError, match="no searched schedule for env 'UAVPerception/Follow-v0'"):
+        make_policy("nmpc_schedule", gym.make("UAVPerception/Follow-v0"))
