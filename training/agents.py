@@ -9,8 +9,9 @@ the env action. :func:`make_policy` builds any benchmark policy from a spec stri
 - ``"nmpc_offset_free"``: the same NMPC with the disturbance estimate in its model
   (``NMPCConfig.disturbance_observer``)
 - ``"nmpc_offset_free_view"``: that NMPC with the ``follower_view`` weights (follow tasks)
-- ``"nmpc_schedule"``: that NMPC with the searched phase schedule of its runtime weights and desired
-  distance (:func:`controllers.schedule.searched_schedule`, follow tasks)
+- ``"nmpc_schedule"``: that NMPC with the phase schedule of its runtime weights and desired distance
+  searched on the env it runs on (:func:`controllers.schedule.searched_schedule`; FollowRandom-v0 and
+  FollowObstaclesRandom-v0, a ``ConfigError`` on any other env)
 - ``"geometric"``: :class:`controllers.baselines.GeometricBaseline`
 - ``"hover"``: :class:`training.residual.HoverPolicy`
 - ``"random"``: uniform random actions (seeded by the episode)

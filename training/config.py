@@ -45,7 +45,8 @@ NMPC_BASES: dict[str, tuple[bool, str | None]] = {
 """The NMPC base policies: name -> (``NMPCConfig.disturbance_observer``, weights preset; ``None``: the
 task's thesis preset). ``nmpc`` is the thesis's NMPC; ``nmpc_offset_free_view`` is the offset-free
 NMPC with :func:`controllers.weights.follower_view` (follow tasks only); ``nmpc_schedule`` is that NMPC
-with the phase schedule of :func:`controllers.schedule.searched_schedule` (``NAMED_SCHEDULES``)."""
+with the phase schedule searched on the env it runs on (:func:`controllers.schedule.searched_schedule`,
+``NAMED_SCHEDULES``; an env without a searched schedule is refused)."""
 BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
 CORRECTION_SPACES = ("rotor", "collective")
 
