@@ -184,6 +184,15 @@ SEARCHED: dict[str, dict[str, Any]] = {
             "velocity": 0.1315877978252315, "fov_horizontal": 1000.0, "fov_vertical": 1000.0, "obstacle": 10000.0,
             "offset": -0.1892570169071344},
     },
+    "UAVPerception/FollowObstaclesRandom-v0": {
+        "switch_time": 1.5,
+        "approach": {"target_distance": 2.162668641381658, "centering": 55.75472890567169, "centering_rate": 10.0,
+            "velocity": 0.05249756754788675, "fov_horizontal": 1000.0, "fov_vertical": 1000.0,
+            "obstacle": 10000.0, "offset": -0.1894170615449211},
+        "follow": {"target_distance": 2.643010735919023, "centering": 14.707649731975426, "centering_rate": 10.0,
+            "velocity": 0.41321986594654503, "fov_horizontal": 1000.0, "fov_vertical": 1000.0,
+            "obstacle": 10000.0, "offset": -0.3954800448718507},
+    },
 }
 """Env id -> the ``schedule`` entry of that env's ``best.json`` (:meth:`PhaseSchedule.to_dict`)."""
 

@@ -116,8 +116,11 @@ def test_each_searched_schedule_is_its_envs_committed_search_result(env_id):
     assert NAMED_SCHEDULES["nmpc_schedule"] is searched_schedule
 
 
-def test_searched_schedule_defaults_to_the_first_searched_env():
+def test_searched_schedules_cover_both_random_follow_envs_and_default_to_the_first():
+    assert set(SEARCHED) == {"UAVPerception/FollowRandom-v0", "UAVPerception/FollowObstaclesRandom-v0"}
     assert searched_schedule() == searched_schedule(SEARCH_ENV) == searched_schedule("UAVPerception/FollowRandom-v0")
+    assert searched_schedule("UAVPerception/FollowRandom-v0") != searched_schedule(
+        "UAVPerception/FollowObstaclesRandom-v0")
 
 
 @pytest.mark.parametrize("env_id", sorted(SEARCHED))
