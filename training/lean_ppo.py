@@ -62,6 +62,7 @@ from uav_perception_env.wrappers import (
 )
 
 from .config import TrainConfig
+from .curriculum import CurriculumConfig, VectorSurvivalReward, scaled_env_kwargs
 from .envs import EVAL_SEED_OFFSET, HoverActionMap, env_spec_kwargs
 from .observers import PureRLObservation, VectorDisturbanceObservation
 
@@ -70,8 +71,13 @@ MODEL_FORMAT = "uavpe-lean-ppo-1"
 
 
 # -- the env ------------------------------------------------------------------------------------------
-def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = False) -> VectorEnv:
+def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = False,
+                      curriculum: CurriculumConfig | None = None, stage: int = 0) -> VectorEnv:
     """The batched env of ``cfg`` with the agent's observation and (training only) the violation penalty.
+
+    With a ``curriculum`` (training only) the env is stage ``stage``'s (:func:`~training.curriculum.scaled_env_kwargs`
+    at its difficulty) and its reward :class:`~training.curriculum.VectorSurvivalReward` with the stage's
+    violation weight, in place of ``lean_ppo.violation_penalty``.
 
     Wrappers, inside out: :class:`~uav_perception_env.wrappers.VectorActionHistoryObservation`
     (``lean_ppo.action_history > 0``), :class:`~training.observers.VectorDisturbanceObservation`
@@ -82,7 +88,9 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
     """
     lean = cfg.lean_ppo
     env_spec_kwargs(cfg.env.env_id, cfg.env.env_kwargs)  # a known id
-    kwargs = dict(cfg.env.env_kwargs)
+    use_curriculum = curriculum is not None and not evaluation
+    kwargs = (scaled_env_kwargs(cfg.env.env_id, cfg.env.env_kwargs, curriculum.difficulties[stage]) if use_curriculum
+              else dict(cfg.env.env_kwargs))
     if cfg.env.max_episode_steps is not None:
         kwargs["max_episode_steps"] = cfg.env.max_episode_steps
     env = gym.make_vec(cfg.env.env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
@@ -91,7 +99,9 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
     if lean.disturbance:
         env = VectorDisturbanceObservation(env)
     env = VectorPrivilegedInfo(env)
-    if not evaluation and lean.violation_penalty > 0:
+    if use_curriculum:
+        env = VectorSurvivalReward(env, curriculum, curriculum.penalties[stage])
+    elif not evaluation and lean.violation_penalty > 0:
         env = VectorViolationPenalty(env, lean.violation_penalty)
     return env
 
@@ -338,11 +348,15 @@ class LeanResult:
     evaluations: list[tuple[int, float]]
 
 
-def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> LeanResult:
+def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
+                   curriculum: CurriculumConfig | None = None) -> LeanResult:
     """Train the lean PPO of ``cfg`` (``cfg.algo == "lean_ppo"``); writes the run directory under ``cfg.out``.
 
     ``max_seconds`` stops after the first rollout that ends past it (a wall-clock budget; the files are
-    written as at the end of a full run).
+    written as at the end of a full run). With a ``curriculum`` the training env is rebuilt at each stage's
+    first step (stage k's worlds reset with seed ``cfg.seed + k * env.n_envs``) and rewarded as
+    :class:`~training.curriculum.VectorSurvivalReward`; it is saved as ``curriculum.json`` in the run directory.
+    The logged episode returns are the env's own reward in every case.
     """
     from torch.utils.tensorboard import SummaryWriter
     from tqdm.auto import tqdm
@@ -353,6 +367,8 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> Lea
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval").mkdir(exist_ok=True)
     cfg.save(out / "config.json")
+    if curriculum is not None:
+        curriculum.save(out / "curriculum.json")
 
     # Seeding: torch, numpy; world i of the training env gets seed + i, the evaluation env seed + 10_000 + i.
     # The rollout's actor runs on one thread (a per-op barrier costs more than it gains on 1024 rows), the
@@ -360,7 +376,8 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> Lea
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     n, t_steps = cfg.env.n_envs, lean.num_steps
-    env = make_lean_vec_env(cfg, n)
+    stage = 0
+    env = make_lean_vec_env(cfg, n, curriculum=curriculum, stage=stage)
     eval_env = make_lean_vec_env(cfg, cfg.eval_episodes, evaluation=True) if cfg.eval_freq > 0 else None
     band = action_map(cfg, env)
     dims = AgentDims(env.single_observation_space.shape[0], PRIVILEGED_SIZE if lean.privileged_critic else 0,
@@ -389,6 +406,16 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> Lea
     bar = tqdm(total=total, unit="step", desc="train lean_ppo", dynamic_ncols=True, disable=not cfg.progress_bar)
     steps, t_start = 0, time.perf_counter()
     for update in range(updates):
+        if curriculum is not None and curriculum.stage_at(steps) != stage:
+            stage = curriculum.stage_at(steps)
+            env.close()
+            env = make_lean_vec_env(cfg, n, curriculum=curriculum, stage=stage)
+            obs_np, info = env.reset(seed=cfg.seed + stage * n)
+            obs, priv = torch.from_numpy(obs_np), torch.from_numpy(info["privileged"])
+            valid = torch.ones(n, dtype=torch.bool)
+            ret.zero_()
+            ep_return[:], ep_length[:] = 0.0, 0
+            writer.add_scalar("curriculum/stage", stage, steps)
         if lean.anneal_lr:
             optimizer.param_groups[0]["lr"] = lean.learning_rate * (1.0 - update / updates)
         # -- rollout: the actor only, with frozen normalisation statistics -------------------------
@@ -406,7 +433,10 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None) -> Lea
             t1 = time.perf_counter()
             obs_np, reward, terminated, truncated, info = env.step(a_env)
             t2 = time.perf_counter()
-            raw = reward + info["violation_penalty"] if "violation_penalty" in info else reward
+            if "env_reward" in info:
+                raw = info["env_reward"]
+            else:
+                raw = reward + info["violation_penalty"] if "violation_penalty" in info else reward
             active = valid.numpy()
             ep_return[active] += raw[active]
             ep_length[active] += 1

@@ -1,0 +1,124 @@
+"""The curriculum and the survival reward: stages switch at their first step (the training env is rebuilt
+then, at the stage's difficulty), difficulty 1 is the registered id and 0 the nominal plant, the reward's
+values from the env's own terms, a surviving step always pays, a terminating one pays the penalty."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import training.lean_ppo as lean_ppo
+from training.config import default_config
+from training.curriculum import (
+    CurriculumConfig,
+    VectorSurvivalReward,
+    scaled_env_kwargs,
+    survival_reward,
+)
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.realism import ROBUSTNESS, Realism
+from uav_perception_env.scenarios import FOLLOW_RANDOMIZATION
+from uav_perception_env.wrappers import violation_count
+
+ENV_ID = "UAVPerception/FollowRandom-v0"
+
+
+def test_stage_at_switches_at_each_stage_first_step():
+    cur = CurriculumConfig(stage_steps=(0, 100, 250), difficulties=(0.0, 0.5, 1.0), penalties=(0.1, 0.2, 0.5))
+    assert [cur.stage_at(s) for s in (0, 99, 100, 249, 250, 10**9)] == [0, 0, 1, 1, 2, 2]
+    assert CurriculumConfig.flat(0.5).stage_at(10**6) == 0
+
+
+def test_difficulty_one_is_the_registered_id_and_zero_the_nominal_plant():
+    full = scaled_env_kwargs(ENV_ID, None, 1.0)
+    assert full["realism"] == ROBUSTNESS
+    assert full["scenario"].randomization == FOLLOW_RANDOMIZATION
+    zero = scaled_env_kwargs(ENV_ID, None, 0.0)
+    assert zero["realism"] == Realism()  # the nominal plant: no perturbation, wind or noise
+    assert zero["realism"].plant_draws == 0 and zero["realism"].wind_draws == 0
+    assert zero["scenario"].randomization.start_jitter == 0 and zero["scenario"].randomization.target_jitter == 0
+    half = scaled_env_kwargs(ENV_ID, None, 0.5)["realism"]
+    assert half.mass_scale == pytest.approx((0.925, 1.075)) and half.wind_force == pytest.approx(0.5)
+
+
+def test_survival_reward_values():
+    cur = CurriculumConfig(alive_bonus=2.0, scale=0.5, termination_penalty=7.0)
+    task = np.array([-1.0, 0.0, -30.0, -1.0])
+    n = np.array([0.0, 2.0, 0.0, 1.0])
+    terminated = np.array([False, False, False, True])
+    r = survival_reward(task, n, terminated, 0.25, cur)
+    np.testing.assert_allclose(r, [2 * np.exp(-2.0), 2 * np.exp(-1.0), 2 * np.exp(-60.0), -7.0])
+    assert np.all(r[:3] > 0)  # however bad the step, surviving it pays
+
+
+def test_wrapper_reward_from_the_env_terms_across_crashes_and_autoresets():
+    n = 4
+    base = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    cur = CurriculumConfig.flat(0.3)
+    env = VectorSurvivalReward(base, cur, 0.3)
+    env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    previous_done = np.zeros(n, dtype=bool)
+    seen_termination = seen_reset = False
+    for _ in range(150):
+        _, r, terminated, truncated, info = env.step(rng.uniform(-1, 1, (n, 4)).astype(np.float32))
+        terms = info["reward_terms"]
+        task = info["env_reward"] - terms["alive"] - terms["termination"]
+        count = violation_count(info["constraint_violations"])
+        expected = np.where(terminated, -cur.termination_penalty, np.exp(task - 0.3 * count))
+        expected[previous_done] = 0.0  # the autoreset step: no transition
+        np.testing.assert_allclose(r, expected)
+        assert np.all(r[~terminated & ~previous_done] > 0)
+        seen_termination |= bool(terminated.any())
+        seen_reset |= bool(previous_done.any())
+        previous_done = terminated | truncated
+    assert seen_termination and seen_reset
+
+
+def test_without_survival_the_reward_is_the_env_minus_the_penalty():
+    base = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    env = VectorSurvivalReward(base, CurriculumConfig.flat(0.4, survival=False), 0.4)
+    env.reset(seed=3)
+    _, r, _, _, info = env.step(np.ones((2, 4), dtype=np.float32))
+    np.testing.assert_allclose(r, info["env_reward"] - 0.4 * violation_count(info["constraint_violations"]))
+
+
+def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatch):
+    built: list[tuple[int, float, float]] = []
+    original = lean_ppo.make_lean_vec_env
+
+    def recording(cfg, num_envs, *, evaluation=False, curriculum=None, stage=0):
+        env = original(cfg, num_envs, evaluation=evaluation, curriculum=curriculum, stage=stage)
+        if not evaluation:
+            built.append((stage, env.penalty, env.unwrapped.realism.wind_force))
+        return env
+
+    monkeypatch.setattr(lean_ppo, "make_lean_vec_env", recording)
+    worlds, steps = 4, 8
+    per_update = worlds * steps
+    cfg = default_config("lean_ppo", ENV_ID, total_timesteps=5 * per_update, seed=3, eval_freq=0,
+                         out=str(tmp_path / "run"), env__n_envs=worlds, lean_ppo__num_steps=steps,
+                         lean_ppo__num_minibatches=1, lean_ppo__update_epochs=1, progress_bar=False)
+    cur = CurriculumConfig(stage_steps=(0, 2 * per_update, 3 * per_update), difficulties=(0.0, 0.5, 1.0),
+                           penalties=(0.1, 0.2, 0.3))
+    result = lean_ppo.train_lean_ppo(cfg, curriculum=cur)
+    assert result.timesteps == 5 * per_update
+    assert built == [(0, 0.1, 0.0), (1, 0.2, 0.5 * ROBUSTNESS.wind_force), (2, 0.3, ROBUSTNESS.wind_force)]
+    assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
+    assert json.loads((tmp_path / "run" / "curriculum.json").read_text())["stage_steps"] == [0, 64, 96]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"stage_steps": (0, 10), "difficulties": (0.0,), "penalties": (0.1,)}, "same length"),
+    ({"stage_steps": (5,), "difficulties": (0.0,), "penalties": (0.1,)}, "start at 0"),
+    ({"stage_steps": (0, 10), "difficulties": (0.0, 1.5), "penalties": (0.1, 0.1)}, r"\[0, 1\]"),
+    ({"penalties": (0.1, -1.0, 0.5, 0.5)}, "penalties"),
+    ({"scale": 0.0}, "scale"),
+    ({"termination_penalty": -1.0}, "termination_penalty"),
+])
+def test_bad_curriculum_names_the_field(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        CurriculumConfig(**kwargs)

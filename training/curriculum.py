@@ -1,0 +1,193 @@
+"""A training curriculum for pure RL under mismatch, and a reward under which staying alive always pays.
+
+Why (issue 14): on ``FollowRandom-v0`` the env's per-step reward of a hovering vehicle is negative
+(measured on the development seeds 100-163: ``target_distance`` -2.66, ``target_in_view`` +0.25,
+``centering`` -0.25, ``alive`` +1.0 per step, so -1.7 per step for 176-533 steps), while a crash costs
+``termination`` = 50 once: a policy that crashes sooner earns more, and PPO learned exactly that.
+
+:class:`VectorSurvivalReward` (training only) replaces the reward by
+
+    r' = alive_bonus * exp((r_task - w n) / scale)        on every step that does not terminate,
+    r' = -termination_penalty                             on a terminating step,
+
+with ``r_task`` the env's reward without its ``alive`` and ``termination`` terms
+(``info["reward_terms"]``), ``n`` the body-rate and speed bounds violated at the step
+(:func:`~uav_perception_env.wrappers.violation_count`) and ``w`` the stage's violation weight. Every
+surviving step pays a positive amount, bounded by ``alive_bonus * exp(max r_task / scale)``, so ending an
+episode never raises the return; the task terms and the penalty shape it multiplicatively (the form of
+Eschmann et al. 2023, "Learning to Fly in Seconds", whose reward is a positive constant minus a weighted
+cost, with a termination penalty).
+
+:class:`CurriculumConfig` schedules stages by env steps: stage k starts at ``stage_steps[k]`` and trains on
+the registered id's scenario randomization and plant perturbation scaled by ``difficulties[k]``
+(:func:`scaled_env_kwargs`: 0 the nominal plant and the base layout, 1 the id itself) with the violation
+weight ``penalties[k]``. The env is rebuilt per stage through its public kwargs (``realism``,
+``scenario``); the evaluation env is always the id itself.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import VectorEnv
+
+from uav_perception_env.errors import ConfigError
+from uav_perception_env.realism import Realism
+from uav_perception_env.scenarios import Randomization, Scenario
+from uav_perception_env.wrappers import NextStepAutoreset, violation_count
+
+from .envs import env_spec_kwargs
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Stages of a lean PPO run and the survival reward (see the module docstring).
+
+    Attributes:
+        stage_steps: env step at which each stage starts, strictly increasing, the first 0.
+        difficulties: per stage, the scale in [0, 1] of the id's randomization and plant perturbation.
+        penalties: per stage, the violation weight w >= 0 (one bound violated costs a factor exp(-w / scale)).
+        survival: use :class:`VectorSurvivalReward`; False: the env's reward minus ``w n``
+            (:class:`~uav_perception_env.wrappers.VectorViolationPenalty`'s form).
+        alive_bonus: the survival reward's positive per-step scale (> 0).
+        scale: the task cost's scale inside the exponential (> 0).
+        termination_penalty: the reward of a terminating step is its negative (>= 0).
+    """
+
+    stage_steps: tuple[int, ...] = (0, 1_000_000, 2_000_000, 3_000_000)
+    difficulties: tuple[float, ...] = (0.0, 0.4, 0.7, 1.0)
+    penalties: tuple[float, ...] = (0.1, 0.25, 0.5, 0.5)
+    survival: bool = True
+    alive_bonus: float = 1.0
+    scale: float = 1.0
+    termination_penalty: float = 10.0
+
+    def __post_init__(self) -> None:
+        k = len(self.stage_steps)
+        if k == 0 or len(self.difficulties) != k or len(self.penalties) != k:
+            raise ConfigError(f"CurriculumConfig: stage_steps, difficulties and penalties need the same length >= 1 "
+                              f"(got {len(self.stage_steps)}, {len(self.difficulties)}, {len(self.penalties)})")
+        steps = np.asarray(self.stage_steps)
+        if steps[0] != 0 or np.any(np.diff(steps) <= 0):
+            raise ConfigError(f"CurriculumConfig.stage_steps must start at 0 and increase strictly "
+                              f"(got {self.stage_steps})")
+        if not all(0.0 <= d <= 1.0 for d in self.difficulties):
+            raise ConfigError(f"CurriculumConfig.difficulties must lie in [0, 1] (got {self.difficulties})")
+        if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
+            raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
+        for name in ("alive_bonus", "scale"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"CurriculumConfig.{name} must be finite and > 0 (got {value!r})")
+        if not (np.isfinite(self.termination_penalty) and self.termination_penalty >= 0):
+            raise ConfigError(f"CurriculumConfig.termination_penalty must be finite and >= 0 "
+                              f"(got {self.termination_penalty!r})")
+
+    @classmethod
+    def flat(cls, penalty: float, *, survival: bool = True, **kwargs: Any) -> CurriculumConfig:
+        """No curriculum: one stage on the id itself with the violation weight ``penalty``."""
+        return cls(stage_steps=(0,), difficulties=(1.0,), penalties=(penalty,), survival=survival, **kwargs)
+
+    def stage_at(self, step: int) -> int:
+        """The index of the stage that env step ``step`` (>= 0) belongs to."""
+        return int(np.searchsorted(np.asarray(self.stage_steps), step, side="right") - 1)
+
+    def save(self, path: Path) -> None:
+        """Write the config as JSON (read back with :meth:`load`)."""
+        Path(path).write_text(json.dumps(asdict(self), indent=2))
+
+    @classmethod
+    def load(cls, path: Path) -> CurriculumConfig:
+        """The config :meth:`save` wrote to ``path``."""
+        data = json.loads(Path(path).read_text())
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+def _scale_range(r: tuple[float, float], centre: float, d: float) -> tuple[float, float]:
+    return (centre + d * (r[0] - centre), centre + d * (r[1] - centre))
+
+
+def scaled_realism(realism: Realism, d: float) -> Realism:
+    """``realism`` with every perturbation scaled by ``d`` in [0, 1] (0: the nominal plant, no wind, no noise)."""
+    return replace(realism, mass_scale=_scale_range(realism.mass_scale, 1.0, d),
+                   inertia_scale=_scale_range(realism.inertia_scale, 1.0, d),
+                   thrust_scale=_scale_range(realism.thrust_scale, 1.0, d),
+                   wind_force=d * realism.wind_force, gust_force=d * realism.gust_force,
+                   position_noise=d * realism.position_noise, velocity_noise=d * realism.velocity_noise)
+
+
+def scaled_randomization(randomization: Randomization, d: float) -> Randomization:
+    """``randomization`` with its start and target jitters scaled by ``d``. The obstacle count is kept: it sets
+    the observation's obstacle slots, which every stage's agent must share."""
+    return replace(randomization, start_jitter=d * randomization.start_jitter,
+                   target_jitter=d * randomization.target_jitter)
+
+
+def scaled_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, d: float) -> dict[str, Any]:
+    """The ``gym.make_vec`` kwargs of ``env_id`` (with ``env_kwargs``) at difficulty ``d`` in [0, 1]:
+    its realism scaled by :func:`scaled_realism`, its scenario's randomization by :func:`scaled_randomization`."""
+    from uav_perception_env.config import REALISM_PRESETS
+    from uav_perception_env.named import resolve_named
+    from uav_perception_env.scenarios import get_scenario
+
+    if not 0.0 <= d <= 1.0:
+        raise ConfigError(f"difficulty must lie in [0, 1] (got {d!r})")
+    spec = env_spec_kwargs(env_id, env_kwargs)
+    out = dict(env_kwargs or {})
+    realism = resolve_named(spec.get("realism"), Realism, "realism", REALISM_PRESETS, fields=True,
+                            none_is_default=True)
+    out["realism"] = scaled_realism(realism, d)
+    scenario: Scenario = get_scenario(spec["scenario"])
+    if scenario.randomization is not None:
+        scenario = replace(scenario, randomization=scaled_randomization(scenario.randomization, d))
+    out["scenario"] = scenario
+    return out
+
+
+def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
+                    cfg: CurriculumConfig) -> np.ndarray:
+    """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
+    and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w."""
+    alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale)
+    return np.where(terminated, -cfg.termination_penalty, alive)
+
+
+class VectorSurvivalReward(NextStepAutoreset):
+    """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
+    env's minus ``w n``); 0 in a world's autoreset step. ``info["env_reward"]`` keeps the env's own reward,
+    ``info["violation_penalty"]`` the ``w n`` of the step.
+
+    Args:
+        env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``).
+        cfg: the curriculum (its reward fields).
+        penalty: this stage's violation weight w >= 0.
+    """
+
+    def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(penalty) and penalty >= 0):
+            raise ConfigError(f"penalty must be finite and >= 0 (got {penalty!r})")
+        self.cfg, self.penalty = cfg, float(penalty)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        self._reset_all()
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions: np.ndarray):
+        obs, reward, terminated, truncated, info, resetting = self._step(actions)
+        terms = info["reward_terms"]
+        n = violation_count(info["constraint_violations"])
+        if self.cfg.survival:
+            task = reward - terms["alive"] - terms["termination"]
+            new = survival_reward(task, n, terminated, self.penalty, self.cfg)
+        else:
+            new = reward - self.penalty * n
+        new = np.where(resetting, 0.0, new)
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        info["env_reward"], info["_env_reward"] = np.where(resetting, 0.0, reward), mask
+        info["violation_penalty"], info["_violation_penalty"] = np.where(resetting, 0.0, self.penalty * n), mask
+        return obs, new, terminated, truncated, info
