@@ -219,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", type=_set_item, metavar="FIELD=VALUE", dest="overrides",
                    help="override any config field, e.g. --set sac.batch_size=128 (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    t.add_argument("--curriculum", default=None, metavar="JSON",
+                   help="lean_ppo only: train through training.curriculum.CurriculumConfig's stages and survival "
+                        "reward, its fields as JSON ('{}': the defaults)")
+    t.add_argument("--max-seconds", type=float, default=None,
+                   help="lean_ppo only: stop after the first rollout past this wall time [s]")
 
     e = sub.add_parser("evaluate", help="evaluate one policy on seeded scenarios",
                        description="Evaluate one policy (a named one, see --policy, or a saved model) on the "
@@ -302,9 +307,32 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if cfg.planned_timesteps != cfg.total_timesteps:
         print(f"training {cfg.planned_timesteps} env steps: {cfg.total_timesteps} rounded up to whole rollouts of "
               f"{cfg.rollout_steps}", file=sys.stderr)
+    if cfg.algo != "lean_ppo" and (args.curriculum is not None or args.max_seconds is not None):
+        raise ValueError("--curriculum and --max-seconds need --algo lean_ppo")
+    if cfg.algo == "lean_ppo" and (args.curriculum is not None or args.max_seconds is not None):
+        return _train_lean(cfg, args)
     result = train(cfg)
     print(f"saved {result.final_model} ({result.timesteps} steps, {result.wall_time:.0f} s)"
           + (f"; best {result.best_model}" if result.best_model else ""))
+    return 0
+
+
+def _train_lean(cfg, args: argparse.Namespace) -> int:
+    """``uavpe train --algo lean_ppo`` with ``--curriculum`` and/or ``--max-seconds``."""
+    from .curriculum import CurriculumConfig
+    from .lean_ppo import train_lean_ppo
+
+    curriculum = None
+    if args.curriculum is not None:
+        fields = json.loads(args.curriculum)
+        if not isinstance(fields, dict):
+            raise ValueError(f"--curriculum must be a JSON object of CurriculumConfig fields (got {args.curriculum!r})")
+        try:
+            curriculum = CurriculumConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        except TypeError as err:
+            raise ValueError(f"--curriculum: {err}") from err
+    result = train_lean_ppo(cfg, max_seconds=args.max_seconds, curriculum=curriculum)
+    print(f"saved {Path(cfg.out) / 'final_model.zip'} ({result.timesteps} steps, {result.wall_time:.0f} s)")
     return 0
 
 

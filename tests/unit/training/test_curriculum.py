@@ -5,12 +5,14 @@ values from the env's own terms, a surviving step always pays, a terminating one
 from __future__ import annotations
 
 import json
+import re
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import training.lean_ppo as lean_ppo
+from training.cli import main as cli_main
 from training.config import default_config
 from training.curriculum import (
     CurriculumConfig,
@@ -122,3 +124,27 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
 def test_bad_curriculum_names_the_field(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         CurriculumConfig(**kwargs)
+
+
+def test_cli_trains_through_a_curriculum(tmp_path):
+    run = tmp_path / "cli"
+    spec = '{"stage_steps": [0, 256], "difficulties": [0.0, 1.0], "penalties": [0.1, 0.5], "scale": 4.0}'
+    assert cli_main(["train", "--algo", "lean_ppo", "--env", ENV_ID, "--timesteps", "512", "--n-envs", "32",
+                     "--eval-freq", "0", "--max-episode-steps", "30", "--no-progress", "--set", "lean_ppo.num_steps=8",
+                     "--curriculum", spec, "--out", str(run)]) == 0
+    assert CurriculumConfig.load(run / "curriculum.json") == CurriculumConfig(
+        stage_steps=(0, 256), difficulties=(0.0, 1.0), penalties=(0.1, 0.5), scale=4.0)
+    assert (run / "final_model.zip").is_file()
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--algo", "lean_ppo", "--curriculum", "[1, 2]"], "JSON object of CurriculumConfig"),
+    (["--algo", "lean_ppo", "--curriculum", '{"stages": 3}'], "--curriculum: .*stages"),
+    (["--algo", "ppo", "--max-seconds", "10"], "need --algo lean_ppo"),
+])
+def test_cli_rejects_a_bad_curriculum(tmp_path, capsys, argv, match):
+    with pytest.raises(SystemExit):
+        cli_main(["train", "--env", ENV_ID, "--timesteps", "8192", "--n-envs", "8", "--no-progress",
+                  "--out", str(tmp_path / "bad"), *argv])
+    assert re.search(match, capsys.readouterr().err)
+    assert not (tmp_path / "bad" / "final_model.zip").exists()
