@@ -7,7 +7,7 @@ fraction (IQM and mean) and the benchmark's constraint violation fraction (obsta
 as ``training.evaluate.EpisodeStats`` defines them. For development seeds only (100-199); the held-out
 evaluation goes through ``uavpe benchmark``.
 
-    python results/pure_rl/dev_eval.py --seeds 100:200 RUN_DIR[/best_model.zip] ...
+    python results/pure_rl/dev_eval.py --seeds 100:200 hover RUN_DIR[/best_model.zip] ...
 """
 
 from __future__ import annotations
@@ -20,14 +20,21 @@ import numpy as np
 import torch
 
 from training.agents import resolve_model_path, saved_config
+from training.config import default_config
 from training.evaluate import iqm
 from training.lean_ppo import action_map, env_action, load_agent, make_lean_vec_env
 
+ENV_ID = "UAVPerception/FollowRandom-v0"
+
 
 def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
-    path = resolve_model_path(model)
-    cfg = saved_config(path)
-    agent = load_agent(path)
+    """The metrics of the module docstring for ``model`` (a lean PPO run or model, or ``hover``: the agent's
+    zero action, i.e. the hover command, through the lean PPO defaults' hover band)."""
+    if model == "hover":
+        cfg, agent = default_config("lean_ppo", ENV_ID), None
+    else:
+        path = resolve_model_path(model)
+        cfg, agent = saved_config(path), load_agent(path)
     env = make_lean_vec_env(cfg, count, evaluation=True)
     band = action_map(cfg, env)
     obs, _ = env.reset(seed=first)
@@ -36,7 +43,8 @@ def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
     steps, view, rate_speed, any_viol = (np.zeros(count) for _ in range(4))
     with torch.no_grad():
         while running.any():
-            mean = agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy()
+            mean = (np.zeros((count, env.single_action_space.shape[0])) if agent is None
+                    else agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy())
             obs, _, terminated, truncated, info = env.step(env_action(mean, band))
             cv = info["constraint_violations"]
             r = running
@@ -54,7 +62,7 @@ def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("models", nargs="+")
+    parser.add_argument("models", nargs="+", help="lean PPO run dirs or model .zip files, or 'hover'")
     parser.add_argument("--seeds", default="100:200", help="FIRST:END (development seeds: within 100:200)")
     parser.add_argument("--json", help="append one JSON line per model to this file")
     args = parser.parse_args()
