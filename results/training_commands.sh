@@ -203,3 +203,25 @@ uavpe report --episodes results/heldout/follow_random/episodes.csv --out results
     --reference nmpc_offset_free_view "${POOL_HELDOUT[@]}"
 uavpe benchmark --policy nmpc --policy nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 \
     --worlds 8 --threads 1 --out results/heldout/follow_obstacles_random
+# Pure RL under mismatch (issue 14, docs/training.md "Pure RL under mismatch: what made it learn"; results/pure_rl/):
+# the lean PPO through the curriculum with the survival reward, one training seed (1000), wall-clock budgets on the
+# shared loaded 2-core machine (load 6-8), development seeds 100-199 only (the held-out benchmark was not run: the
+# goal was not reached on the development seeds)
+P="python -m training.cli train --algo lean_ppo --env UAVPerception/FollowRandom-v0 --timesteps 50000000 --seed 1000 \
+   --eval-freq 500000 --eval-episodes 16 --no-progress"
+$P --out runs/purerl/main_s1000 --curriculum '{}' --max-seconds 660                                    # 4 minibatches
+$P --out runs/purerl/mb16_s1000 --curriculum '{}' --max-seconds 600 --set lean_ppo.num_minibatches=16  # the recipe
+$P --out runs/purerl/mb16_scale4_s1000 --curriculum '{"scale": 4.0}' --max-seconds 600 --set lean_ppo.num_minibatches=16
+# ablations of the recipe, 420 s each
+A="$P --max-seconds 420 --set lean_ppo.num_minibatches=16"
+$A --out runs/purerl/abl_nosurvival_s1000 --curriculum '{"survival": false}'
+$A --out runs/purerl/abl_flat_s1000 --curriculum '{"stage_steps": [0], "difficulties": [1.0], "penalties": [0.5]}'
+$A --out runs/purerl/abl_nohistory_s1000 --curriculum '{}' --set lean_ppo.action_history=0
+$A --out runs/purerl/abl_symcritic_s1000 --curriculum '{}' --set lean_ppo.privileged_critic=false
+$A --out runs/purerl/abl_nopenalty_s1000 --curriculum '{"penalties": [0.0, 0.0, 0.0, 0.0]}'
+# development evaluation (100 episodes, seeds 100-199, batched) and the learning curves
+python results/pure_rl/dev_eval.py hover runs/purerl/main_s1000/best_model.zip runs/purerl/*/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves.png recipe=runs/purerl/mb16_s1000 \
+    mb4=runs/purerl/main_s1000 scale4=runs/purerl/mb16_scale4_s1000 no_survival=runs/purerl/abl_nosurvival_s1000 \
+    no_curriculum=runs/purerl/abl_flat_s1000 no_history=runs/purerl/abl_nohistory_s1000 \
+    symmetric_critic=runs/purerl/abl_symcritic_s1000 no_penalty=runs/purerl/abl_nopenalty_s1000
