@@ -219,9 +219,15 @@ $A --out runs/purerl/abl_flat_s1000 --curriculum '{"stage_steps": [0], "difficul
 $A --out runs/purerl/abl_nohistory_s1000 --curriculum '{}' --set lean_ppo.action_history=0
 $A --out runs/purerl/abl_symcritic_s1000 --curriculum '{}' --set lean_ppo.privileged_critic=false
 $A --out runs/purerl/abl_nopenalty_s1000 --curriculum '{"penalties": [0.0, 0.0, 0.0, 0.0]}'
+# the best variant (no penalty) on a second training seed, 400 s
+$P --out runs/purerl/nopenalty_s1001 --seed 1001 --max-seconds 400 --set lean_ppo.num_minibatches=16 \
+   --curriculum '{"penalties": [0.0, 0.0, 0.0, 0.0]}'
+# the per-step reward terms of hover and of a crashing policy (the root cause)
+python results/pure_rl/reward_terms.py
 # development evaluation (100 episodes, seeds 100-199, batched) and the learning curves
 python results/pure_rl/dev_eval.py hover runs/purerl/main_s1000/best_model.zip runs/purerl/*/final_model.zip --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves.png recipe=runs/purerl/mb16_s1000 \
     mb4=runs/purerl/main_s1000 scale4=runs/purerl/mb16_scale4_s1000 no_survival=runs/purerl/abl_nosurvival_s1000 \
     no_curriculum=runs/purerl/abl_flat_s1000 no_history=runs/purerl/abl_nohistory_s1000 \
-    symmetric_critic=runs/purerl/abl_symcritic_s1000 no_penalty=runs/purerl/abl_nopenalty_s1000
+    symmetric_critic=runs/purerl/abl_symcritic_s1000 no_penalty=runs/purerl/abl_nopenalty_s1000 \
+    no_penalty_s1001=runs/purerl/nopenalty_s1001
