@@ -31,9 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from residual_training_speed import PHASES, PhaseTimer, run_setting  # the sibling script (bench/ is on sys.path)
 from stable_baselines3.common.utils import set_random_seed
 
-from bench.residual_training_speed import PHASES, PhaseTimer, run_setting
 from training.config import default_config
 from training.envs import make_vec_env
 from training.train import build_agent

@@ -1,7 +1,6 @@
 """bench/params_training_speed.py trains both settings, times their phases and reports the ratio."""
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,8 +16,7 @@ def test_params_training_speed_bench_runs(tmp_path):
     cmd = [sys.executable, str(ROOT / "bench" / "params_training_speed.py"), "--worlds", "2", "--hold", "5",
            "--steps", "10", "--residual-steps", "2", "--batch-size", "4", "--residual-batch-size", "4",
            "--gradient-steps", "2", "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(out.read_text())
     assert result["residual"]["vec_env"] == "DummyVecEnv" and result["params"]["vec_env"] == "ParamsVecEnv"
