@@ -231,3 +231,13 @@ python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves.png 
     no_curriculum=runs/purerl/abl_flat_s1000 no_history=runs/purerl/abl_nohistory_s1000 \
     symmetric_critic=runs/purerl/abl_symcritic_s1000 no_penalty=runs/purerl/abl_nopenalty_s1000 \
     no_penalty_s1001=runs/purerl/nopenalty_s1001
+# 30-minute runs of the recipe on four training seeds (2026-12-16 11:38-12:28 UTC; seed 1000 alone with CI and
+# the test suite beside it, 1800 s, 24.1M steps; seeds 1001-1003 three at a time on the 2 cores, 1680 s each,
+# 14.3-14.5M steps); one thread per run
+for s in 1000 1001 1002 1003; do
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 $P --seed $s --eval-freq 1000000 --out runs/purerl/mb16_long_s$s \
+      --curriculum '{}' --max-seconds 1680 --set lean_ppo.num_minibatches=16
+done
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/purerl/mb16_long_s100{0,1,2,3}/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves_long.png \
+    s1000=runs/purerl/mb16_long_s1000 s1001=runs/purerl/mb16_long_s1001 s1002=runs/purerl/mb16_long_s1002 s1003=runs/purerl/mb16_long_s1003
