@@ -222,7 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--residual-scale", type=float, default=None, help="residual correction scale")
     t.add_argument("--max-episode-steps", type=_count(1), default=None, help="shorter episodes for training")
     t.add_argument("--init-model", default=None, metavar="ZIP",
-                   help="start from this saved model and its normalisation statistics (fine-tuning)")
+                   help="start from this saved model and its normalisation statistics (fine-tuning; lean_ppo: also "
+                        "its optimiser and return statistics if saved, refused if its sizes differ from the env's)")
     t.add_argument("--set", action="append", type=_set_item, metavar="FIELD=VALUE", dest="overrides",
                    help="override any config field, e.g. --set sac.batch_size=128 (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")

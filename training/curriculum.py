@@ -18,6 +18,22 @@ episode never raises the return; the task terms and the penalty shape it multipl
 Eschmann et al. 2023, "Learning to Fly in Seconds", whose reward is a positive constant minus a weighted
 cost, with a termination penalty).
 
+Inside the exponential a violation costs a factor ``exp(-w / scale)`` of the step's reward, i.e. little where
+the task terms are bad anyway: at an episode's start (target far, ``r_task`` ~ -1 on the development seeds) a
+violating step lost 0.36 (1 - e^-0.5) = 0.14 against 0.54 later, and the policies broke the body-rate bound on
+~30 % of their first 53 steps (docs/training.md, "Pricing the bounds"). A stage's ``excess_penalties`` entry
+``c`` therefore prices the amount of the violation outside it:
+
+    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p,     e = sum_bounds max(0, m / m_max - 1),
+
+``m`` the body rate |omega|_inf and the speed |v| of the true state, ``m_max`` the platform's bounds
+(:func:`bound_excess`): a cost that does not fade with the task terms and whose gradient points back inside
+the bound. ``p`` is the env's ``obstacle_proximity`` cost (``-info["reward_terms"]["obstacle_proximity"]``,
+w_obs sum_l max(0, d_min - d_l) / d_min, target included), priced once more outside at ``proximity_price`` k
+for the same reason: the development episodes that end early end in collisions with the (moving) obstacles.
+A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
+anchor ramps its penalties after hovering is learnt), e.g. by fine-tuning a flying run.
+
 :class:`CurriculumConfig` schedules stages by env steps: stage k starts at ``stage_steps[k]`` and trains on
 the registered id's scenario randomization and plant perturbation scaled by ``difficulties[k]``
 (:func:`scaled_env_kwargs`: 0 the nominal plant and the base layout, 1 the id itself) with the violation
@@ -35,7 +51,9 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import VectorEnv
 
+from uav_perception_env import kernels as K
 from uav_perception_env.errors import ConfigError
+from uav_perception_env.platform import Platform
 from uav_perception_env.realism import Realism
 from uav_perception_env.scenarios import Randomization, Scenario
 from uav_perception_env.wrappers import NextStepAutoreset, violation_count
@@ -56,6 +74,12 @@ class CurriculumConfig:
         alive_bonus: the survival reward's positive per-step scale (> 0).
         scale: the task cost's scale inside the exponential (> 0).
         termination_penalty: the reward of a terminating step is its negative (>= 0).
+        excess_penalties: per stage, the price c >= 0 of the bounds' relative excess, outside the exponential
+            (module docstring); empty: 0 in every stage.
+        proximity_price: k >= 0, the multiple of the env's ``obstacle_proximity`` cost priced outside the
+            exponential (module docstring).
+        actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
+            actor keeps its behaviour while the critic learns this run's reward.
     """
 
     stage_steps: tuple[int, ...] = (0, 1_000_000, 2_000_000, 3_000_000)
@@ -65,6 +89,9 @@ class CurriculumConfig:
     alive_bonus: float = 1.0
     scale: float = 1.0
     termination_penalty: float = 10.0
+    excess_penalties: tuple[float, ...] = ()
+    proximity_price: float = 0.0
+    actor_delay: int = 0
 
     def __post_init__(self) -> None:
         k = len(self.stage_steps)
@@ -79,10 +106,21 @@ class CurriculumConfig:
             raise ConfigError(f"CurriculumConfig.difficulties must lie in [0, 1] (got {self.difficulties})")
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
+        if len(self.excess_penalties) not in (0, k):
+            raise ConfigError(f"CurriculumConfig.excess_penalties needs one entry per stage ({k}) or none "
+                              f"(got {len(self.excess_penalties)})")
+        if not all(np.isfinite(c) and c >= 0 for c in self.excess_penalties):
+            raise ConfigError(f"CurriculumConfig.excess_penalties must be finite and >= 0 "
+                              f"(got {self.excess_penalties})")
+        if isinstance(self.actor_delay, bool) or not isinstance(self.actor_delay, int) or self.actor_delay < 0:
+            raise ConfigError(f"CurriculumConfig.actor_delay must be an int >= 0 (got {self.actor_delay!r})")
         for name in ("alive_bonus", "scale"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"CurriculumConfig.{name} must be finite and > 0 (got {value!r})")
+        if not (np.isfinite(self.proximity_price) and self.proximity_price >= 0):
+            raise ConfigError(f"CurriculumConfig.proximity_price must be finite and >= 0 "
+                              f"(got {self.proximity_price!r})")
         if not (np.isfinite(self.termination_penalty) and self.termination_penalty >= 0):
             raise ConfigError(f"CurriculumConfig.termination_penalty must be finite and >= 0 "
                               f"(got {self.termination_penalty!r})")
@@ -91,6 +129,10 @@ class CurriculumConfig:
     def flat(cls, penalty: float, *, survival: bool = True, **kwargs: Any) -> CurriculumConfig:
         """No curriculum: one stage on the id itself with the violation weight ``penalty``."""
         return cls(stage_steps=(0,), difficulties=(1.0,), penalties=(penalty,), survival=survival, **kwargs)
+
+    def excess_penalty(self, stage: int) -> float:
+        """Stage ``stage``'s price of the bounds' relative excess (0 without ``excess_penalties``)."""
+        return float(self.excess_penalties[stage]) if self.excess_penalties else 0.0
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -148,30 +190,44 @@ def scaled_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, d: float) 
     return out
 
 
+def bound_excess(metrics: np.ndarray, platform: Platform) -> np.ndarray:
+    """Per world, the summed relative excess over the penalised bounds, ``max(0, |omega|_inf / omega_max - 1) +
+    max(0, |v| / v_max - 1)``, from the kernel's metric rows (``WorldBatch.metrics``, (METRICS_SIZE, B): the
+    true state after the step) and the bounds of ``platform``."""
+    rate = np.maximum(metrics[K.M_BODY_RATE] / platform.max_body_rate - 1.0, 0.0)
+    speed = np.maximum(metrics[K.M_SPEED] / platform.max_speed - 1.0, 0.0)
+    return rate + speed
+
+
 def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
-                    cfg: CurriculumConfig) -> np.ndarray:
+                    cfg: CurriculumConfig, outside: np.ndarray | float = 0.0) -> np.ndarray:
     """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
-    and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w."""
-    alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale)
+    and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w, ``outside``
+    the cost priced outside the exponential (``c e + k p``)."""
+    alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale) - outside
     return np.where(terminated, -cfg.termination_penalty, alive)
 
 
 class VectorSurvivalReward(NextStepAutoreset):
     """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
-    env's minus ``w n``); 0 in a world's autoreset step. ``info["env_reward"]`` keeps the env's own reward,
-    ``info["violation_penalty"]`` the ``w n`` of the step.
+    env's minus ``w n + c e + k p``); 0 in a world's autoreset step. ``info["env_reward"]`` keeps the env's own reward,
+    ``info["violation_penalty"]`` the ``w n + c e + k p`` of the step.
 
     Args:
-        env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``).
+        env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``;
+            the excess is read from the compiled worlds' metrics of its ``unwrapped`` env).
         cfg: the curriculum (its reward fields).
         penalty: this stage's violation weight w >= 0.
+        excess_penalty: this stage's price c >= 0 of the bounds' relative excess (:func:`bound_excess`).
     """
 
-    def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float) -> None:
+    def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0) -> None:
         super().__init__(env)
-        if not (np.isfinite(penalty) and penalty >= 0):
-            raise ConfigError(f"penalty must be finite and >= 0 (got {penalty!r})")
-        self.cfg, self.penalty = cfg, float(penalty)
+        for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
+        self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
+        self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         self._reset_all()
@@ -181,13 +237,16 @@ class VectorSurvivalReward(NextStepAutoreset):
         obs, reward, terminated, truncated, info, resetting = self._step(actions)
         terms = info["reward_terms"]
         n = violation_count(info["constraint_violations"])
+        outside = (self.excess_penalty * bound_excess(self._world.metrics, self._platform)
+                   - self.cfg.proximity_price * terms["obstacle_proximity"])
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
-            new = survival_reward(task, n, terminated, self.penalty, self.cfg)
+            new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)
         else:
-            new = reward - self.penalty * n
+            new = reward - self.penalty * n - outside
         new = np.where(resetting, 0.0, new)
         mask = np.ones(self.num_envs, dtype=np.bool_)
+        priced = self.penalty * n + outside
         info["env_reward"], info["_env_reward"] = np.where(resetting, 0.0, reward), mask
-        info["violation_penalty"], info["_violation_penalty"] = np.where(resetting, 0.0, self.penalty * n), mask
+        info["violation_penalty"], info["_violation_penalty"] = np.where(resetting, 0.0, priced), mask
         return obs, new, terminated, truncated, info

@@ -35,6 +35,7 @@ Example::
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -100,7 +101,7 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
         env = VectorDisturbanceObservation(env)
     env = VectorPrivilegedInfo(env)
     if use_curriculum:
-        env = VectorSurvivalReward(env, curriculum, curriculum.penalties[stage])
+        env = VectorSurvivalReward(env, curriculum, curriculum.penalties[stage], curriculum.excess_penalty(stage))
     elif not evaluation and lean.violation_penalty > 0:
         env = VectorViolationPenalty(env, lean.violation_penalty)
     return env
@@ -202,24 +203,63 @@ class LeanAgent(nn.Module):
 
 
 # -- saving and loading -------------------------------------------------------------------------------
-def save_agent(agent: LeanAgent, path: Path) -> None:
-    """Write ``agent`` (tensors, observation statistics, sizes) to ``path`` (``torch.save``'s zip archive)."""
-    d = agent.dims
-    torch.save({"format": MODEL_FORMAT, "state_dict": agent.state_dict(),
-                "dims": [d.obs, d.privileged, d.actions, list(d.actor_arch), list(d.critic_arch), d.log_std_init,
-                         d.normalize]},
-               path)
+def _dims_list(d: AgentDims) -> list:
+    return [d.obs, d.privileged, d.actions, list(d.actor_arch), list(d.critic_arch), d.log_std_init, d.normalize]
+
+
+def save_agent(agent: LeanAgent, path: Path, optimizer: torch.optim.Optimizer | None = None,
+               return_norm: RunningNorm | None = None) -> None:
+    """Write ``agent`` (tensors, observation statistics, sizes) to ``path`` (``torch.save``'s zip archive), with
+    the optimiser's state and the return normaliser's statistics if given (for :func:`warm_start`)."""
+    data = {"format": MODEL_FORMAT, "state_dict": agent.state_dict(), "dims": _dims_list(agent.dims)}
+    if optimizer is not None:
+        data["optimizer"] = optimizer.state_dict()
+    if return_norm is not None:
+        data["return_norm"] = return_norm.state_dict()
+    torch.save(data, path)
+
+
+def _read_model(path: str | Path) -> dict:
+    data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path} is not a lean PPO model (format {MODEL_FORMAT!r})")
+    return data
 
 
 def load_agent(path: str | Path) -> LeanAgent:
     """The :class:`LeanAgent` saved at ``path`` (read with ``weights_only=True``: tensors and numbers only)."""
-    data = torch.load(Path(path), map_location="cpu", weights_only=True)
-    if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
-        raise ValueError(f"{path} is not a lean PPO model (format {MODEL_FORMAT!r})")
+    data = _read_model(path)
     obs, privileged, actions, actor_arch, critic_arch, log_std, normalize = data["dims"]
     agent = LeanAgent(AgentDims(obs, privileged, actions, tuple(actor_arch), tuple(critic_arch), log_std, normalize))
     agent.load_state_dict(data["state_dict"])
     return agent.eval()
+
+
+def warm_start(agent: LeanAgent, path: str | Path, optimizer: torch.optim.Optimizer | None = None,
+               return_norm: RunningNorm | None = None) -> list[str]:
+    """Load the lean PPO model at ``path`` into ``agent`` (weights, log std, observation statistics) and, if the
+    file holds them, the optimiser's state into ``optimizer`` and the return statistics into ``return_norm``.
+
+    Raises ``ValueError`` naming both sizes when the saved agent's dims (observation, privileged, action
+    entries, architectures, normalisation) differ from ``agent``'s, i.e. from this run's env and config.
+    Returns what was loaded: ``"weights"`` and any of ``"optimizer"``, ``"return_norm"``.
+    """
+    data = _read_model(path)
+    names = ("obs", "privileged", "actions", "actor_arch", "critic_arch", "log_std_init", "normalize")
+    saved, here = data["dims"], _dims_list(agent.dims)
+    for name, a, b in zip(names, saved, here, strict=True):
+        if name != "log_std_init" and a != b:
+            raise ValueError(f"init_model {path} has {name} {a}; this run's env and config need {b} "
+                             f"(saved dims {dict(zip(names, saved, strict=True))})")
+    agent.load_state_dict(data["state_dict"])
+    loaded = ["weights"]
+    if optimizer is not None and "optimizer" in data:
+        optimizer.load_state_dict(data["optimizer"])
+        loaded.append("optimizer")
+    if return_norm is not None and "return_norm" in data:
+        return_norm.load_state_dict(data["return_norm"])
+        loaded.append("return_norm")
+    return loaded
 
 
 class LeanAgentPolicy:
@@ -385,17 +425,24 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
                      cfg.env.normalize_obs)
     agent = LeanAgent(dims)
     optimizer = torch.optim.Adam(agent.parameters(), lr=lean.learning_rate, eps=1e-5)
+    ret_rms = RunningNorm(1)  # reward scaling, as VecNormalize's
+    if cfg.init_model is not None:  # fine-tuning: the saved agent's weights and statistics, its optimiser if saved
+        loaded = warm_start(agent, cfg.init_model, optimizer, ret_rms)
+        for group in optimizer.param_groups:
+            group["lr"] = lean.learning_rate
+        (out / "init_model.json").write_text(json.dumps({"init_model": str(cfg.init_model), "loaded": loaded}))
+    actor_delay = 0 if curriculum is None else curriculum.actor_delay
     buf = _Buffers(t_steps, n, dims)
     writer = SummaryWriter(str(out / "tb" / f"lean_ppo_s{cfg.seed}"))
 
     obs_np, info = env.reset(seed=cfg.seed)
     obs, priv = torch.from_numpy(obs_np), torch.from_numpy(info["privileged"])
-    if cfg.env.normalize_obs:  # the first rollout acts with the statistics of the first observations
+    if cfg.env.normalize_obs and cfg.init_model is None:  # the first rollout acts with the first observations' stats
         agent.obs_norm.update(obs)
         if dims.privileged:
             agent.privileged_norm.update(priv)
     valid = torch.ones(n, dtype=torch.bool)  # False in a world's autoreset step (no transition)
-    ret_rms, ret = RunningNorm(1), torch.zeros(n, dtype=torch.float64)  # reward scaling, as VecNormalize's
+    ret = torch.zeros(n, dtype=torch.float64)
     ep_return, ep_length = np.zeros(n), np.zeros(n, dtype=np.int64)
     finished: list[tuple[float, int]] = []
     timings, evaluations = Timings(), []
@@ -493,7 +540,10 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
                 value = agent.value(b_obs[idx], None if b_priv is None else b_priv[idx])
                 v_loss = 0.5 * (value - b_ret[idx]).square().mean()
                 entropy = (agent.log_std + 0.5 * math.log(2.0 * math.pi * math.e)).sum()
-                loss = pg_loss + lean.vf_coef * v_loss - lean.ent_coef * entropy
+                if steps <= actor_delay:  # the critic alone learns this run's reward
+                    loss = lean.vf_coef * v_loss
+                else:
+                    loss = pg_loss + lean.vf_coef * v_loss - lean.ent_coef * entropy
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(agent.parameters(), lean.max_grad_norm)
@@ -535,6 +585,6 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
             break
     bar.close()
     wall = time.perf_counter() - t_start
-    save_agent(agent, out / "final_model.zip")
+    save_agent(agent, out / "final_model.zip", optimizer, ret_rms)
     writer.close()
     return LeanResult(timesteps=steps, wall_time=wall, timings=timings, evaluations=evaluations)

@@ -17,10 +17,13 @@ from training.config import default_config
 from training.curriculum import (
     CurriculumConfig,
     VectorSurvivalReward,
+    bound_excess,
     scaled_env_kwargs,
     survival_reward,
 )
+from uav_perception_env import kernels as K
 from uav_perception_env.errors import ConfigError
+from uav_perception_env.info import VIOLATION_TOLERANCE
 from uav_perception_env.realism import ROBUSTNESS, Realism
 from uav_perception_env.scenarios import FOLLOW_RANDOMIZATION
 from uav_perception_env.wrappers import violation_count
@@ -80,6 +83,42 @@ def test_wrapper_reward_from_the_env_terms_across_crashes_and_autoresets():
     assert seen_termination and seen_reset
 
 
+def test_excess_price_is_the_relative_excess_of_the_true_state_outside_the_exponential():
+    """The excess priced outside the exponential equals max(0, |omega|_inf / omega_max - 1) + max(0, |v| / v_max - 1)
+    of the worlds' true states, is 0 within the bounds, and is > 0 wherever the benchmark counts a violation."""
+    n, c = 8, 3.0
+    base = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    cur = CurriculumConfig.flat(0.3, excess_penalties=(c,), proximity_price=0.7)
+    env = VectorSurvivalReward(base, cur, 0.3, cur.excess_penalty(0))
+    env.reset(seed=11)
+    platform, world = base.platform, base._world
+    rng = np.random.default_rng(2)
+    previous_done = np.zeros(n, dtype=bool)
+    violating_steps = 0
+    for _ in range(60):  # full-scale random rotor commands spin the vehicles past the body-rate bound
+        _, r, terminated, truncated, info = env.step(rng.uniform(-1, 1, (n, 4)).astype(np.float32))
+        x = world.state
+        rate = np.abs(x[:, 10:13]).max(axis=1)
+        speed = np.linalg.norm(x[:, 7:10], axis=1)
+        excess = np.maximum(rate / platform.max_body_rate - 1, 0) + np.maximum(speed / platform.max_speed - 1, 0)
+        live = ~previous_done & ~terminated
+        terms = info["reward_terms"]
+        task = info["env_reward"] - terms["alive"] - terms["termination"]
+        count = violation_count(info["constraint_violations"])
+        outside = c * excess - cur.proximity_price * terms["obstacle_proximity"]
+        np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - outside)[live], rtol=1e-12)
+        np.testing.assert_allclose(info["violation_penalty"][live], (0.3 * count + outside)[live], rtol=1e-12)
+        counted = info["constraint_violations"]["body_rate"] & live
+        assert np.all(excess[counted] > VIOLATION_TOLERANCE * 0.99)
+        violating_steps += int(counted.sum())
+        previous_done = terminated | truncated
+    assert violating_steps > 0
+    metrics = np.zeros_like(world.metrics[:, :2])
+    metrics[K.M_BODY_RATE] = [0.5, 2.0]
+    metrics[K.M_SPEED] = [platform.max_speed, 1.5 * platform.max_speed]
+    np.testing.assert_allclose(bound_excess(metrics, platform), [0.0, 2.0 / platform.max_body_rate - 1 + 0.5])
+
+
 def test_without_survival_the_reward_is_the_env_minus_the_penalty():
     base = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
     env = VectorSurvivalReward(base, CurriculumConfig.flat(0.4, survival=False), 0.4)
@@ -120,6 +159,10 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
     ({"penalties": (0.1, -1.0, 0.5, 0.5)}, "penalties"),
     ({"scale": 0.0}, "scale"),
     ({"termination_penalty": -1.0}, "termination_penalty"),
+    ({"excess_penalties": (1.0, 2.0)}, "excess_penalties needs one entry per stage"),
+    ({"excess_penalties": (1.0, 1.0, -2.0, 1.0)}, "excess_penalties must be finite"),
+    ({"actor_delay": -1}, "actor_delay"),
+    ({"actor_delay": 2.5}, "actor_delay"),
 ])
 def test_bad_curriculum_names_the_field(kwargs, match):
     with pytest.raises(ConfigError, match=match):

@@ -13,8 +13,17 @@ from controllers.disturbance import DisturbanceObserver
 from training.agents import make_policy
 from training.cli import main as cli_main
 from training.config import ConfigError, TrainConfig, default_config
+from training.curriculum import CurriculumConfig
 from training.evaluate import evaluate
-from training.lean_ppo import LeanAgentPolicy, RunningNorm, env_action, gae, gaussian_log_prob, load_agent
+from training.lean_ppo import (
+    LeanAgentPolicy,
+    RunningNorm,
+    env_action,
+    gae,
+    gaussian_log_prob,
+    load_agent,
+    train_lean_ppo,
+)
 from training.observers import BatchDisturbanceObserver, PureRLObservation, VectorDisturbanceObservation
 from training.train import train
 from uav_perception_env.wrappers import VectorActionHistoryObservation
@@ -155,6 +164,35 @@ def test_two_runs_with_the_same_seed_give_the_same_agent(tmp_path):
     a, b = load_agent(first.final_model).state_dict(), load_agent(second.final_model).state_dict()
     for key in a:
         torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
+
+
+def test_warm_start_loads_the_saved_agent_and_its_optimiser_and_the_actor_waits(tmp_path):
+    """A run started from a saved model begins with its weights, statistics and optimiser state; with an
+    actor delay covering the whole run the actor and its log std stay those of the saved model, the critic moves."""
+    first = train(tiny_lean_config(tmp_path / "a", eval_freq=0))
+    saved = torch.load(first.final_model, weights_only=True)
+    assert {"optimizer", "return_norm"} <= set(saved)
+    cfg = tiny_lean_config(tmp_path / "b", eval_freq=0, init_model=str(first.final_model), seed=7)
+    train_lean_ppo(cfg, curriculum=CurriculumConfig.flat(0.5, excess_penalties=(2.0,), actor_delay=10**6))
+    a, b = load_agent(first.final_model).state_dict(), load_agent(tmp_path / "b" / "final_model.zip").state_dict()
+    actor = [k for k in a if k.startswith("actor.") or k == "log_std"]
+    critic = [k for k in a if k.startswith("critic.")]
+    for key in actor:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
+    assert any(not torch.equal(a[k], b[k]) for k in critic)
+    assert (tmp_path / "b" / "init_model.json").read_text().count("optimizer") == 1
+
+
+def test_warm_start_refuses_a_model_of_other_dims(tmp_path):
+    first = train(tiny_lean_config(tmp_path / "a", eval_freq=0))
+    cfg = tiny_lean_config(tmp_path / "b", eval_freq=0, init_model=str(first.final_model),
+                           lean_ppo__action_history=8)
+    with pytest.raises(ValueError, match=r"has obs \d+; this run's env and config need \d+"):
+        train(cfg)
+    cfg = tiny_lean_config(tmp_path / "c", eval_freq=0, init_model=str(first.final_model),
+                           lean_ppo__actor_arch=(32, 32))
+    with pytest.raises(ValueError, match=r"has actor_arch \[16, 16\]; this run's env and config need \[32, 32\]"):
+        train(cfg)
 
 
 def test_cli_trains_and_evaluates_a_lean_run(tmp_path, capsys):

@@ -1,0 +1,101 @@
+"""Which bounds a lean PPO policy breaks, when in the episode, by how much, and what ends its early episodes.
+
+On development seeds of one batched ``FollowRandom-v0`` env (deterministic actor; world i plays the episode of
+``uavpe evaluate --seeds FIRST+i``, as ``dev_eval.py``). Per model, one JSON line: the fraction of steps over the
+body-rate bound only, the speed bound only, and both; the violation fraction per tenth of the episode (steps
+0-53, 53-106, ...); quantiles of the relative excess (|omega|_inf / omega_max - 1 and |v| / v_max - 1 on the
+violating steps); the termination reasons of the early ends (a collision with the target or an obstacle), with their step.
+
+    python results/pure_rl/violation_profile.py --seeds 100:200 RUN_DIR[/final_model.zip] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from training.agents import resolve_model_path, saved_config
+from training.lean_ppo import action_map, env_action, load_agent, make_lean_vec_env
+from uav_perception_env import kernels as K
+
+PHASES = 10
+"""The episode is cut into this many equal parts of its full length (``max_episode_steps``)."""
+
+
+def profile(model: str, first: int, count: int) -> dict:
+    """The profile of the module docstring for the lean PPO model ``model`` on seeds ``first .. first+count-1``."""
+    path = resolve_model_path(model)
+    cfg, agent = saved_config(path), load_agent(path)
+    env = make_lean_vec_env(cfg, count, evaluation=True)
+    world, platform = env.unwrapped._world, env.unwrapped.platform
+    horizon = int(world._max_steps if env.unwrapped.max_episode_steps is None else env.unwrapped.max_episode_steps)
+    band = action_map(cfg, env)
+    obs, _ = env.reset(seed=first)
+    running = np.ones(count, dtype=np.bool_)
+    step = np.zeros(count, dtype=np.int64)
+    kinds = Counter()
+    phase_steps, phase_viol = np.zeros(PHASES), np.zeros(PHASES)
+    rate_excess, speed_excess, ends = [], [], []
+    with torch.no_grad():
+        while running.any():
+            mean = agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy()
+            obs, _, terminated, truncated, info = env.step(env_action(mean, band))
+            cv = info["constraint_violations"]
+            r = running
+            rate, speed = cv["body_rate"] & r, cv["speed"] & r
+            kinds["steps"] += int(r.sum())
+            kinds["rate_only"] += int((rate & ~speed).sum())
+            kinds["speed_only"] += int((speed & ~rate).sum())
+            kinds["both"] += int((rate & speed).sum())
+            phase = np.minimum(step * PHASES // horizon, PHASES - 1)
+            np.add.at(phase_steps, phase[r], 1)
+            np.add.at(phase_viol, phase[r], (rate | speed)[r])
+            rate_excess += list(world.metrics[K.M_BODY_RATE, rate] / platform.max_body_rate - 1.0)
+            speed_excess += list(world.metrics[K.M_SPEED, speed] / platform.max_speed - 1.0)
+            for b in np.flatnonzero(r & terminated):
+                reason = str(info["termination_reason"][b])
+                if reason == "collision":  # with the target or an obstacle
+                    target = info["target_distance"][b] <= info["min_obstacle_distance"][b]
+                    reason += "_target" if target else "_obstacle"
+                ends.append((reason, int(step[b]) + 1))
+            step[r] += 1
+            running = r & ~(terminated | truncated)
+    q = (0.5, 0.9, 0.99)
+
+    def quantiles(x: list[float]) -> list[float]:
+        return [round(float(v), 3) for v in np.quantile(x, q)] if x else []
+
+    total = kinds["steps"]
+    return {"model": model, "seeds": f"{first}:{first + count}", "steps": total,
+            "rate_only": kinds["rate_only"] / total, "speed_only": kinds["speed_only"] / total,
+            "both": kinds["both"] / total,
+            "violation_by_phase": [round(float(v), 4) for v in phase_viol / np.maximum(phase_steps, 1)],
+            "rate_excess_q50_q90_q99": quantiles(rate_excess), "speed_excess_q50_q90_q99": quantiles(speed_excess),
+            "early_ends": dict(Counter(reason for reason, _ in ends)),
+            "early_end_steps": sorted(s for _, s in ends)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", nargs="+", help="lean PPO run dirs or model .zip files")
+    parser.add_argument("--seeds", default="100:200", help="FIRST:END (development seeds: within 100:200)")
+    parser.add_argument("--json", help="append one JSON line per model to this file")
+    args = parser.parse_args()
+    first, end = (int(x) for x in args.seeds.split(":"))
+    if not (100 <= first < end <= 200):
+        raise ValueError(f"--seeds must lie within the development seeds 100:200 (got {args.seeds!r})")
+    for model in args.models:
+        row = profile(model, first, end - first)
+        print(json.dumps(row))
+        if args.json:
+            with Path(args.json).open("a") as f:
+                f.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()
