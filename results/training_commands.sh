@@ -241,3 +241,23 @@ done
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/purerl/mb16_long_s100{0,1,2,3}/final_model.zip --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves_long.png \
     s1000=runs/purerl/mb16_long_s1000 s1001=runs/purerl/mb16_long_s1001 s1002=runs/purerl/mb16_long_s1002 s1003=runs/purerl/mb16_long_s1003
+
+# Pricing the bounds (issue 14; docs/training.md "Pure RL under mismatch: pricing the bounds"; 2026-12-16 13:05-
+# UTC, shared 2-core machine, two runs at a time, one thread each). Where the 30-minute runs break the bounds and
+# what ends their early episodes (development seeds 100-199), then the 5-minute probes of the excess price
+# (warm-started from long_s1000), then each long run fine-tuned under the new price.
+python results/pure_rl/violation_profile.py results/pure_rl/run_dirs/long_s100{0,1,2,3}/final_model.zip \
+    --json results/pure_rl/violation_profile.jsonl
+F="python -m training.cli train --algo lean_ppo --env UAVPerception/FollowRandom-v0 --timesteps 50000000 --no-progress \
+   --eval-freq 1000000 --eval-episodes 16 --set lean_ppo.num_minibatches=16"
+for c in 2 5; do
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $F --seed 1000 --max-seconds 300 --out runs/purerl2/probe_c${c}_s1000 \
+      --init-model results/pure_rl/run_dirs/long_s1000/final_model.zip --curriculum "{\"stage_steps\": [0], \
+      \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [$c], \"actor_delay\": 500000}"
+done
+CUR='{"stage_steps": [0, 3000000], "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0],
+      "proximity_price": 1.0, "actor_delay": 500000}'
+for s in 1000 1001 1002 1003; do  # two at a time
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $F --seed $s --max-seconds 1080 --out runs/purerl2/priced_s$s \
+      --init-model results/pure_rl/run_dirs/long_s$s/final_model.zip --curriculum "$CUR"
+done

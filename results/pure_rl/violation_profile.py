@@ -3,8 +3,10 @@
 On development seeds of one batched ``FollowRandom-v0`` env (deterministic actor; world i plays the episode of
 ``uavpe evaluate --seeds FIRST+i``, as ``dev_eval.py``). Per model, one JSON line: the fraction of steps over the
 body-rate bound only, the speed bound only, and both; the violation fraction per tenth of the episode (steps
-0-53, 53-106, ...); quantiles of the relative excess (|omega|_inf / omega_max - 1 and |v| / v_max - 1 on the
-violating steps); the termination reasons of the early ends (a collision with the target or an obstacle), with their step.
+0-53, 53-106, ...) and the median survival factor exp(r_task) per tenth (r_task: the env's reward without its
+``alive`` and ``termination`` terms; inside the survival reward a violation costs a share of this factor);
+quantiles of the relative excess (|omega|_inf / omega_max - 1 and |v| / v_max - 1 on the violating steps); the
+termination reasons of the early ends (a collision with the target or an obstacle), with their step.
 
     python results/pure_rl/violation_profile.py --seeds 100:200 RUN_DIR[/final_model.zip] ...
 """
@@ -40,11 +42,12 @@ def profile(model: str, first: int, count: int) -> dict:
     step = np.zeros(count, dtype=np.int64)
     kinds = Counter()
     phase_steps, phase_viol = np.zeros(PHASES), np.zeros(PHASES)
+    factors: list[list[float]] = [[] for _ in range(PHASES)]
     rate_excess, speed_excess, ends = [], [], []
     with torch.no_grad():
         while running.any():
             mean = agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy()
-            obs, _, terminated, truncated, info = env.step(env_action(mean, band))
+            obs, reward, terminated, truncated, info = env.step(env_action(mean, band))
             cv = info["constraint_violations"]
             r = running
             rate, speed = cv["body_rate"] & r, cv["speed"] & r
@@ -55,6 +58,10 @@ def profile(model: str, first: int, count: int) -> dict:
             phase = np.minimum(step * PHASES // horizon, PHASES - 1)
             np.add.at(phase_steps, phase[r], 1)
             np.add.at(phase_viol, phase[r], (rate | speed)[r])
+            terms = info["reward_terms"]
+            factor = np.exp(reward - terms["alive"] - terms["termination"])
+            for b in np.flatnonzero(r):
+                factors[phase[b]].append(float(factor[b]))
             rate_excess += list(world.metrics[K.M_BODY_RATE, rate] / platform.max_body_rate - 1.0)
             speed_excess += list(world.metrics[K.M_SPEED, speed] / platform.max_speed - 1.0)
             for b in np.flatnonzero(r & terminated):
@@ -75,6 +82,7 @@ def profile(model: str, first: int, count: int) -> dict:
             "rate_only": kinds["rate_only"] / total, "speed_only": kinds["speed_only"] / total,
             "both": kinds["both"] / total,
             "violation_by_phase": [round(float(v), 4) for v in phase_viol / np.maximum(phase_steps, 1)],
+            "survival_factor_median_by_phase": [round(float(np.median(f)), 3) if f else None for f in factors],
             "rate_excess_q50_q90_q99": quantiles(rate_excess), "speed_excess_q50_q90_q99": quantiles(speed_excess),
             "early_ends": dict(Counter(reason for reason, _ in ends)),
             "early_end_steps": sorted(s for _, s in ends)}
