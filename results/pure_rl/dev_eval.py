@@ -5,9 +5,10 @@ world i with s + i; ``tests/unit/training/test_lean_ppo.py`` holds the agent's o
 the fraction of episodes that ended early, the target-in-view fraction (IQM), the body-rate-or-speed violation
 fraction (IQM and mean) and the benchmark's constraint violation fraction (obstacle, speed or body rate; IQM),
 as ``training.evaluate.EpisodeStats`` defines them. For development seeds only (100-199); the held-out
-evaluation goes through ``uavpe benchmark``.
+evaluation goes through ``uavpe benchmark``. With ``--pool LABEL`` a last row pools the episodes of all the
+models (e.g. the training seeds of one recipe: 4 x 100 episodes).
 
-    python results/pure_rl/dev_eval.py --seeds 100:200 hover RUN_DIR[/best_model.zip] ...
+    python results/pure_rl/dev_eval.py --seeds 100:200 hover RUN_DIR[/best_model.zip] ... [--pool LABEL]
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from training.lean_ppo import action_map, env_action, load_agent, make_lean_vec_
 ENV_ID = "UAVPerception/FollowRandom-v0"
 
 
-def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
-    """The metrics of the module docstring for ``model`` (a lean PPO run or model, or ``hover``: the agent's
-    zero action, i.e. the hover command, through the lean PPO defaults' hover band)."""
+def episode_metrics(model: str, first: int, count: int) -> dict[str, np.ndarray]:
+    """Per episode, for ``model`` (a lean PPO run or model, or ``hover``: the agent's zero action, i.e. the hover
+    command, through the lean PPO defaults' hover band): ``early`` (ended early), ``view``, ``rate_speed`` and
+    ``any`` (the fractions of the module docstring) and ``steps``."""
     if model == "hover":
         cfg, agent = default_config("lean_ppo", ENV_ID), None
     else:
@@ -54,10 +56,21 @@ def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
             any_viol[r] += (cv["body_rate"] | cv["speed"] | cv["obstacle"])[r]
             early |= r & terminated
             running = r & ~(terminated | truncated)
-    return {"episodes": count, "early_end_fraction": float(early.mean()),
-            "in_view_iqm": float(iqm(view / steps)), "rate_speed_violation_iqm": float(iqm(rate_speed / steps)),
-            "rate_speed_violation_mean": float(np.mean(rate_speed / steps)),
-            "constraint_violation_iqm": float(iqm(any_viol / steps)), "mean_steps": float(steps.mean())}
+    return {"early": early, "view": view / steps, "rate_speed": rate_speed / steps, "any": any_viol / steps,
+            "steps": steps}
+
+
+def summarize(e: dict[str, np.ndarray]) -> dict[str, float]:
+    """The module docstring's metrics of the episodes ``e`` (:func:`episode_metrics`, possibly pooled)."""
+    return {"episodes": len(e["steps"]), "early_end_fraction": float(e["early"].mean()),
+            "in_view_iqm": float(iqm(e["view"])), "rate_speed_violation_iqm": float(iqm(e["rate_speed"])),
+            "rate_speed_violation_mean": float(np.mean(e["rate_speed"])),
+            "constraint_violation_iqm": float(iqm(e["any"])), "mean_steps": float(e["steps"].mean())}
+
+
+def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
+    """The metrics of the module docstring for ``model`` (see :func:`episode_metrics`)."""
+    return summarize(episode_metrics(model, first, count))
 
 
 def main() -> None:
@@ -65,12 +78,19 @@ def main() -> None:
     parser.add_argument("models", nargs="+", help="lean PPO run dirs or model .zip files, or 'hover'")
     parser.add_argument("--seeds", default="100:200", help="FIRST:END (development seeds: within 100:200)")
     parser.add_argument("--json", help="append one JSON line per model to this file")
+    parser.add_argument("--pool", metavar="LABEL", help="add a row LABEL of all the models' episodes pooled")
     args = parser.parse_args()
     first, end = (int(x) for x in args.seeds.split(":"))
     if not (100 <= first < end <= 200):
         raise ValueError(f"--seeds must lie within the development seeds 100:200 (got {args.seeds!r})")
+    rows, episodes = [], []
     for model in args.models:
-        row = {"model": model, "seeds": args.seeds, **evaluate_run(model, first, end - first)}
+        episodes.append(episode_metrics(model, first, end - first))
+        rows.append({"model": model, "seeds": args.seeds, **summarize(episodes[-1])})
+    if args.pool:
+        pooled = {k: np.concatenate([e[k] for e in episodes]) for k in episodes[0]}
+        rows.append({"model": args.pool, "pooled": args.models, "seeds": args.seeds, **summarize(pooled)})
+    for row in rows:
         print(json.dumps(row))
         if args.json:
             with Path(args.json).open("a") as f:
