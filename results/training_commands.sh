@@ -261,3 +261,18 @@ for s in 1000 1001 1002 1003; do  # two at a time
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $F --seed $s --max-seconds 1080 --out runs/purerl2/priced_s$s \
       --init-model results/pure_rl/run_dirs/long_s$s/final_model.zip --curriculum "$CUR"
 done
+python results/pure_rl/dev_eval.py runs/purerl2/probe_c{2,5}_s1000/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py runs/purerl2/priced_s100{0,1,2,3}/final_model.zip --pool priced_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+R=results/pure_rl/run_dirs  # the run directories above, copied small (config, curriculum, init_model, final model, eval)
+python results/pure_rl/violation_profile.py $R/long_s100{0,1,2,3}/final_model.zip $R/probe_c{2,5}_s1000/final_model.zip \
+    $R/priced_s100{0,1,2,3}/final_model.zip --json results/pure_rl/violation_profile.jsonl
+python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves_priced.png priced_s1000=$R/priced_s1000 \
+    priced_s1001=$R/priced_s1001 priced_s1002=$R/priced_s1002 priced_s1003=$R/priced_s1003 \
+    probe_c2=$R/probe_c2_s1000 probe_c5=$R/probe_c5_s1000
+# the development seeds met the three goals (pooled), so the held-out benchmark, once (2026-12-16 13:59 UTC):
+python -m training.cli benchmark --policy nmpc --policy ppo_priced_s1000=$R/priced_s1000/final_model.zip \
+    --policy ppo_priced_s1001=$R/priced_s1001/final_model.zip --policy ppo_priced_s1002=$R/priced_s1002/final_model.zip \
+    --policy ppo_priced_s1003=$R/priced_s1003/final_model.zip --env UAVPerception/FollowRandom-v0 --seeds 200:250 \
+    --out results/pure_rl/heldout
+python results/pure_rl/heldout_goals.py results/pure_rl/heldout/episodes.csv --json results/pure_rl/heldout/goals.json
