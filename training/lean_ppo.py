@@ -396,7 +396,9 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
     written as at the end of a full run). With a ``curriculum`` the training env is rebuilt at each stage's
     first step (stage k's worlds reset with seed ``cfg.seed + k * env.n_envs``) and rewarded as
     :class:`~training.curriculum.VectorSurvivalReward`; it is saved as ``curriculum.json`` in the run directory.
-    The logged episode returns are the env's own reward in every case.
+    The logged episode returns are the env's own reward in every case. With ``cfg.init_model`` the run starts from
+    that saved lean model (:func:`warm_start`; ``init_model.json`` records what was loaded), and the curriculum's
+    ``actor_delay`` env steps train the critic only. ``final_model.zip`` holds the optimiser and return statistics.
     """
     from torch.utils.tensorboard import SummaryWriter
     from tqdm.auto import tqdm
