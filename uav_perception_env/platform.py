@@ -206,10 +206,11 @@ class Platform:
         factors = np.asarray(factors, dtype=np.float64)
         require(factors.ndim == 2 and factors.shape[1] == 3, "Platform.scaled_many(factors)",
                 "a (W, 3) array of (mass, inertia, thrust) factors", factors.shape)
-        for col, name in enumerate(("mass", "inertia", "thrust")):
-            bad = ~(np.isfinite(factors[:, col]) & (factors[:, col] > 0))
-            if bad.any():
-                require(False, f"Platform.scaled({name}=...)", "finite and > 0", float(factors[bad, col][0]))
+        bad = ~(np.isfinite(factors) & (factors > 0))
+        if bad.any():  # the first column with a bad factor, its first one
+            col = int(np.flatnonzero(bad.any(axis=0))[0])
+            require(False, f"Platform.scaled({('mass', 'inertia', 'thrust')[col]}=...)", "finite and > 0",
+                    float(factors[bad[:, col], col][0]))
         # Each operation as the nominal platform's properties do it on one plant, elementwise: the same bits.
         mass = self.mass * factors[:, 0]
         inertia = self.inertia * factors[:, 1, None, None]
@@ -255,7 +256,8 @@ def hover_gammas(allocation: np.ndarray, weight: np.ndarray, omega_min: float, o
     with np.errstate(call=_lstsq_failed, invalid="call", over="ignore", divide="ignore", under="ignore"):
         gamma = _umath_linalg.lstsq(allocation, wrench, np.finfo(np.float64).eps * max(rows, cols),
                                     signature="ddd->ddid")[0][..., 0]
-    residual = np.linalg.norm(np.einsum("wrk,wk->wr", allocation, gamma) - wrench[..., 0], axis=1)
+    error = np.einsum("wrk,wk->wr", allocation, gamma) - wrench[..., 0]
+    residual = np.sqrt(np.einsum("wr,wr->w", error, error))
     bad = np.flatnonzero(residual > 1e-8 * weight)
     if bad.size:
         raise ConfigError(

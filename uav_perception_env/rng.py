@@ -128,6 +128,14 @@ def gaussian(rng, b):
     return x
 
 
-def seed_state(rng: np.random.Generator) -> np.uint64:
-    """A world's initial stream state, drawn from its generator."""
+def seed_state(rng: np.random.Generator) -> np.uint64 | int:
+    """A world's initial stream state, drawn from its generator: ``rng.integers(0, 2**64 - 1, dtype=np.uint64,
+    endpoint=True)``, the generator's next 64-bit output.
+
+    For NumPy's PCG64 (Gymnasium's ``np_random``) that draw is its raw output, which ``bit_generator.random_raw()``
+    returns in a twentieth of the time (a Python int, the same bits and the same generator state after it;
+    ``tests/unit/env/test_rng.py``); other bit generators take the ``integers`` call."""
+    bit_generator = rng.bit_generator
+    if type(bit_generator) is np.random.PCG64:
+        return bit_generator.random_raw()
     return rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True)

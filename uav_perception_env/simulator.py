@@ -145,18 +145,89 @@ def plant_column(plant: Platform) -> np.ndarray:
     return plant_columns([plant])[0]
 
 
+_NO_SEEDS = np.zeros(0, dtype=np.uint64)
+_NO_LAYOUTS = (np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros(0, dtype=np.int64))
+for _arr in (_NO_SEEDS, *_NO_LAYOUTS):
+    _arr.setflags(write=False)  # typed as the drawn arrays are (read-only): one compilation of _write_starts
+
+
+@numba.njit(cache=True, nogil=True)
+def _write_starts(worlds, x0, columns, seeds, wind_rows, has_wind, drawn, target, obstacle_positions,
+                  obstacle_velocities, counts, nominal_world, nominal_t, nominal_p, nominal_v, nominal_n,
+                  max_steps_value, u_row, mass_row, rng, wind, plant, world, path_t, path_p, path_v, path_n, state,
+                  step_index, max_steps, lanes3, fext4, metrics, terms, termination):
+    """Write the episodes drawn for ``worlds`` (:class:`EpisodeDraws`) into the batch arrays: copies only.
+
+    Each world ``b = worlds[i]``: its stream seed (``seeds[i]``, none if empty), wind rows and wind flag, the
+    unrandomized scenario's world row and path rows, over which, if ``drawn``, its drawn target knots
+    (``target[i]``) and its ``counts[i]`` obstacles (one knot at t = 0 each, the other obstacle slots empty);
+    the start state (``x0[i]``, or ``x0[0]`` for all), step index 0, the episode's step count, the integrator's
+    column (state, zero input from row ``u_row``, plant parameters from row ``mass_row``: ``columns[i]`` or
+    ``columns[0]``), a zero wind column, zero metrics and reward terms, no termination.
+    """
+    nx = x0.shape[1]
+    lanes = fext4.shape[3]
+    bodies, knots = nominal_t.shape
+    for i in range(worlds.shape[0]):
+        b = worlds[i]
+        if seeds.shape[0]:
+            rng[b] = seeds[i]
+        wind[b] = wind_rows[i]
+        plant[b, K.P_HAS_WIND] = 1.0 if has_wind[i] else 0.0
+        world[b] = nominal_world
+        for j in range(bodies):
+            path_n[b, j] = nominal_n[j]
+            for k in range(knots):
+                path_t[b, j, k] = nominal_t[j, k]
+                for a in range(3):
+                    path_p[b, j, k, a] = nominal_p[j, k, a]
+                    path_v[b, j, k, a] = nominal_v[j, k, a]
+        if drawn:
+            for l in range(1, path_n.shape[1] - 1):  # the obstacle slots (the last body is the reference's)
+                path_n[b, l] = 0
+                for k in range(knots):
+                    path_t[b, l, k] = 0.0
+                    for a in range(3):
+                        path_p[b, l, k, a] = 0.0
+                        path_v[b, l, k, a] = 0.0
+            for k in range(target.shape[1]):
+                for a in range(3):
+                    path_p[b, 0, k, a] = target[i, k, a]
+            for l in range(counts[i]):
+                path_n[b, 1 + l] = 1
+                for a in range(3):
+                    path_p[b, 1 + l, 0, a] = obstacle_positions[i, l, a]
+                    path_v[b, 1 + l, 0, a] = obstacle_velocities[i, l, a]
+        x = x0[i if x0.shape[0] > 1 else 0]
+        column = columns[i if columns.shape[0] > 1 else 0]
+        block, j = b // lanes, b % lanes
+        for r in range(nx):
+            state[b, r] = x[r]
+            lanes3[block, r, j] = x[r]
+        for r in range(u_row, mass_row):
+            lanes3[block, r, j] = 0.0
+        for r in range(column.shape[0]):
+            lanes3[block, mass_row + r, j] = column[r]
+        fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
+        step_index[b] = 0
+        max_steps[b] = max_steps_value
+        metrics[:, b] = 0.0
+        terms[:, b] = 0.0
+        termination[b] = K.TERM_NONE
+
+
 @dataclass(frozen=True, eq=False)
 class EpisodeDraws:
     """The episodes :meth:`WorldBatch.draw_episodes` drew for ``worlds`` (W,), ready to be written by
-    :meth:`WorldBatch.start_episodes`: each world's scenario and plant, the seeds of their streams (``None``
-    without observation noise or camera sensing), the drawn layouts (``None`` without randomization), the
+    :meth:`WorldBatch.start_episodes`: each world's scenario and plant, the seeds of their streams (uint64 (W,),
+    ``None`` without observation noise or camera sensing), the drawn layouts (``None`` without randomization), the
     kernel's wind rows (W, WIND_ROWS, 3) and whether each has wind, the start states (W, n_x) or one for all,
     the integrator's plant columns (W, ...) or one for all."""
 
     worlds: np.ndarray
     scenarios: list[Scenario]
     plants: list[Platform]
-    seeds: list | None
+    seeds: np.ndarray | None
     layouts: object
     wind_rows: np.ndarray
     has_wind: np.ndarray
@@ -299,7 +370,7 @@ class WorldBatch:
             layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
             scenarios = layouts.scenarios(scenario)
         # drawn last, and only when used: the other draws are those of before
-        seeds = [seed_state(rng) for rng in rngs] if self.needs_stream else None
+        seeds = np.array([seed_state(rng) for rng in rngs], dtype=np.uint64) if self.needs_stream else None
         plants = realism.plants(self.platform, draws[:, :n_plant])
         wind = realism.winds(draws[:, n_plant:])
         if layouts is None and not n_plant:
@@ -316,33 +387,25 @@ class WorldBatch:
 
     def start_episodes(self, draws: EpisodeDraws) -> None:
         """The second part of :meth:`reset_worlds`: the drawn episodes written into their worlds' rows (state,
-        paths, plant, wind, stream, the integrator's columns), each world at its start."""
-        worlds, layouts, x0 = draws.worlds, draws.layouts, draws.x0
-        if draws.seeds is not None:
-            self.rng[worlds] = draws.seeds
+        paths, plant, wind, stream, the integrator's columns), each world at its start (:func:`_write_starts`,
+        one compiled call for all of them)."""
+        worlds, layouts = draws.worlds, draws.layouts
         for b, drawn, plant in zip(worlds.tolist(), draws.scenarios, draws.plants, strict=True):
             self.episode_scenarios[b] = drawn
             self.episode_platforms[b] = plant
-        self.wind[worlds] = draws.wind_rows
-        self.plant[worlds, K.P_HAS_WIND] = draws.has_wind
         _, nominal_world, path_t, path_p, path_v, path_n = self._nominal_rows
-        self.path_t[worlds], self.path_p[worlds], self.path_v[worlds], self.path_n[worlds] = (
-            path_t, path_p, path_v, path_n)
-        self.world[worlds] = nominal_world  # a draw keeps its scenario's limits
-        if layouts is not None:
-            self._write_drawn_paths(worlds, layouts)
-        self.state[worlds] = x0
-        self.step_index[worlds] = 0
-        self.max_steps[worlds] = self._max_steps
-        block, j = np.divmod(worlds, LANES)
+        if layouts is None:
+            target, obstacle_positions, obstacle_velocities, counts = _NO_LAYOUTS
+        else:
+            target, obstacle_positions, obstacle_velocities, counts = (
+                layouts.target, layouts.obstacle_positions, layouts.obstacle_velocities, layouts.obstacle_counts)
         lay = self.lane_layout
-        self._lanes3[block, :lay.nx, j] = x0
-        self._lanes3[block, lay.u:lay.mass, j] = 0.0
-        self._lanes3[block, lay.mass:, j] = draws.columns
-        self._fext4[block, :, :, j] = 0.0  # stays 0 for a windless world (kernels.prepare_worlds)
-        self.metrics[:, worlds] = 0.0
-        self.terms[:, worlds] = 0.0
-        self.termination[worlds] = K.TERM_NONE
+        _call(_write_starts, worlds, np.atleast_2d(draws.x0), np.atleast_2d(draws.columns),
+              _NO_SEEDS if draws.seeds is None else draws.seeds, draws.wind_rows, draws.has_wind, layouts is not None,
+              target, obstacle_positions, obstacle_velocities, counts, nominal_world, path_t, path_p, path_v, path_n,
+              self._max_steps, lay.u, lay.mass, self.rng, self.wind, self.plant, self.world, self.path_t, self.path_p,
+              self.path_v, self.path_n, self.state, self.step_index, self.max_steps, self._lanes3, self._fext4,
+              self.metrics, self.terms, self.termination)
 
     def _wind_rows(self, wind: np.ndarray) -> np.ndarray:
         """The kernel's wind rows (``kernels.WIND_*``) of drawn wind parameters (W, 1 + 3 NUM_GUSTS, 3): each
@@ -357,23 +420,6 @@ class WorldBatch:
                            (K.WIND_STEP_SIN, np.sin(advance)), (K.WIND_STEP_COS, np.cos(advance))):
             rows[:, row:row + g] = value
         return rows
-
-    def _write_drawn_paths(self, worlds: np.ndarray, layouts) -> None:
-        """The drawn target knots and obstacles into the path rows of ``worlds`` (which hold the unrandomized
-        scenario's), as :meth:`_write_paths` writes the drawn scenarios: the knot times and velocities of the
-        target, and the reference, are the unrandomized ones."""
-        obstacle_slots = slice(1, 1 + self.max_obstacles)
-        self.path_t[worlds, obstacle_slots] = 0.0
-        self.path_p[worlds, obstacle_slots] = 0.0
-        self.path_v[worlds, obstacle_slots] = 0.0
-        self.path_n[worlds, obstacle_slots] = 0
-        self.path_p[worlds, 0, :layouts.target.shape[1]] = layouts.target
-        counts = layouts.obstacle_counts
-        for l in range(int(counts.max(initial=0))):
-            has = counts > l
-            self.path_p[worlds[has], 1 + l, 0] = layouts.obstacle_positions[has, l]
-            self.path_v[worlds[has], 1 + l, 0] = layouts.obstacle_velocities[has, l]
-            self.path_n[worlds[has], 1 + l] = 1
 
     @staticmethod
     def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:

@@ -14,6 +14,7 @@ from uav_perception_env.platform import hover_gammas
 from uav_perception_env.presets import quad_x, tilted_hexa
 from uav_perception_env.realism import NUM_GUSTS, ROBUSTNESS
 from uav_perception_env.scenarios import MAX_OBSTACLE_DRAWS, SCENARIOS
+from uav_perception_env.simulator import plant_column
 
 NAMES = ("follow_random", "follow_obstacles_random", "track_trajectory_random")
 
@@ -129,3 +130,47 @@ def test_hover_gammas_equal_lstsq_bit_for_bit(platform):
         wrench = np.array([0.0, 0.0, weight[w], 0.0, 0.0, 0.0])
         np.testing.assert_array_equal(gamma[w], np.linalg.lstsq(p.allocation_matrix, wrench, rcond=None)[0])
         np.testing.assert_array_equal(p.hover_gamma, gamma[w])
+
+
+@pytest.mark.parametrize("env_id", ["UAVPerception/FollowObstaclesRandom-v0", "UAVPerception/TrackTrajectoryRandom-v0",
+                                    "UAVPerception/FollowObstacles-v0"])
+def test_started_episodes_hold_their_drawn_scenario_plant_and_seed(env_id):
+    """``start_episodes`` (one compiled copy for all worlds) writes each world's rows as the drawn episode says:
+    the path rows of its drawn scenario (as ``_write_paths`` writes a scenario), the integrator's column of its
+    plant at its start state, its seed, wind, and zeroed metrics; the other worlds' rows untouched."""
+    env = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", sensing="camera")
+    env.reset(seed=5)
+    u = env.unwrapped
+    world = u._world
+    action = np.zeros((40, world.platform.num_rotors))
+    for _ in range(5):
+        env.step(action)
+    before = {name: getattr(world, name).copy() for name in ("state", "path_p", "lanes", "metrics", "rng")}
+    worlds = np.array([0, 3, 16, 17, 39])
+    draws = world.draw_episodes(worlds, [u._rngs[b] for b in worlds])
+    world.start_episodes(draws)
+    lay = world.lane_layout
+    others = np.setdiff1d(np.arange(40), worlds)
+    for name, value in before.items():
+        if name != "lanes":
+            np.testing.assert_array_equal(getattr(world, name)[..., others] if name == "metrics"
+                                          else getattr(world, name)[others], value[..., others] if name == "metrics"
+                                          else value[others], err_msg=name)
+    reference = world.__class__.__new__(world.__class__)
+    reference.__dict__.update({name: getattr(world, name).copy() for name in ("path_t", "path_p", "path_v", "path_n")},
+                              max_obstacles=world.max_obstacles)
+    for i, b in enumerate(worlds.tolist()):
+        reference._write_paths(b, world.episode_scenarios[b])
+        for name in ("path_t", "path_p", "path_v", "path_n"):
+            np.testing.assert_array_equal(getattr(world, name)[b], getattr(reference, name)[b], err_msg=name)
+        column = world._lanes3[b // 16, :, b % 16]
+        np.testing.assert_array_equal(column[:lay.nx], world.state[b])
+        np.testing.assert_array_equal(column[lay.u:lay.mass], 0.0)
+        np.testing.assert_array_equal(column[lay.mass:], plant_column(world.episode_platforms[b]))
+        np.testing.assert_array_equal(world.state[b, -world.platform.num_rotors:],
+                                      world.episode_platforms[b].hover_gamma)
+        assert world.rng[b] == draws.seeds[i] and world.step_index[b] == 0 and world.termination[b] == 0
+        np.testing.assert_array_equal(world.wind[b], draws.wind_rows[i])
+        assert not world.metrics[:, b].any() and not world.terms[:, b].any()
+        assert not world._fext4[b // 16, :, :, b % 16].any()
+    env.close()

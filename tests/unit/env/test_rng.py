@@ -1,6 +1,7 @@
 """The kernels' random stream (``rng``): splitmix64 and the ziggurat normals, bit for bit against a plain Python
 transcription of the two algorithms, in both forms the kernels use (the state in the array, ``gaussian``, and
-in a register over a loop, ``gaussian_next``); and the observation noise drawn from it entry by entry."""
+in a register over a loop, ``gaussian_next``); the observation noise drawn from it entry by entry; and the
+stream's seed drawn from a world's generator."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from uav_perception_env.rng import (
     ZIGGURAT_W,
     gaussian,
     gaussian_next,
+    seed_state,
     uniform,
 )
 from uav_perception_env.sensing import S_NOISE
@@ -162,3 +164,19 @@ def test_noise_plan_lists_the_noisy_entries_with_the_flag_that_gates_each():
     for field in ("position", "velocity", "target_rel_position", "target_velocity"):
         assert {flags[i] for i in range(sl[field].start, sl[field].stop)} == {-1}
     assert layout.noise_plan(np.zeros(layout.size)).shape == (3, 0)
+
+
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox])
+def test_seed_state_is_the_generators_full_range_uint64_draw(bit_generator):
+    """``seed_state`` (PCG64: its raw output) is ``integers(0, 2**64 - 1, uint64, endpoint=True)``, bit for bit,
+    and leaves the generator where that call does, also after a draw that left half of a 64-bit output buffered."""
+    fast, reference = (np.random.Generator(bit_generator(12345)) for _ in range(2))
+    seeds, expected = [], []
+    for i in range(200):
+        if i % 3 == 0:  # a small bounded draw takes 32 bits and buffers the other 32
+            assert fast.integers(0, 5) == reference.integers(0, 5)
+        seeds.append(seed_state(fast))
+        expected.append(reference.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True))
+    np.testing.assert_array_equal(np.array(seeds, dtype=np.uint64), np.array(expected, dtype=np.uint64))
+    assert max(int(s) for s in seeds) >= 2**63  # the high bit is drawn too
+    np.testing.assert_equal(fast.bit_generator.state, reference.bit_generator.state)
