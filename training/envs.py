@@ -35,7 +35,7 @@ import uav_perception_env  # noqa: F401  (registers the ids)
 from uav_perception_env import kernels as K
 from uav_perception_env.config import resolve
 from uav_perception_env.platform import Platform
-from uav_perception_env.simulator import EpisodeDraws, WorldBatch
+from uav_perception_env.simulator import WorldBatch
 from uav_perception_env.spaces import action_space, observation_space, rate_action
 
 from .config import NMPC_BASES, EnvConfig, TrainConfig
@@ -139,21 +139,16 @@ class BatchVecEnv(VecEnv):
         self._actions = np.zeros((num_envs, self.platform.num_rotors))
         self._all = np.ones(num_envs, dtype=np.bool_)
         self.episode_metrics = BatchEpisodeMetrics(num_envs)
-        # Each world's next episode, drawn ahead from its generator while a step runs (_start_episodes): (the
-        # draws, its row in them), None until drawn; the worlds whose next episode is still to draw.
-        self._next: list[tuple[EpisodeDraws, int] | None] = [None] * num_envs
-        self._undrawn = np.zeros(0, dtype=np.int64)
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         if seeds is not None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-            self._next = [None] * self.num_envs  # drawn from the generators replaced
         self._reset_seeds()
         world = self._world
         self.episode_metrics.clear()
-        self._start_episodes(np.arange(self.num_envs))
+        world.reset_worlds(np.arange(self.num_envs), self._rngs)
         world.observe(self._all)
         return world.obs.copy()
 
@@ -167,40 +162,11 @@ class BatchVecEnv(VecEnv):
             a = self.action_transform(a)
         self._actions = a
 
-    def _start_episodes(self, worlds: np.ndarray) -> None:
-        """Start the next episode of each of ``worlds``: the one drawn ahead, or drawn now (after a reset).
-
-        A world's generator serves its resets alone, one after the other, so its next episode drawn early is the
-        one drawn at its end, bit for bit; the worlds started here get theirs drawn during the next step."""
-        world, groups, now = self._world, {}, []
-        for b in worlds.tolist():
-            entry = self._next[b]
-            if entry is None:
-                now.append(b)
-            else:
-                groups.setdefault(id(entry[0]), (entry[0], []))[1].append(entry[1])
-                self._next[b] = None
-        for draws, rows in groups.values():
-            world.start_episodes(draws.subset(rows))
-        if now:
-            world.reset_worlds(np.array(now), [self._rngs[b] for b in now])
-        self._undrawn = worlds
-
-    def _draw_ahead(self) -> EpisodeDraws:
-        """The next episodes of the worlds that started one since the last step (run while the step runs)."""
-        undrawn = self._undrawn
-        return self._world.draw_episodes(undrawn, [self._rngs[b] for b in undrawn.tolist()])
-
     def step_wait(self):
         world = self._world
         world.action[:] = self._actions
         world.active[:] = True
-        # the draws' Python while the compiled step runs (a step without draws hands no work to the pool)
-        drawn = world.step(during=self._draw_ahead if self._undrawn.size else None)
-        if drawn is not None:
-            for i, b in enumerate(drawn.worlds.tolist()):
-                self._next[b] = (drawn, i)
-            self._undrawn = self._undrawn[:0]
+        world.step()
         self.episode_metrics.update(world)
         obs = world.obs.copy()
         rewards = world.reward.astype(np.float32)
@@ -221,7 +187,7 @@ class BatchVecEnv(VecEnv):
                 infos[b]["terminal_observation"] = obs[b].copy()
                 infos[b]["TimeLimit.truncated"] = bool(truncated[b])
                 infos[b]["episode_metrics"] = self.episode_metrics.pop(world, b)
-            self._start_episodes(done_idx)  # drawn ahead: together, each from its generator
+            world.reset_worlds(done_idx, [self._rngs[b] for b in done_idx])  # together, each from its generator
             world.observe(dones)
             obs[done_idx] = world.obs[done_idx]
         return obs, rewards, dones, infos

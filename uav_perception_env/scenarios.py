@@ -8,7 +8,7 @@ env samples from at every reset with its own ``np_random``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -332,13 +332,6 @@ class Layouts:
     obstacle_positions: np.ndarray
     obstacle_velocities: np.ndarray
     yaw: np.ndarray
-
-    def subset(self, rows: np.ndarray) -> Layouts:
-        """The layouts of the worlds ``rows`` alone (the knots read-only, as the draw leaves them)."""
-        out = Layouts(*(getattr(self, f.name)[rows] for f in fields(self)))
-        for knots in (out.target, out.obstacle_positions, out.obstacle_velocities):
-            knots.setflags(write=False)
-        return out
 
     def scenarios(self, base: Scenario) -> list[Scenario]:
         """The drawn layouts as scenarios (no randomization of their own), built without validating again

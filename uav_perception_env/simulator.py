@@ -147,8 +147,8 @@ def plant_column(plant: Platform) -> np.ndarray:
 
 _NO_SEEDS = np.zeros(0, dtype=np.uint64)
 _NO_LAYOUTS = (np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros(0, dtype=np.int64))
-for _arr in _NO_LAYOUTS[:3]:
-    _arr.setflags(write=False)  # typed as the drawn knots are (read-only): one compilation of _write_starts
+for _arr in (_NO_SEEDS, *_NO_LAYOUTS):
+    _arr.setflags(write=False)  # typed as the drawn arrays are (read-only): one compilation of _write_starts
 
 
 @numba.njit(cache=True, nogil=True)
@@ -233,18 +233,6 @@ class EpisodeDraws:
     has_wind: np.ndarray
     x0: np.ndarray
     columns: np.ndarray
-
-    def subset(self, rows: np.ndarray | Sequence[int]) -> EpisodeDraws:
-        """The draws of the worlds ``worlds[rows]`` alone (to start some of the drawn episodes now, the others
-        later)."""
-        rows = np.asarray(rows, dtype=np.int64)
-        layouts = None if self.layouts is None else self.layouts.subset(rows)
-        x0 = self.x0 if self.x0.ndim == 1 else self.x0[rows]
-        columns = self.columns if self.columns.ndim == 1 else self.columns[rows]
-        return EpisodeDraws(
-            self.worlds[rows], [self.scenarios[i] for i in rows.tolist()], [self.plants[i] for i in rows.tolist()],
-            None if self.seeds is None else self.seeds[rows], layouts, self.wind_rows[rows], self.has_wind[rows], x0,
-            columns)
 
 
 class WorldBatch:

@@ -1,7 +1,6 @@
 """The vector env draws its autoresets while the compiled step runs (``WorldBatch.step(during=...)``): the draws
 write nothing of the batch (``draw_episodes``), and the episodes are those of drawing after the step, bit for bit,
-with the batch stepped in several shards; ``training.envs.BatchVecEnv`` draws each world's next episode ahead, in
-the step after its episode starts, with the same transitions."""
+with the batch stepped in several shards."""
 
 from __future__ import annotations
 
@@ -75,48 +74,3 @@ def test_drawing_episodes_writes_nothing_and_starting_them_is_a_reset():
     finally:
         for env in envs:
             env.close()
-
-
-def test_batch_vec_env_draws_ahead_the_episodes_it_would_draw_at_the_end():
-    """``training.envs.BatchVecEnv`` (same-step autoreset) draws each world's next episode while a step runs, right
-    after the world's episode starts; its transitions equal those of drawing each episode when the last one ends
-    (the reference: the step leaves ``during`` uncalled), through autoresets, a ``reset()`` that continues the
-    generators (the episodes drawn ahead are started) and a seeded one (they are dropped)."""
-    from training.envs import BatchVecEnv
-
-    envs = [BatchVecEnv("UAVPerception/FollowObstaclesRandom-v0", NUM_ENVS, {"sensing": "camera"}, seed=3)
-            for _ in range(2)]
-    reference = envs[1]._world
-    reference.step = lambda during=None: WorldBatch.step(reference)  # draws at the end: reset_worlds
-    outs = [env.reset() for env in envs]
-    np.testing.assert_array_equal(outs[0], outs[1])
-    hover = hover_action(envs[0].platform)
-    rng = np.random.default_rng(1)
-    ends = ahead = 0
-    for t in range(140):
-        if t == 60:
-            outs = [env.reset() for env in envs]
-            np.testing.assert_array_equal(outs[0], outs[1])
-        if t == 100:
-            for env in envs:
-                env.seed(11)
-            outs = [env.reset() for env in envs]
-            np.testing.assert_array_equal(outs[0], outs[1])
-        action = np.clip(hover + 0.6 * rng.standard_normal((NUM_ENVS, hover.size)), -1.0, 1.0)
-        for env in envs:
-            env.step_async(action)
-        outs = [env.step_wait() for env in envs]
-        for a, b in zip(outs[0][:3], outs[1][:3], strict=True):
-            np.testing.assert_array_equal(a, b)
-        for a, b in zip(outs[0][3], outs[1][3], strict=True):
-            assert a.keys() == b.keys()
-            if a:
-                np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
-                assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
-                assert a["episode_metrics"] == b["episode_metrics"]
-        ends += int(outs[0][2].sum())
-        ahead += sum(entry is not None for entry in envs[0]._next)
-        assert all(entry is None for entry in envs[1]._next)
-    assert ends > 20 and ahead > 0
-    for name in ARRAYS:
-        np.testing.assert_array_equal(getattr(envs[0]._world, name), getattr(reference, name))
