@@ -70,7 +70,7 @@ class _Args(ctypes.Structure):
     _fields_ = [("N", ctypes.c_int), ("max_iter", ctypes.c_int), ("tol", ctypes.c_double),
                 ("mu0", ctypes.c_double), ("step_tol", ctypes.c_double), ("nx", ctypes.c_int),
                 ("nu", ctypes.c_int), ("ns", ctypes.c_int), ("ng", ctypes.c_int), ("nbx", ctypes.c_int),
-                ("work_len", ctypes.c_longlong)]
+                ("work_len", ctypes.c_longlong), ("dual_floor", ctypes.c_double)]
 
 
 @dataclass(frozen=True)
@@ -172,7 +172,7 @@ class RiccatiLibrary:
             if np.any((a < low) | (a >= high)):
                 raise ConfigError(f"RiccatiLibrary.bind: {name!r} entries must lie in [{low}, {high}) (got {a})")
         args = _Args(int(N), settings.max_iter, settings.tol, settings.mu0, settings.step_tol, dims.nx, dims.nu,
-                     dims.ns, dims.ng, dims.nbx, want["work"])
+                     dims.ns, dims.ng, dims.nbx, want["work"], settings.dual_floor)
         ptrs = [_ptr(buffers[k], ctypes.c_int if k in ("sidx", "idxbx") else ctypes.c_double) for k in _ARG_ORDER]
         call = functools.partial(self._fun, ctypes.byref(args), *ptrs)
         call.keep = (args, buffers)  # type: ignore[attr-defined]
@@ -181,20 +181,38 @@ class RiccatiLibrary:
 
 @dataclass(frozen=True)
 class RiccatiSettings:
-    """Tolerance on complementarity and inequality residual, iteration cap, initial barrier."""
+    """Tolerances, iteration cap and interior-point start of the solver.
+
+    Converged when the mean complementarity lam t and the inequality residual are below ``tol`` and the
+    last step's largest entry (scaled variables) is below ``step_tol``. The start: inequality slacks
+    t = max(h - g(z_0), ``mu0``), multipliers lam = max(``mu0`` / t, ``dual_floor``); with
+    ``dual_floor`` = 0 every pair starts on the central path (lam t = mu0). The defaults cut the
+    iterations about 35 % against the earlier ``mu0=1.0, step_tol=1e-4, dual_floor=1.0`` (still
+    available, as :meth:`strict`) for a closed-loop action change of about 1e-4 of the action range
+    (docs/nmpc.md, "Speed, fifth round").
+    """
 
     tol: float = 1e-6
-    step_tol: float = 1e-4
+    step_tol: float = 1e-2
     max_iter: int = 30
-    mu0: float = 1.0
+    mu0: float = 0.1
+    dual_floor: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("tol", "step_tol", "mu0"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"RiccatiSettings.{name} must be finite and > 0 (got {v!r})")
+        if not (np.isfinite(self.dual_floor) and self.dual_floor >= 0):
+            raise ConfigError(f"RiccatiSettings.dual_floor must be finite and >= 0 (got {self.dual_floor!r})")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ConfigError(f"RiccatiSettings.max_iter must be an integer >= 1 (got {self.max_iter!r})")
+
+    @classmethod
+    def strict(cls) -> RiccatiSettings:
+        """The settings before the fifth speed round: a start at mu0 = 1 with every lam >= 1, and a last
+        step below 1e-4 (about one more iteration per QP, the solution about 1e-3 closer to exact)."""
+        return cls(step_tol=1e-4, mu0=1.0, dual_floor=1.0)
 
 
 def _ptr(a: np.ndarray, ctype=ctypes.c_double):

@@ -58,6 +58,7 @@ typedef struct {
     double tol, mu0, step_tol;
     int nx, nu, ns, ng, nbx;
     long long work_len; /* doubles in work */
+    double dual_floor;  /* initial multipliers lam = max(mu0 / t, dual_floor); 0: each pair starts at lam t = mu0 */
 } ipm_args;
 
 /* per-stage workspace */
@@ -205,6 +206,7 @@ static int check_args(const ipm_args *args, const int *sidx, const int *idxbx) {
     long long need = riccati_ipm_work_size(args->N);
     if (need < 0 || args->work_len < need || args->max_iter < 0) return 0;
     if (!(args->tol > 0 && args->mu0 > 0 && args->step_tol > 0 && isfinite(args->mu0))) return 0;
+    if (!(args->dual_floor >= 0 && isfinite(args->dual_floor))) return 0;
     for (int i = 0; i < NG; i++)
         if (sidx[i] < -1 || sidx[i] >= NS) return 0;
     for (int i = 0; i < NBX; i++)
@@ -319,6 +321,8 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
     stage_rows(k, N, xv + (k) * NX, (k) < N ? uv + (k) * NU : uv, (k) < N ? sv + (k) * NS : sv,              \
                C + (size_t)((k) < N ? (k) : 0) * NG * NX, D + (size_t)((k) < N ? (k) : 0) * NG * NU, sidx, idxbx, \
                &sp, g)
+    /* inequality slacks t = max(h - g, mu0) and multipliers lam = mu0 / t (floored at dual_floor): with the floor
+     * at 0 every active pair starts on the central path, lam t = mu0 */
     for (int k = 0; k <= N; k++) {
         STAGE_ROWS(k, x, u, s);
         for (int i = 0; i < MROW; i++) {
@@ -326,7 +330,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             if (act[id] < 0.5 || (k == N && i < NG + 2 * NU)) { lam[id] = 0.0; t[id] = 1.0; act[id] = 0.0; continue; }
             double slack = hh[id] - g[i];
             t[id] = slack > args->mu0 ? slack : args->mu0;
-            lam[id] = args->mu0 / t[id] > 1.0 ? args->mu0 / t[id] : 1.0;
+            lam[id] = args->mu0 / t[id] > args->dual_floor ? args->mu0 / t[id] : args->dual_floor;
         }
     }
     int n_active = 0;

@@ -4,7 +4,7 @@
  * AddressSanitizer reports any access outside them. Record (native byte order):
  *   int32 N, max_iter, nx, nu, ns, ng, nbx, work_short   (dims as the caller claims them; work_short
  *                                                          doubles fewer than the solver needs)
- *   double tol, mu0, step_tol
+ *   double tol, mu0, step_tol, dual_floor
  *   int32 sidx[NG], idxbx[NBX]
  *   double A, B, b, Q, q, R, r, Z, z, C, D, d, lbu, ubu, lbx, ubx, x0  (sizes from max(N, 1) and NX..NBX)
  * Writes one line per QP: "status iterations finite", finite = 1 when x, u, s are all finite.
@@ -33,9 +33,9 @@ int main(void) {
         args.N = head[0];
         args.max_iter = head[1];
         args.nx = head[2]; args.nu = head[3]; args.ns = head[4]; args.ng = head[5]; args.nbx = head[6];
-        double set[3];
-        if (fread(set, sizeof(double), 3, stdin) != 3) { fprintf(stderr, "short read\n"); return 2; }
-        args.tol = set[0]; args.mu0 = set[1]; args.step_tol = set[2];
+        double set[4];
+        if (fread(set, sizeof(double), 4, stdin) != 4) { fprintf(stderr, "short read\n"); return 2; }
+        args.tol = set[0]; args.mu0 = set[1]; args.step_tol = set[2]; args.dual_floor = set[3];
         int *sidx = block(NG, sizeof(int)), *idxbx = block(NBX, sizeof(int));
         if ((NG && fread(sidx, sizeof(int), NG, stdin) != NG) || (NBX && fread(idxbx, sizeof(int), NBX, stdin) != NBX)) {
             fprintf(stderr, "short read\n");

@@ -218,14 +218,19 @@ def test_overflowing_iterates_are_non_finite(solver):
 
 
 def _raw_call(solver, n_buffers, **override):
-    """The C entry point with hand-made arguments (bypassing the checks of ``bind``)."""
+    """The C entry point's status for hand-made arguments (bypassing the checks of ``bind``)."""
+    return _raw_call_outputs(solver, n_buffers, **override)[0]
+
+
+def _raw_call_outputs(solver, n_buffers, **override):
+    """(status, output buffers x, u, s, lam, t, info) of the C entry point with hand-made arguments."""
     N = n_buffers
     qp = random_qp(np.random.default_rng(12), DIMS, N)
     sizes = DIMS.buffer_sizes(N)
     out = {k: np.zeros(sizes[k]) for k in ("x", "u", "s", "lam", "t", "info")}
     work = np.zeros(solver.lib.work_size(N))
     fields = dict(N=N, max_iter=30, tol=1e-6, mu0=1.0, step_tol=1e-4, nx=DIMS.nx, nu=DIMS.nu, ns=DIMS.ns,
-                  ng=DIMS.ng, nbx=DIMS.nbx, work_len=work.size)
+                  ng=DIMS.ng, nbx=DIMS.nbx, work_len=work.size, dual_floor=1.0)
     fields.update(override)
     args = _Args(**fields)
 
@@ -234,12 +239,14 @@ def _raw_call(solver, n_buffers, **override):
 
     keys = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "sidx", "d", "lbu", "ubu", "idxbx", "lbx", "ubx",
             "x0")
-    return RiccatiStatus(solver.lib._fun(ctypes.byref(args), *[p(qp[k]) for k in keys],
-                                         *[p(out[k]) for k in ("x", "u", "s", "lam", "t")], p(work), p(out["info"])))
+    code = solver.lib._fun(ctypes.byref(args), *[p(qp[k]) for k in keys],
+                           *[p(out[k]) for k in ("x", "u", "s", "lam", "t")], p(work), p(out["info"]))
+    return RiccatiStatus(code), out
 
 
 @pytest.mark.parametrize("override", [{"N": 6}, {"N": 0}, {"N": -3}, {"nx": 5}, {"ns": 0}, {"nbx": 3},
-                                      {"max_iter": -1}, {"tol": 0.0}, {"mu0": float("nan")}])
+                                      {"max_iter": -1}, {"tol": 0.0}, {"mu0": float("nan")},
+                                      {"dual_floor": -0.5}, {"dual_floor": float("inf")}])
 def test_the_c_entry_point_refuses_arguments_that_do_not_match(solver, override):
     """N = 6 with buffers (and work) for N = 5 is refused before any buffer is touched."""
     if override.get("N") == 6:
@@ -288,10 +295,11 @@ FUZZ_DIMS = [RiccatiDims(1, 1, 0, 0, 0), RiccatiDims(2, 1, 0, 3, 0), RiccatiDims
 
 
 def _record(dims: RiccatiDims, N: int, qp: dict, claimed: RiccatiDims | None = None, work_short: int = 0,
-            max_iter: int = 40) -> bytes:
+            max_iter: int = 40, mu0: float = 1.0, dual_floor: float = 1.0) -> bytes:
     c = claimed or dims
     head = np.array([N, max_iter, c.nx, c.nu, c.ns, c.ng, c.nbx, work_short], dtype=np.int32)
-    parts = [head.tobytes(), np.array([1e-8, 1.0, 1e-6]).tobytes(), qp["sidx"].tobytes(), qp["idxbx"].tobytes()]
+    settings = np.array([1e-8, mu0, 1e-6, dual_floor])
+    parts = [head.tobytes(), settings.tobytes(), qp["sidx"].tobytes(), qp["idxbx"].tobytes()]
     parts += [np.ascontiguousarray(qp[k], dtype=np.float64).tobytes() for k in DATA_KEYS]
     return b"".join(parts)
 
@@ -333,11 +341,14 @@ def _fuzz_cases(dims: RiccatiDims, rng: np.random.Generator):
         elif kind == "zero_slack":
             qp["Z"][:] = 0.0
             expect = any_status
-        yield _record(dims, N, qp), expect
+        # both interior-point starts: the defaults' centred one (mu0 0.1, lam t = mu0) and the strict one
+        start = {"mu0": 0.1, "dual_floor": 0.0} if rng.random() < 0.5 else {"mu0": 1.0, "dual_floor": 1.0}
+        yield _record(dims, N, qp, **start), expect
     qp = random_qp(rng, dims, 4)
     wrong = RiccatiDims(dims.nx + 1, dims.nu, dims.ns, dims.ng, dims.nbx)
     for record in (_record(dims, 4, qp, claimed=wrong), _record(dims, 4, qp, work_short=1),
-                   _record(dims, 4, qp, max_iter=-1)):
+                   _record(dims, 4, qp, max_iter=-1), _record(dims, 4, qp, dual_floor=-1.0),
+                   _record(dims, 4, qp, dual_floor=np.inf)):
         yield record, {S.INVALID_ARGS}
     yield _record(dims, 0, random_qp(rng, dims, 1)), {S.INVALID_ARGS}
 
@@ -453,3 +464,38 @@ def test_zero_slack_weights_in_the_ocp_give_the_piqp_solution():
         assert np.all(np.isfinite(sqp.ws))
         controls[name] = sqp.ws[:, : ocp.nu].copy()
     np.testing.assert_allclose(controls["riccati"], controls["piqp"], rtol=1e-5, atol=1e-3)
+
+
+@pytest.mark.parametrize("mu0, floor", [(0.1, 0.0), (1.0, 1.0), (0.5, 0.2)])
+def test_the_interior_point_starts_at_lam_max_of_mu0_over_t_and_the_floor(solver, mu0, floor):
+    """With no iteration the solver returns its start: t = max(h - g, mu0), lam = max(mu0 / t, dual_floor),
+    so a floor of 0 puts every active pair on the central path (lam t = mu0)."""
+    status, out = _raw_call_outputs(solver, 5, max_iter=0, mu0=mu0, dual_floor=floor)
+    assert status is RiccatiStatus.MAX_ITERATIONS
+    lam, t = out["lam"], out["t"]
+    active = lam > 0
+    assert active.sum() > 10
+    assert np.all(t[active] >= mu0)
+    np.testing.assert_allclose(lam[active], np.maximum(mu0 / t[active], floor), rtol=1e-15)
+    if floor == 0.0:
+        np.testing.assert_allclose(lam[active] * t[active], mu0, rtol=1e-15)
+
+
+def test_the_default_and_the_strict_start_reach_the_same_solution(solver):
+    """The defaults (centred start at mu0 = 0.1, last step below 1e-2) and :meth:`RiccatiSettings.strict`
+    agree with a tightly converged solve to the accuracy their step tolerances allow."""
+    for seed in range(5):
+        qp = random_qp(np.random.default_rng(30 + seed), DIMS, 12)
+        _, exact = solver.solve(qp, 12)
+        for settings, tol in ((RiccatiSettings(), 1e-2), (RiccatiSettings.strict(), 1e-4)):
+            status, bufs = solver.solve(qp, 12, settings)
+            assert status is RiccatiStatus.SOLVED
+            for key in ("x", "u", "s"):
+                assert np.max(np.abs(bufs[key] - exact[key])) < tol, (seed, settings, key)
+
+
+def test_settings_out_of_range_are_refused():
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="dual_floor"):
+            RiccatiSettings(dual_floor=bad)
+    assert RiccatiSettings.strict() == RiccatiSettings(step_tol=1e-4, mu0=1.0, dual_floor=1.0)
