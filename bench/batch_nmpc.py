@@ -8,7 +8,10 @@ same observations go to B sequential ``NMPCPolicy`` objects (the baseline: one N
 throughput) and to the batch at each thread count; the batch's actions step the env and are
 checked equal to the baseline's. Solves per second = B x steps / the wall time of ``predict``
 (the env's step is not counted). The first step of an episode (extra SQP iterations) is skipped.
-The machine may be shared: a ratio needs as many free cores as threads.
+The machine may be shared: a ratio needs as many free cores as threads. The process's CPU time
+over the same calls (all threads) tells whether they got them: "cores busy" = CPU time / wall
+time is at most 1 for the sequential policies and at most the thread count for the batch; below
+that, other processes held the cores (or the GIL serialised the Python between the C calls).
 """
 
 from __future__ import annotations
@@ -50,20 +53,23 @@ def main(argv=None) -> dict:
     for b in batches.values():
         b.reset(infos)
     wall = {"sequential": 0.0, **{t: 0.0 for t in batches}}
+    cpu = dict.fromkeys(wall, 0.0)  # process CPU time, all threads
     done = np.zeros(args.num_worlds, dtype=bool)
     timed = 0
     for step in range(args.steps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ref = np.stack([p.predict(obs[i], episode_start=done[i])[0] for i, p in enumerate(sequential)])
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         if step > 0:
             wall["sequential"] += t1 - t0
+            cpu["sequential"] += c1 - c0
         for t, b in batches.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             actions, _ = b.predict(obs, episode_start=done)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             if step > 0:
                 wall[t] += t1 - t0
+                cpu[t] += c1 - c0
             if not np.array_equal(actions, ref):
                 raise AssertionError(f"batch over {t} threads differs from the sequential policies at step {step}")
         timed += step > 0
@@ -74,14 +80,18 @@ def main(argv=None) -> dict:
     rate = {k: solves / v for k, v in wall.items()}
     result = {"env_id": args.env_id, "num_worlds": args.num_worlds, "horizon": args.horizon, "steps": timed,
               "cpu_count": os.cpu_count(), "solves_per_second": {str(k): v for k, v in rate.items()},
-              "speedup": {str(t): rate[t] / rate["sequential"] for t in batches}}
+              "speedup": {str(t): rate[t] / rate["sequential"] for t in batches},
+              "cpu_ms_per_solve": {str(k): 1e3 * v / solves for k, v in cpu.items()},
+              "cores_busy": {str(k): cpu[k] / wall[k] for k in wall}}
     print(f"{args.env_id} B={args.num_worlds} N={args.horizon} steps={timed} cpus={os.cpu_count()}")
-    print("| policy | threads | solves/s | ms per solve | speedup |")
-    print("|---|---|---|---|---|")
+    busy, cpu_ms = result["cores_busy"], result["cpu_ms_per_solve"]
+    print("| policy | threads | solves/s | ms per solve | speedup | CPU ms per solve | cores busy |")
+    print("|---|---|---|---|---|---|---|")
     print(f"| {args.num_worlds} x NMPCPolicy, one after another | 1 | {rate['sequential']:.0f} | "
-          f"{1e3 / rate['sequential']:.2f} | 1.00 |")
+          f"{1e3 / rate['sequential']:.2f} | 1.00 | {cpu_ms['sequential']:.2f} | {busy['sequential']:.2f} |")
     for t in batches:
-        print(f"| BatchNMPCPolicy | {t} | {rate[t]:.0f} | {1e3 / rate[t]:.2f} | {rate[t] / rate['sequential']:.2f} |")
+        print(f"| BatchNMPCPolicy | {t} | {rate[t]:.0f} | {1e3 / rate[t]:.2f} | {rate[t] / rate['sequential']:.2f} | "
+              f"{cpu_ms[str(t)]:.2f} | {busy[str(t)]:.2f} |")
     for b in batches.values():
         b.close()
     if args.out is not None:

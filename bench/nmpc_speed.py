@@ -2,6 +2,7 @@
 
     python bench/nmpc_speed.py                     # N = 50, two obstacles, FoV slacks
     python bench/nmpc_speed.py --qp-backend piqp   # another QP backend (piqp, hpipm, osqp)
+    python bench/nmpc_speed.py --strict-qp         # the Riccati solver's settings before the fifth speed round
 
 Times are measured from Python around ``NMPCPolicy.predict`` (everything: observation
 parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
@@ -29,6 +30,7 @@ import numpy as np
 import uav_perception_env  # noqa: F401
 from controllers import NMPCConfig, NMPCPolicy, RTIOptions
 from controllers.ipopt import IpoptOCPSolver
+from controllers.riccati import RiccatiSettings
 
 
 def stats(values_ms: list[float]) -> dict:
@@ -45,32 +47,37 @@ class CTimer:
         self.seconds = 0.0
         self.cpu_seconds = 0.0  # this thread's CPU time inside them (what other processes take is not in it)
 
-    def timed(self, fun):
-        """``fun`` with its time added to the totals."""
+    def timed(self, fun, also: CTimer | None = None):
+        """``fun`` with its time added to the totals (and to ``also``'s)."""
 
         def timed(*args):
             t0, c0 = time.perf_counter(), time.thread_time()
             out = fun(*args)
-            self.seconds += time.perf_counter() - t0
-            self.cpu_seconds += time.thread_time() - c0
+            wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+            self.seconds += wall
+            self.cpu_seconds += cpu
+            if also is not None:
+                also.seconds += wall
+                also.cpu_seconds += cpu
             return out
 
         return timed
 
-    def wrap(self, owner: object, attr: str) -> None:
-        setattr(owner, attr, self.timed(getattr(owner, attr)))
+    def wrap(self, owner: object, attr: str, also: CTimer | None = None) -> None:
+        setattr(owner, attr, self.timed(getattr(owner, attr), also))
 
 
-def compiled_calls(policy: NMPCPolicy) -> CTimer:
-    """Time every compiled call of the policy's solver (none where it runs CasADi's virtual machine)."""
-    timer = CTimer()
+def compiled_calls(policy: NMPCPolicy) -> tuple[CTimer, CTimer]:
+    """Timers of every compiled call of the policy's solver (none where it runs CasADi's virtual machine)
+    and of the C QP solver's call alone (the Riccati backend)."""
+    timer, qp_timer = CTimer(), CTimer()
     solver = policy.solver
     for native in (solver._F_native, solver.stage._native):
         if native is not None:
             timer.wrap(native, "_fun")
     # the Riccati backend calls the C solver through the call object bound in setup (RiccatiLibrary.bind)
     if hasattr(solver.backend, "_solve_c"):
-        timer.wrap(solver.backend, "_solve_c")
+        timer.wrap(solver.backend, "_solve_c", also=qp_timer)
     # the per-step glue in C (controllers.glue; its shift calls the model step from C, not through _fun)
     for glue, calls in ((solver.glue, ("_apply", "_shift")), (policy._glue, ("_peaks_plan", "_peaks_state"))):
         if glue is not None:
@@ -80,7 +87,7 @@ def compiled_calls(policy: NMPCPolicy) -> CTimer:
         calls = policy._glue._observe
         for key in calls:
             calls[key] = timer.timed(calls[key])
-    return timer
+    return timer, qp_timer
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -91,6 +98,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--qp-backend", default="riccati", choices=["riccati", "piqp", "hpipm", "osqp"])
     parser.add_argument("--kinematic", default="soft", choices=["soft", "hard"],
                         help="speed and body-rate limits as soft rows or hard boxes (OCPOptions)")
+    parser.add_argument("--strict-qp", action="store_true",
+                        help="RiccatiSettings.strict(): the start at mu0 = 1 with lam >= 1 and step_tol 1e-4")
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
     parser.add_argument("--seed", type=int, default=0)
@@ -101,7 +110,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> dict:
     args = parse_args(argv)
     env = gym.make(args.env_id, platform=args.platform)
-    policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend)),
+    riccati = RiccatiSettings.strict() if args.strict_qp else RiccatiSettings()
+    policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend, riccati=riccati)),
                                  horizon=args.horizon, kinematic_constraints=args.kinematic)
     ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)
     obs, info = env.reset(seed=args.seed)
@@ -109,8 +119,8 @@ def main(argv=None) -> dict:
     phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
                                       "qp_update": [], "qp": []}
     ipopt_ms, ipopt_ok, qp_iters, python_ms, gc_passes = [], [], [], [], []
-    python_cpu_ms, step_cpu_ms = [], []  # thread CPU time: robust to other processes on the machine
-    timer = compiled_calls(policy)
+    python_cpu_ms, step_cpu_ms, qp_cpu_ms = [], [], []  # thread CPU time: robust to other processes on the machine
+    timer, qp_timer = compiled_calls(policy)
     collections = [0]  # garbage-collector passes started, to tell gc pauses from slow QPs in the tail
 
     def count_gc(phase: str, info: dict) -> None:
@@ -122,6 +132,7 @@ def main(argv=None) -> dict:
         guess = (policy.solver.xs.copy(), policy.solver.ws.copy())
         first = step == 0
         c_before, cpu_c_before, gc_before = timer.seconds, timer.cpu_seconds, collections[0]
+        cpu_qp_before = qp_timer.cpu_seconds
         cpu_before = time.thread_time()
         action, _ = policy.predict(obs)
         cpu_step = time.thread_time() - cpu_before
@@ -134,6 +145,7 @@ def main(argv=None) -> dict:
             python_ms.append((li["times"]["total"] - (timer.seconds - c_before)) * 1e3)
             python_cpu_ms.append((cpu_step - (timer.cpu_seconds - cpu_c_before)) * 1e3)
             step_cpu_ms.append(cpu_step * 1e3)
+            qp_cpu_ms.append((qp_timer.cpu_seconds - cpu_qp_before) * 1e3)
             gc_passes.append(collections[0] - gc_before)
         if not first and step % args.ipopt_every == 0:
             x0 = policy.layout.own_state(obs)
@@ -151,12 +163,15 @@ def main(argv=None) -> dict:
     slow = total > rti["p95_ms"]
     result = {
         "env_id": args.env_id, "platform": args.platform, "horizon": args.horizon, "qp_backend": args.qp_backend,
+        "riccati_settings": repr(riccati),
         "obstacle_slots": policy.ocp.options.num_obstacles, "steps": step, "host": host.node(),
         "rti": rti, "python": stats(python_ms),
         "python_share": float(np.sum(python_ms) / np.sum(phases["total"])),
         "python_cpu": stats(python_cpu_ms), "step_cpu": stats(step_cpu_ms),
+        "qp_cpu": stats(qp_cpu_ms) if qp_timer.cpu_seconds > 0 else {},
         "python_cpu_share": float(np.sum(python_cpu_ms) / np.sum(step_cpu_ms)),
         "p99_over_median": rti["p99_ms"] / rti["median_ms"],
+        "p99_over_median_cpu": float(np.percentile(step_cpu_ms, 99) / np.median(step_cpu_ms)),
         "phases": {k: stats(v) for k, v in phases.items() if v and k != "total"},
         "qp_iterations": stats(qp_iters) if qp_iters else {},
         "ipopt": {**stats(ipopt_ms), "success_fraction": float(np.mean(ipopt_ok))},
@@ -172,9 +187,11 @@ def main(argv=None) -> dict:
     rows.append(("  Python (outside compiled calls)", result["python"]))
     rows.append(("RTI step, thread CPU time", result["step_cpu"]))
     rows.append(("  Python, thread CPU time", result["python_cpu"]))
+    if result["qp_cpu"]:
+        rows.append(("  QP solve (C), thread CPU time", result["qp_cpu"]))
     rows.append(("IPOPT (same OCP, same run)", result["ipopt"]))
     print(f"{args.env_id} {args.platform} N={args.horizon} backend={args.qp_backend} kinematic={args.kinematic} "
-          f"steps={step}")
+          f"steps={step} ({riccati})")
     print(f"| {'phase':34s} | median | p95 | p99 | max |")
     print("|---|---|---|---|---|")
     for name, s in rows:
@@ -182,7 +199,8 @@ def main(argv=None) -> dict:
     print(f"IPOPT / RTI (medians): {result['ipopt_over_rti_median']:.1f}x; "
           f"QP iterations median {result['qp_iterations'].get('median_ms', float('nan')):.0f}; "
           f"Python share {100 * result['python_share']:.1f} % (of thread CPU time "
-          f"{100 * result['python_cpu_share']:.1f} %); p99/median {result['p99_over_median']:.2f}")
+          f"{100 * result['python_cpu_share']:.1f} %); p99/median {result['p99_over_median']:.2f} (of thread CPU "
+          f"time {result['p99_over_median_cpu']:.2f})")
     tail = result["tail"]
     print(f"steps above p95: QP iterations mean {tail['qp_iterations_slow_mean']:.2f} (all steps "
           f"{tail['qp_iterations_mean']:.2f}); with a gc pass {100 * tail['gc_fraction_slow']:.0f} % (all steps "

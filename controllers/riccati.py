@@ -185,18 +185,19 @@ class RiccatiSettings:
 
     Converged when the mean complementarity lam t and the inequality residual are below ``tol`` and the
     last step's largest entry (scaled variables) is below ``step_tol``. The start: inequality slacks
-    t = max(h - g(z_0), ``mu0``), multipliers lam = max(``mu0`` / t, ``dual_floor``); with
-    ``dual_floor`` = 0 every pair starts on the central path (lam t = mu0). The defaults cut the
-    iterations about 35 % against the earlier ``mu0=1.0, step_tol=1e-4, dual_floor=1.0`` (still
-    available, as :meth:`strict`) for a closed-loop action change of about 1e-4 of the action range
-    (docs/nmpc.md, "Speed, fifth round").
+    t = max(h - g(z_0), ``mu0``), multipliers lam = max(``mu0`` / t, ``dual_floor``): the rows within
+    1 of their bound start on the central path (lam t = mu0), the others at lam = ``dual_floor``
+    (a floor of 0 centres every row, but then a row far from its bound that becomes active needs many
+    iterations to grow its multiplier). The defaults (the earlier start scaled by mu0 = 0.1, and a
+    looser step test) cut the bench episode's iterations from 5.2 to 3.3 per QP; :meth:`strict`
+    is the earlier ``mu0=1.0, dual_floor=1.0, step_tol=1e-4`` (docs/nmpc.md, "Speed, fifth round").
     """
 
     tol: float = 1e-6
     step_tol: float = 1e-2
     max_iter: int = 30
     mu0: float = 0.1
-    dual_floor: float = 0.0
+    dual_floor: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("tol", "step_tol", "mu0"):

@@ -341,8 +341,9 @@ def _fuzz_cases(dims: RiccatiDims, rng: np.random.Generator):
         elif kind == "zero_slack":
             qp["Z"][:] = 0.0
             expect = any_status
-        # both interior-point starts: the defaults' centred one (mu0 0.1, lam t = mu0) and the strict one
-        start = {"mu0": 0.1, "dual_floor": 0.0} if rng.random() < 0.5 else {"mu0": 1.0, "dual_floor": 1.0}
+        # the interior-point starts of the defaults (mu0 = floor = 0.1), of strict() and a fully centred one
+        start = [{"mu0": 0.1, "dual_floor": 0.1}, {"mu0": 1.0, "dual_floor": 1.0},
+                 {"mu0": 0.1, "dual_floor": 0.0}][int(rng.integers(3))]
         yield _record(dims, N, qp, **start), expect
     qp = random_qp(rng, dims, 4)
     wrong = RiccatiDims(dims.nx + 1, dims.nu, dims.ns, dims.ng, dims.nbx)
@@ -466,7 +467,7 @@ def test_zero_slack_weights_in_the_ocp_give_the_piqp_solution():
     np.testing.assert_allclose(controls["riccati"], controls["piqp"], rtol=1e-5, atol=1e-3)
 
 
-@pytest.mark.parametrize("mu0, floor", [(0.1, 0.0), (1.0, 1.0), (0.5, 0.2)])
+@pytest.mark.parametrize("mu0, floor", [(0.1, 0.1), (0.1, 0.0), (1.0, 1.0), (0.5, 0.2)])
 def test_the_interior_point_starts_at_lam_max_of_mu0_over_t_and_the_floor(solver, mu0, floor):
     """With no iteration the solver returns its start: t = max(h - g, mu0), lam = max(mu0 / t, dual_floor),
     so a floor of 0 puts every active pair on the central path (lam t = mu0)."""
@@ -482,7 +483,7 @@ def test_the_interior_point_starts_at_lam_max_of_mu0_over_t_and_the_floor(solver
 
 
 def test_the_default_and_the_strict_start_reach_the_same_solution(solver):
-    """The defaults (centred start at mu0 = 0.1, last step below 1e-2) and :meth:`RiccatiSettings.strict`
+    """The defaults (start at mu0 = 0.1, last step below 1e-2) and :meth:`RiccatiSettings.strict`
     agree with a tightly converged solve to the accuracy their step tolerances allow."""
     for seed in range(5):
         qp = random_qp(np.random.default_rng(30 + seed), DIMS, 12)
