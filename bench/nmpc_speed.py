@@ -2,7 +2,7 @@
 
     python bench/nmpc_speed.py                     # N = 50, two obstacles, FoV slacks
     python bench/nmpc_speed.py --qp-backend piqp   # another QP backend (piqp, hpipm, osqp)
-    python bench/nmpc_speed.py --strict-qp         # the Riccati solver's settings before the fifth speed round
+    python bench/nmpc_speed.py --fast-qp           # RiccatiSettings.fast(): fewer QP iterations (opt-in)
 
 Times are measured from Python around ``NMPCPolicy.predict`` (everything: observation
 parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
@@ -98,8 +98,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--qp-backend", default="riccati", choices=["riccati", "piqp", "hpipm", "osqp"])
     parser.add_argument("--kinematic", default="soft", choices=["soft", "hard"],
                         help="speed and body-rate limits as soft rows or hard boxes (OCPOptions)")
-    parser.add_argument("--strict-qp", action="store_true",
-                        help="RiccatiSettings.strict(): the start at mu0 = 1 with lam >= 1 and step_tol 1e-4")
+    parser.add_argument("--fast-qp", action="store_true",
+                        help="RiccatiSettings.fast(): the start at mu0 = 0.1 with lam >= 0.1 and step_tol 1e-2")
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
     parser.add_argument("--seed", type=int, default=0)
@@ -110,7 +110,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> dict:
     args = parse_args(argv)
     env = gym.make(args.env_id, platform=args.platform)
-    riccati = RiccatiSettings.strict() if args.strict_qp else RiccatiSettings()
+    riccati = RiccatiSettings.fast() if args.fast_qp else RiccatiSettings()
     policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend, riccati=riccati)),
                                  horizon=args.horizon, kinematic_constraints=args.kinematic)
     ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)

@@ -188,16 +188,16 @@ class RiccatiSettings:
     t = max(h - g(z_0), ``mu0``), multipliers lam = max(``mu0`` / t, ``dual_floor``): the rows within
     1 of their bound start on the central path (lam t = mu0), the others at lam = ``dual_floor``
     (a floor of 0 centres every row, but then a row far from its bound that becomes active needs many
-    iterations to grow its multiplier). The defaults (the earlier start scaled by mu0 = 0.1, and a
-    looser step test) cut the bench episode's iterations from 5.2 to 3.3 per QP; :meth:`strict`
-    is the earlier ``mu0=1.0, dual_floor=1.0, step_tol=1e-4`` (docs/nmpc.md, "Speed, fifth round").
+    iterations to grow its multiplier). :meth:`fast` (the default start scaled by mu0 = 0.1, and a
+    looser step test) cuts the bench episode's iterations from 5.2 to 3.3 per QP; the defaults stay
+    the settings every committed result was measured with (docs/nmpc.md, "Speed, fifth round").
     """
 
     tol: float = 1e-6
-    step_tol: float = 1e-2
+    step_tol: float = 1e-4
     max_iter: int = 30
-    mu0: float = 0.1
-    dual_floor: float = 0.1
+    mu0: float = 1.0
+    dual_floor: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("tol", "step_tol", "mu0"):
@@ -210,10 +210,12 @@ class RiccatiSettings:
             raise ConfigError(f"RiccatiSettings.max_iter must be an integer >= 1 (got {self.max_iter!r})")
 
     @classmethod
-    def strict(cls) -> RiccatiSettings:
-        """The settings before the fifth speed round: a start at mu0 = 1 with every lam >= 1, and a last
-        step below 1e-4 (about one more iteration per QP, the solution about 1e-3 closer to exact)."""
-        return cls(step_tol=1e-4, mu0=1.0, dual_floor=1.0)
+    def fast(cls) -> RiccatiSettings:
+        """A start at mu0 = 0.1 with every lam >= 0.1 and a last step below 1e-2: about 1.8 fewer
+        iterations per QP than the defaults, the solution within about 2.5e-3 of theirs (scaled variables),
+        the closed-loop actions within 7e-5 on the speed bench's episode. Opt-in:
+        ``RTIOptions(riccati=RiccatiSettings.fast())``."""
+        return cls(step_tol=1e-2, mu0=0.1, dual_floor=0.1)
 
 
 def _ptr(a: np.ndarray, ctype=ctypes.c_double):

@@ -341,7 +341,7 @@ def _fuzz_cases(dims: RiccatiDims, rng: np.random.Generator):
         elif kind == "zero_slack":
             qp["Z"][:] = 0.0
             expect = any_status
-        # the interior-point starts of the defaults (mu0 = floor = 0.1), of strict() and a fully centred one
+        # the interior-point starts of fast() (mu0 = floor = 0.1), of the defaults and a fully centred one
         start = [{"mu0": 0.1, "dual_floor": 0.1}, {"mu0": 1.0, "dual_floor": 1.0},
                  {"mu0": 0.1, "dual_floor": 0.0}][int(rng.integers(3))]
         yield _record(dims, N, qp, **start), expect
@@ -482,13 +482,13 @@ def test_the_interior_point_starts_at_lam_max_of_mu0_over_t_and_the_floor(solver
         np.testing.assert_allclose(lam[active] * t[active], mu0, rtol=1e-15)
 
 
-def test_the_default_and_the_strict_start_reach_the_same_solution(solver):
-    """The defaults (start at mu0 = 0.1, last step below 1e-2) and :meth:`RiccatiSettings.strict`
+def test_the_default_and_the_fast_start_reach_the_same_solution(solver):
+    """The defaults and :meth:`RiccatiSettings.fast` (start at mu0 = 0.1, last step below 1e-2)
     agree with a tightly converged solve to the accuracy their step tolerances allow."""
     for seed in range(5):
         qp = random_qp(np.random.default_rng(30 + seed), DIMS, 12)
         _, exact = solver.solve(qp, 12)
-        for settings, tol in ((RiccatiSettings(), 1e-2), (RiccatiSettings.strict(), 1e-4)):
+        for settings, tol in ((RiccatiSettings.fast(), 1e-2), (RiccatiSettings(), 1e-4)):
             status, bufs = solver.solve(qp, 12, settings)
             assert status is RiccatiStatus.SOLVED
             for key in ("x", "u", "s"):
@@ -499,4 +499,4 @@ def test_settings_out_of_range_are_refused():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ConfigError, match="dual_floor"):
             RiccatiSettings(dual_floor=bad)
-    assert RiccatiSettings.strict() == RiccatiSettings(step_tol=1e-4, mu0=1.0, dual_floor=1.0)
+    assert RiccatiSettings.fast() == RiccatiSettings(step_tol=1e-2, mu0=0.1, dual_floor=0.1)
