@@ -276,3 +276,16 @@ python -m training.cli benchmark --policy nmpc --policy ppo_priced_s1000=$R/pric
     --policy ppo_priced_s1003=$R/priced_s1003/final_model.zip --env UAVPerception/FollowRandom-v0 --seeds 200:250 \
     --out results/pure_rl/heldout
 python results/pure_rl/heldout_goals.py results/pure_rl/heldout/episodes.csv --json results/pure_rl/heldout/goals.json
+# Ablations of the fine-tune at equal steps (docs/training.md "Pure RL under mismatch: pricing the bounds", "What was
+# measured"; 2026-12-16 14:21-14:30 UTC, two at a time): training seed 1001, the warm start and the step count of
+# priced_s1001, without the excess price, then without the proximity price; run directories copied small to
+# results/pure_rl/run_dirs/abl_{noexcess,noprox}_fine_s1001
+A="python -m training.cli train --algo lean_ppo --env UAVPerception/FollowRandom-v0 --timesteps 5439488 --no-progress \
+   --eval-freq 1000000 --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed 1001 --max-seconds 2400 \
+   --init-model results/pure_rl/run_dirs/long_s1001/final_model.zip"
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noexcess_s1001 --curriculum '{"stage_steps": [0, 3000000],
+    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [0.0, 0.0], "proximity_price": 1.0, "actor_delay": 500000}'
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noprox_s1001 --curriculum '{"stage_steps": [0, 3000000],
+    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0], "proximity_price": 0.0, "actor_delay": 500000}'
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/abl14/noexcess_s1001/final_model.zip runs/abl14/noprox_s1001/final_model.zip \
+    --json results/pure_rl/dev_eval.jsonl
