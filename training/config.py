@@ -51,6 +51,8 @@ BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
 PARAMS_BASES: dict[str, str] = {"nmpc_offset_free_view": "nmpc_schedule"}
 """The bases of an NMPC-parameter agent (:mod:`training.params`): base NMPC -> the scheduled policy of
 ``NMPC_BASES`` whose schedule is its action 0 (the search's solution on that base)."""
+PARAMS_REWARDS = ("env", "goal")
+"""What an NMPC-parameter agent maximises (``ParamsConfig.reward``)."""
 CORRECTION_SPACES = ("rotor", "collective")
 
 
@@ -350,6 +352,9 @@ class ParamsConfig:
         violation_penalty: training-only shaping ``-w n`` per control step, ``n`` the obstacle, speed and
             body-rate constraints violated (the benchmark's definition, as ``residual.violation_penalty``:
             the env's reward prices none but obstacle proximity), >= 0; 0 keeps the env's reward.
+        reward: what the agent maximises, one of ``PARAMS_REWARDS``: ``"env"``, the env's own reward; ``"goal"``,
+            the per-step form of the search's J (:data:`training.params.GOAL_WEIGHTS`: distance error, target
+            out of view, violated step, early end), the metrics of issue 13's goal.
     """
 
     SECTION: ClassVar[str] = "params"
@@ -363,6 +368,7 @@ class ParamsConfig:
     actor_lr_scale: float = 1.0
     threads: int | None = None
     violation_penalty: float = 0.0
+    reward: str = "env"
 
     def __post_init__(self) -> None:
         _validate_fields(self)
@@ -584,7 +590,7 @@ def _field_types() -> dict[str, Any]:
 FIELDS: dict[str, Any] = _field_types()
 """Every settable field path (``"total_timesteps"``, ``"sac.batch_size"``, ...) -> its annotation."""
 CHOICES.update({"algo": ALGOS, "residual.base": BASE_POLICIES, "residual.space": CORRECTION_SPACES,
-                "params.base": tuple(PARAMS_BASES)})
+                "params.base": tuple(PARAMS_BASES), "params.reward": PARAMS_REWARDS})
 
 
 def _unknown_field(path: str) -> ConfigError:

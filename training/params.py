@@ -14,8 +14,9 @@ differentiated through the solver.
   the search's solution.
 - Observation (:class:`ParamsController`): the env observation, the episode time [s], the phase
   (1 in the approach, t < ``switch_time``, else 0) and the held action.
-- Reward: the sum of the env's rewards over the hold (its distance, view, centering, obstacle and
-  termination terms price what the benchmark reports).
+- Reward: the sum over the hold of the env's rewards (``params.reward="env"``: its distance, view, centering,
+  obstacle and termination terms) or of :func:`goal_reward` (``"goal"``: the search's J per step, what the
+  issue's goal measures).
 
 :class:`ParamsVecEnv` is the training env (an SB3 ``VecEnv`` over B worlds, the NMPCs of all worlds in
 one :class:`controllers.BatchNMPCPolicy` call per control step); :class:`ParamsAgentPolicy` is a saved
@@ -44,6 +45,25 @@ TRAIN_SEED_OFFSET = 1000
 development (100-199) or test (200-299) scenario."""
 TIME_FEATURES = ("time", "approach")
 """The entries between the env observation and the held action in the agent's observation."""
+GOAL_WEIGHTS = {"view": 5.0, "violation": 50.0, "early_end": 10.0}
+"""The ``"goal"`` reward's prices, those of the schedule search's J (``bench/schedule_search.py``):
+J = distance error + 5 (1 - in view) + 50 violation fraction + 10 [ended early], per episode."""
+
+
+def goal_reward(info: dict[str, Any], d_target: float, terminated: bool, episode_steps: int) -> float:
+    """One control step's ``"goal"`` reward, minus the step's share of J (:data:`GOAL_WEIGHTS`).
+
+    ``-(|d - d*| + 5 [target out of view] + 50 [obstacle, speed or body-rate bound violated])``, and on a
+    termination ``-10 episode_steps`` (J's early-end price times the full episode's steps, the sum's scale):
+    summed over a full episode it is ``-episode_steps J``. An early end also drops the remaining steps'
+    costs, each at most ``1 + 5 + 50``, so it pays only if they exceed 10 per step on average, which no
+    flown episode comes near.
+    """
+    cv = info["constraint_violations"]
+    violated = bool(cv["obstacle"] or cv["speed"] or cv["body_rate"])
+    cost = (abs(info["target_distance"] - d_target) + GOAL_WEIGHTS["view"] * (1.0 - float(info["target_in_fov"]))
+            + GOAL_WEIGHTS["violation"] * float(violated))
+    return -cost - (GOAL_WEIGHTS["early_end"] * episode_steps if terminated else 0.0)
 
 
 def action_names() -> tuple[str, ...]:
@@ -151,8 +171,8 @@ class ParamsVecEnv(VecEnv):
         envs: one env per world (e.g. ``make_env`` wrapped in ``EpisodeMetricsWrapper``).
         config: the :class:`~training.config.ParamsConfig`.
         threads: the NMPC batch's threads (``None``: one per CPU, at most one per world).
-        violation_penalty: subtract ``w n`` per control step, ``n`` the number of ``PENALISED_VIOLATIONS``
-            violated (``info["constraint_violations"]``); 0 (evaluation) keeps the env's reward.
+        violation_penalty: subtract ``w n`` per control step from the reward of ``config.reward``, ``n`` the
+            number of ``PENALISED_VIOLATIONS`` violated (``info["constraint_violations"]``); 0 (evaluation) none.
     """
 
     def __init__(self, envs: list[gym.Env], config: ParamsConfig, threads: int | None = None,
@@ -174,6 +194,7 @@ class ParamsVecEnv(VecEnv):
         self.num_rotors = envs[0].action_space.shape[0]
         self._obs: list[np.ndarray | None] = [None] * self.num_envs
         self._actions = np.zeros((self.num_envs, *first.space.shape), np.float32)
+        self._goal: list[tuple[float, int]] = [(0.0, 0)] * self.num_envs  # (d_target, episode steps) per world
         self.nmpc_seconds = 0.0
         """Wall time of the NMPC batch calls so far [s]."""
         self.env_seconds = 0.0
@@ -188,6 +209,9 @@ class ParamsVecEnv(VecEnv):
         self.reset_infos[i] = info
         self.controllers[i].reset(info)
         self._obs[i] = obs
+        scenario = info["scenario"]
+        self._goal[i] = (float(scenario.d_target),
+                         int(round(scenario.duration / self.controllers[i].control_period)))
         return obs
 
     def reset(self) -> VecEnvObs:
@@ -221,6 +245,9 @@ class ParamsVecEnv(VecEnv):
                 obs, reward, terminated, truncated, info = self.envs[i].step(action)
                 self.controllers[i].steps += 1
                 commands[i, k] = action
+                if self.config.reward == "goal":
+                    d_target, episode_steps = self._goal[i]
+                    reward = goal_reward(info, d_target, terminated, episode_steps)
                 if self.violation_penalty > 0:
                     cv = info["constraint_violations"]
                     reward = float(reward) - self.violation_penalty * sum(bool(cv[v]) for v in PENALISED_VIOLATIONS)

@@ -12,7 +12,7 @@ from training.cli import main
 from training.config import ParamsConfig, default_config
 from training.envs import make_env
 from training.monitor import EpisodeMetricsWrapper
-from training.params import TIME_FEATURES, ParamsController, ParamsVecEnv, action_names, shifted_schedule
+from training.params import TIME_FEATURES, ParamsController, ParamsVecEnv, action_names, goal_reward, shifted_schedule
 from training.residual import make_base_policy
 from training.train import train
 from uav_perception_env.errors import ConfigError
@@ -132,6 +132,53 @@ def test_the_violation_penalty_prices_each_violated_step_and_is_checked():
         ParamsVecEnv([make_env(ENV_ID)], config, violation_penalty=-1.0)
     with pytest.raises(ConfigError, match="params.violation_penalty must be >= 0"):
         ParamsConfig(violation_penalty=-0.5)
+
+
+class _Infos(gym.Wrapper):
+    """Keeps every step's info of its first episode (the goal reward's inputs)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if not hasattr(self, "infos"):
+            self.infos, self.d_target = [], info["scenario"].d_target
+        self.first = len(self.infos) == 0
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        if self.first:
+            self.infos.append(out[4])
+        return out
+
+
+def _goal_cost(info, d_target):
+    cv = info["constraint_violations"]
+    return (abs(info["target_distance"] - d_target) + 5.0 * (not info["target_in_fov"])
+            + 50.0 * (cv["obstacle"] or cv["speed"] or cv["body_rate"]))
+
+
+def test_the_goal_reward_is_minus_the_search_objective_per_step_and_prices_an_early_end():
+    # A hold of 5 on two worlds, one violating the body-rate bound at every step (50 per step) and one
+    # crashing at step 7 (J's early-end price 10 times the 533 steps of an 8 s episode at 0.015 s).
+    config = ParamsConfig(enabled=True, hold=5, reward="goal")
+    worlds = [_Infos(_BodyRateViolated(make_env(ENV_ID))), _Infos(_CrashAt(make_env(ENV_ID), 7))]
+    venv = ParamsVecEnv(worlds, config, threads=2)
+    venv.seed(1000)
+    venv.reset()
+    zero = np.zeros((2, len(action_names())), np.float32)
+    _, first, _, _ = venv.step(zero)
+    _, second, done, _ = venv.step(zero)
+    venv.close()
+    violated, crashed = worlds
+    costs = [np.array([_goal_cost(info, w.d_target) for info in w.infos]) for w in worlds]
+    assert np.all(costs[0] >= 50.0)
+    assert first[0] == pytest.approx(-costs[0][:5].sum(), rel=1e-5)
+    assert second[0] == pytest.approx(-costs[0][5:10].sum(), rel=1e-5)
+    assert done[1] and len(crashed.infos) == 7
+    assert second[1] == pytest.approx(-costs[1][5:7].sum() - 10.0 * 533, rel=1e-5)
+    assert goal_reward(crashed.infos[0], crashed.d_target, False, 533) == pytest.approx(-costs[1][0])
+    with pytest.raises(ConfigError, match=r"params.reward must be one of \('env', 'goal'\)"):
+        ParamsConfig(reward="return")
 
 
 def test_an_action_scales_the_searched_weights_of_both_phases_and_offsets_the_distance():
