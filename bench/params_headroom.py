@@ -1,0 +1,223 @@
+"""Headroom of the NMPC-parameter action (issue 13 section 3): hand-made parameter policies on development seeds.
+
+Before training more, this asks whether *any* choice of the agent's action (``training.params``: log-factors
+on the searched schedule's distance, centering and velocity weights and a desired-distance offset, held
+``hold`` control steps) beats the searched schedule (action 0, ``nmpc_schedule``) on the metrics of the
+issue's goal. Each rule below maps a world's last step (its ``info``, the held action, the episode time) to
+the next action; every rule flies the same scenarios in :class:`training.params.ParamsVecEnv` (the training
+env, the NMPCs of all worlds in one batch). Per episode it reports the benchmark's metrics, the distance error
+after the approach (t > 1.5 s), the signed follow-phase error (mean d - d*), the env's return (the reward SAC
+optimises) and the search's J (``bench/schedule_search.py``).
+
+    python bench/params_headroom.py --seeds 100:116 --out results/params/headroom.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from controllers.schedule import APPROACH_TIME  # noqa: E402
+from training.benchmark import parse_seeds  # noqa: E402
+from training.config import ParamsConfig  # noqa: E402
+from training.envs import make_env  # noqa: E402
+from training.params import GOAL_WEIGHTS, ParamsVecEnv, action_names, params_action_space  # noqa: E402
+
+ENV = "UAVPerception/FollowRandom-v0"
+Rule = Callable[[dict, np.ndarray, float, np.random.Generator], np.ndarray]
+"""(last step info, held action, episode time [s], rng) -> the next action (inside the Box)."""
+
+
+class StepLog(gym.Wrapper):
+    """Keeps each step's time, signed distance error d - d*, in-view flag, violation flag and reward."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.d_target = info["scenario"].d_target
+        self.period = float(self.env.unwrapped.sim_config.control_period)
+        self.rows: list[tuple[float, float, float, float, float]] = []
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        cv = info["constraint_violations"]
+        self.rows.append((len(self.rows) * self.period, info["target_distance"] - self.d_target,
+                          float(info["target_in_fov"]), float(cv["obstacle"] or cv["speed"] or cv["body_rate"]),
+                          float(reward)))
+        if terminated or truncated:
+            info["step_log"] = np.array(self.rows)
+            info["ended_early"] = bool(terminated)
+        return obs, reward, terminated, truncated, info
+
+
+def episode_row(log: np.ndarray, ended_early: bool) -> dict[str, float]:
+    """The metrics of one episode's :class:`StepLog` rows."""
+    t, err, view, viol, reward = log.T
+    late = t >= APPROACH_TIME
+    dist = float(np.mean(np.abs(err)))
+    in_view, violations = float(view.mean()), float(viol.mean())
+    return {"distance_error": dist, "distance_error_late": float(np.mean(np.abs(err[late]))),
+            "signed_error_late": float(np.mean(err[late])), "in_view": in_view, "violations": violations,
+            "ended_early": float(ended_early), "return": float(reward.sum()),
+            "J": dist + GOAL_WEIGHTS["view"] * (1 - in_view) + GOAL_WEIGHTS["violation"] * violations
+            + GOAL_WEIGHTS["early_end"] * float(ended_early)}
+
+
+def constant(action) -> Rule:
+    a = np.asarray(action, np.float32)
+    return lambda info, held, t, rng: a
+
+
+def integral_offset(gain: float, bound: float) -> Rule:
+    """Offset integrates -gain (d - d*) dt over the follow phase: integral action on the distance."""
+    def rule(info, held, t, rng):
+        a = held.copy()
+        if t >= APPROACH_TIME:
+            a[-1] = np.clip(a[-1] - gain * info["_err"] * info["_hold_time"], -bound, bound)
+        return a
+    return rule
+
+
+def distance_gain(gain: float, bound: float) -> Rule:
+    """Distance weight's log-factor grows with |d - d*|: push harder when far off."""
+    def rule(info, held, t, rng):
+        a = np.zeros_like(held)
+        a[0] = np.clip(gain * abs(info["_err"]), 0.0, bound)
+        return a
+    return rule
+
+
+def random_rule(low: np.ndarray, high: np.ndarray) -> Rule:
+    """A new uniform action every hold: how much the parameters change what the NMPC flies."""
+    return lambda info, held, t, rng: rng.uniform(low, high).astype(np.float32)
+
+
+def fly(rule: Rule, seeds: list[int], config: ParamsConfig, threads: int) -> list[dict[str, float]]:
+    """Every seed's episode under ``rule``, all worlds at once."""
+    envs = [StepLog(make_env(ENV)) for _ in seeds]
+    venv = ParamsVecEnv(envs, config, threads=threads)
+    venv.seed(seeds[0])  # world i: seeds[0] + i
+    assert seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+    venv.reset()
+    rng = np.random.default_rng(0)
+    hold_time = config.hold * venv.controllers[0].control_period
+    rows: list[dict[str, float] | None] = [None] * len(seeds)
+    last = [{"_err": 0.0} for _ in seeds]
+    while any(r is None for r in rows):
+        actions = []
+        for i, c in enumerate(venv.controllers):
+            t = c.steps * c.control_period
+            a = rule({**last[i], "_hold_time": hold_time}, c.action.copy(), t, rng) if rows[i] is None else c.action
+            actions.append(np.clip(a, venv.action_space.low, venv.action_space.high))
+        _, _, dones, infos = venv.step(np.array(actions))
+        for i, info in enumerate(infos):
+            if rows[i] is None and dones[i]:
+                rows[i] = episode_row(info["step_log"], info["ended_early"])
+            elif rows[i] is None:
+                last[i] = {"_err": float(info["target_distance"] - envs[i].d_target)}
+    venv.close()
+    return rows  # type: ignore[return-value]
+
+
+REPORTED = ("distance_error", "distance_error_late", "signed_error_late", "in_view", "violations", "return", "J")
+
+
+def report(result: dict) -> str:
+    """Markdown: per rule the means, the paired differences rule - action 0 (IQM, 95 % bootstrap, the
+    benchmark's :func:`training.evaluate.stratified_bootstrap`), and whether the env's return (the reward the
+    first runs optimised) ranks the rules' episodes as J does (Spearman correlation of the paired differences)."""
+    from scipy.stats import spearmanr
+
+    from training.evaluate import stratified_bootstrap
+
+    rules = result["rules"]
+    ref = rules["schedule (action 0)"]["episodes"]
+    lines = ["| rule | " + " | ".join(REPORTED) + " |", "|---" * (len(REPORTED) + 1) + "|"]
+    for name, r in rules.items():
+        lines.append(f"| {name} | " + " | ".join(f"{r['mean'][k]:.3f}" for k in REPORTED) + " |")
+    lines += ["", "| rule - action 0 (IQM [95 %]) | " + " | ".join(REPORTED) + " |",
+              "|---" * (len(REPORTED) + 1) + "|"]
+    d_return, d_j = [], []
+    for name, r in rules.items():
+        if name == "schedule (action 0)":
+            continue
+        cells = []
+        for k in REPORTED:
+            diff = np.array([e[k] - b[k] for e, b in zip(r["episodes"], ref, strict=True)])
+            ci = stratified_bootstrap([diff])
+            cells.append(f"{ci.point:+.3f} [{ci.low:+.3f}, {ci.high:+.3f}]" + (" *" if ci.excludes_zero() else ""))
+            if k == "return":
+                d_return += diff.tolist()
+            if k == "J":
+                d_j += diff.tolist()
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    rho = spearmanr(d_return, d_j).statistic
+    wrong = int(np.sum((np.array(d_return) > 0) & (np.array(d_j) > 0)))
+    lines.append(f"\nSpearman(return change, J change) over the {len(d_j)} paired episodes: {rho:+.2f} "
+                 f"(-1: the return ranks them as J does); {wrong} episodes where the return rose while J got worse.")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="100:116")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--hold", type=int, default=10)
+    parser.add_argument("--rules", default="", help="comma-separated subset of the rule names")
+    parser.add_argument("--out", default="results/params/headroom.json")
+    parser.add_argument("--report", action="store_true", help="only write --out's tables (<out>.md) from its JSON")
+    args = parser.parse_args(argv)
+    if args.report:
+        text = report(json.loads(Path(args.out).read_text()))
+        Path(args.out).with_suffix(".md").write_text(text + "\n")
+        print(text)
+        return
+    seeds = parse_seeds(args.seeds)
+    config = ParamsConfig(enabled=True, hold=args.hold)
+    space = params_action_space(config.log_scale_bound, config.offset_bound)
+    rules: dict[str, Rule] = {
+        "schedule (action 0)": constant([0, 0, 0, 0]),
+        "distance x2": constant([0.7, 0, 0, 0]),
+        "distance x0.5": constant([-0.7, 0, 0, 0]),
+        "centering x2": constant([0, 0.7, 0, 0]),
+        "centering x0.5": constant([0, -0.7, 0, 0]),
+        "velocity x2": constant([0, 0, 0.7, 0]),
+        "velocity x0.5": constant([0, 0, -0.7, 0]),
+        "offset -0.2": constant([0, 0, 0, -0.2]),
+        "offset +0.2": constant([0, 0, 0, 0.2]),
+        "integral offset k=1": integral_offset(1.0, config.offset_bound),
+        "distance gain |e|": distance_gain(1.0, config.log_scale_bound),
+        "random": random_rule(space.low, space.high),
+    }
+    if args.rules:
+        rules = {k: v for k, v in rules.items() if k in args.rules.split(",")}
+    result = {"env": ENV, "seeds": seeds, "hold": args.hold, "action_names": action_names(), "rules": {}}
+    out = Path(args.out)
+    if out.exists():  # resume: keep the rules already flown on the same seeds and hold
+        old = json.loads(out.read_text())
+        if old["seeds"] == seeds and old["hold"] == args.hold:
+            result["rules"] = old["rules"]
+    for name, rule in rules.items():
+        if name in result["rules"]:
+            continue
+        t0 = time.perf_counter()
+        rows = fly(rule, seeds, config, args.threads)
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+        result["rules"][name] = {"episodes": rows, "mean": mean, "seconds": time.perf_counter() - t0}
+        print(f"{name:24s} " + " ".join(f"{k}={v:.3f}" for k, v in mean.items())
+              + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
