@@ -51,9 +51,69 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--gradient-steps", type=int, default=8, help="updates per step of all worlds")
     parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--learning-starts", type=int, default=256,
+                        help="warm-up transitions of the params settings (the same for every lever)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="write the result as JSON")
+    parser.add_argument("--profile", action="store_true",
+                        help="first time one NMPC solve per control step, one world, on the profiled episodes "
+                             "(PROFILED: FollowRandom's params base against nmpc_speed's bench episode)")
+    parser.add_argument("--profile-steps", type=int, default=None, help="cap the profiled episodes (quick checks)")
+    parser.add_argument("--settings", default="residual,params",
+                        help="comma-separated training settings to run: residual, params and the names of "
+                             "LEVERS (fewer, larger SAC updates; more worlds)")
     return parser.parse_args(argv)
+
+
+PROFILED = (("UAVPerception/FollowRandom-v0", "nmpc_schedule", 100),
+            ("UAVPerception/FollowRandom-v0", "nmpc_offset_free_view", 100),
+            ("UAVPerception/FollowObstacles-v0", "nmpc", 0))
+"""(env, base, seed) of the solve profile: the params path's NMPC and its base on a development seed, and the
+thesis NMPC on bench/nmpc_speed.py's episode (FollowObstacles-v0, seed 0)."""
+
+
+def profile_solves(env_id: str, base: str, seed: int, max_steps: int | None = None) -> dict[str, Any]:
+    """One episode (at most ``max_steps`` control steps) of ``base`` on ``env_id``: per control step (the
+    first, an SQP from hover, left out) the median wall and thread-CPU time of ``predict`` and of its phases
+    (``NMPCPolicy.last_info["times"]``), the QP's interior-point iterations and the time per iteration."""
+    import time
+
+    import numpy as np
+
+    from training.envs import make_env
+    from training.residual import make_base_policy
+
+    env = make_env(env_id)
+    policy = make_base_policy(base, env)
+    obs, info = env.reset(seed=seed)
+    policy.reset(info)
+    rows: dict[str, list[float]] = {k: [] for k in ("total", "cpu", "linearization", "qp", "qp_iterations")}
+    done, first = False, True
+    steps = 0
+    while not done and (max_steps is None or steps < max_steps):
+        steps += 1
+        t0, c0 = time.perf_counter(), time.thread_time()
+        action, _ = policy.predict(obs)
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+        li = policy.last_info
+        if not first:
+            rows["total"].append(1e3 * wall)
+            rows["cpu"].append(1e3 * cpu)
+            rows["linearization"].append(1e3 * li["times"].get("linearization", np.nan))
+            rows["qp"].append(1e3 * li["times"].get("qp", np.nan))
+            rows["qp_iterations"].append(float(li["qp_iterations"]))
+        first = False
+        obs, _, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+    env.close()
+    a = {k: np.asarray(v) for k, v in rows.items()}
+    return {"env_id": env_id, "base": base, "seed": seed, "steps": int(a["total"].size),
+            "median_ms": float(np.median(a["total"])), "median_cpu_ms": float(np.median(a["cpu"])),
+            "mean_ms": float(np.mean(a["total"])), "linearization_median_ms": float(np.median(a["linearization"])),
+            "qp_median_ms": float(np.median(a["qp"])), "qp_iterations_mean": float(np.mean(a["qp_iterations"])),
+            "qp_iterations_median": float(np.median(a["qp_iterations"])),
+            "qp_ms_per_iteration": float(np.sum(a["qp"]) / np.sum(a["qp_iterations"])),
+            "outside_qp_median_ms": float(np.median(a["total"] - a["qp"]))}
 
 
 class ParamsPhaseTimer(PhaseTimer):
@@ -92,7 +152,7 @@ def run_params(args: argparse.Namespace) -> dict[str, Any]:
                              eval_freq=0, checkpoint_freq=0, progress_bar=False, env__n_envs=args.worlds,
                              params__hold=args.hold, params__threads=args.threads,
                              sac__gradient_steps=args.gradient_steps, sac__batch_size=args.batch_size,
-                             sac__learning_starts=args.batch_size)
+                             sac__learning_starts=args.learning_starts)
         warmup = cfg.sac.learning_starts
         per_step = args.worlds * args.hold
         cfg = cfg.replace(total_timesteps=(warmup + -(-args.steps // per_step) * args.worlds) * args.hold)
@@ -110,30 +170,57 @@ def run_params(args: argparse.Namespace) -> dict[str, Any]:
             **timer.result()}
 
 
+LEVERS: dict[str, dict[str, int]] = {
+    "params_2x512": {"gradient_steps": 2, "batch_size": 512},
+    "params_1x1024": {"gradient_steps": 1, "batch_size": 1024},
+    "params_16_worlds": {"worlds": 16, "gradient_steps": 16},
+}
+"""The cheap levers of section 4 on the ``params`` setting (``--settings``): fewer, larger SAC updates per step
+of all worlds (the same transitions replayed, 2 x 512 or 1 x 1024 samples instead of 8 x 256), and twice the
+worlds per NMPC batch call (the same updates per transition)."""
+
+
 def markdown(result: dict[str, Any]) -> str:
     lines = ["| setting | worlds | vec env | updates per env step x batch | env steps/s | per CPU-s | NMPC | env "
              "| SAC updates | rest |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for name in ("residual", "params"):
+    for name in result["settings"]:
         r = result[name]
         shares = " | ".join(f"{100 * r['fraction'][p]:.0f} %" for p in PHASES)
         lines.append(f"| {name} | {r['worlds']} | {r['vec_env']} | {r['updates_per_env_step']:.3g} x {r['batch_size']} "
                      f"| {r['env_steps_per_s']:.0f} | {r['env_steps_per_cpu_s']:.0f} | {shares} |")
-    lines.append(f"\nparams / residual: {result['speedup']:.2f}x (load average before: {result['load_before']}, "
-                 f"after: {result['load_after']})")
+    for name, ratio in result["speedup"].items():
+        lines.append(f"\n{name} / residual: {ratio:.2f}x")
+    for p in result.get("profile", []):
+        lines.append(f"\nsolve profile {p['env_id']} {p['base']} seed {p['seed']}: median {p['median_ms']:.2f} ms "
+                     f"(CPU {p['median_cpu_ms']:.2f}), QP {p['qp_median_ms']:.2f} ms, "
+                     f"{p['qp_iterations_mean']:.1f} QP iterations ({p['qp_ms_per_iteration']:.3f} ms each), "
+                     f"linearisation {p['linearization_median_ms']:.2f} ms, "
+                     f"outside the QP {p['outside_qp_median_ms']:.2f} ms")
+    lines.append(f"\n(load average before: {result['load_before']}, after: {result['load_after']})")
     return "\n".join(lines)
 
 
 def main(argv=None) -> dict[str, Any]:
     args = parse_args(argv)
     load_before = [round(x, 2) for x in os.getloadavg()]
+    settings = [n.strip() for n in args.settings.split(",") if n.strip()]
+    unknown = sorted(set(settings) - {"residual", "params", *LEVERS})
+    if unknown or "residual" not in settings:
+        raise SystemExit(f"--settings must name 'residual' (the baseline) and any of 'params', {sorted(LEVERS)} "
+                         f"(got {args.settings!r})")
+    result: dict[str, Any] = {"env_id": args.env_id, "base": args.base, "threads": args.threads,
+                              "cpus": os.cpu_count(), "load_before": load_before, "settings": settings}
+    if args.profile:
+        result["profile"] = [profile_solves(*p, max_steps=args.profile_steps) for p in PROFILED]
     residual_args = argparse.Namespace(env_id=args.env_id, base=args.base, seed=args.seed, threads=args.threads)
-    residual = run_setting(residual_args, 1, args.residual_steps, sac__train_freq=1, sac__gradient_steps=1,
-                           sac__batch_size=args.residual_batch_size, sac__learning_starts=args.residual_batch_size)
-    params = run_params(args)
-    result = {"env_id": args.env_id, "base": args.base, "threads": args.threads, "cpus": os.cpu_count(),
-              "load_before": load_before, "load_after": [round(x, 2) for x in os.getloadavg()],
-              "residual": residual, "params": params,
-              "speedup": params["env_steps_per_s"] / residual["env_steps_per_s"]}
+    result["residual"] = run_setting(residual_args, 1, args.residual_steps, sac__train_freq=1, sac__gradient_steps=1,
+                                     sac__batch_size=args.residual_batch_size,
+                                     sac__learning_starts=args.residual_batch_size)
+    for name in settings[1:] if settings[0] == "residual" else [n for n in settings if n != "residual"]:
+        result[name] = run_params(argparse.Namespace(**{**vars(args), **LEVERS.get(name, {})}))
+    result["load_after"] = [round(x, 2) for x in os.getloadavg()]
+    result["speedup"] = {n: result[n]["env_steps_per_s"] / result["residual"]["env_steps_per_s"]
+                         for n in settings if n != "residual"}
     print(markdown(result))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
