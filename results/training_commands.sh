@@ -241,3 +241,33 @@ done
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/purerl/mb16_long_s100{0,1,2,3}/final_model.zip --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/plot_curves.py --out results/pure_rl/learning_curves_long.png \
     s1000=runs/purerl/mb16_long_s1000 s1001=runs/purerl/mb16_long_s1001 s1002=runs/purerl/mb16_long_s1002 s1003=runs/purerl/mb16_long_s1003
+
+# ---- issue 13 sections 3-4, second pass (helper params2, 2026-12-16 13:05-14:50 UTC, load average 6-10) ----
+# the headroom of hand-made parameter policies on development seeds 100-115, and its tables
+python bench/params_headroom.py --seeds 100:116 --out results/params/headroom.json
+python bench/params_headroom.py --report --out results/params/headroom.json
+# the NMPC-parameter agent on the goal reward, four training seeds (worlds seeded 1000 + seed + i), 16k env steps
+# each, two at a time, one NMPC thread per run
+for s in 0 1 2 3; do
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 16000 --seed $s \
+      --set sac.learning_starts=200 --set params.actor_delay=400 --set params.threads=1 --set params.reward=goal \
+      --out runs/goal_s$s
+  python -m training.cli benchmark --policy params_goal_s$s=runs/goal_s$s --env UAVPerception/FollowRandom-v0 \
+      --seeds 108:116 --out runs/eval_params_goal_s$s
+done
+# their rows appended to the first pass's episodes.csv (nmpc_offset_free_view, nmpc_schedule, params_s0* on the same
+# seeds; nmpc_schedule's rows equal the headroom's action 0 on 108-115 to 1e-15), then one report
+mkdir -p results/params/dev_108_115
+{ cat results/params_sac/dev_108_115/episodes.csv; for s in 0 1 2 3; do tail -n +2 runs/eval_params_goal_s$s/episodes.csv; done; } \
+    > results/params/dev_108_115/episodes.csv
+python -m training.cli report --episodes results/params/dev_108_115/episodes.csv --reference nmpc_offset_free_view \
+    --pool params_goal=params_goal_s0,params_goal_s1,params_goal_s2,params_goal_s3 --out results/params/dev_108_115 \
+    --title "NMPC parameters learned by SAC on the goal reward, FollowRandom-v0, development seeds 108-115"
+# section 4: the per-solve profile (one world, one thread, not niced, beside two niced trainings) ...
+(cd bench && python -c "import json, os, sys; sys.path.insert(0, '..'); from params_training_speed import PROFILED, \
+profile_solves; print(json.dumps({'load_before': os.getloadavg(), 'profile': [profile_solves(*p) for p in PROFILED]}))") \
+    > results/params/solve_profile.json
+# ... and the levers against today's residual path, in one run (not niced)
+(cd bench && python params_training_speed.py --steps 800 --residual-steps 200 --learning-starts 64 \
+    --settings residual,params,params_2x512,params_1x1024,params_16_worlds --out ../results/params/training_speed.json)
