@@ -141,9 +141,12 @@ def report(result: dict) -> str:
 
     rules = result["rules"]
     ref = rules["schedule (action 0)"]["episodes"]
+
+    def cell(name: str) -> str:
+        return name.replace("|", "\\|")  # a rule name in a table cell
     lines = ["| rule | " + " | ".join(REPORTED) + " |", "|---" * (len(REPORTED) + 1) + "|"]
     for name, r in rules.items():
-        lines.append(f"| {name} | " + " | ".join(f"{r['mean'][k]:.3f}" for k in REPORTED) + " |")
+        lines.append(f"| {cell(name)} | " + " | ".join(f"{r['mean'][k]:.3f}" for k in REPORTED) + " |")
     lines += ["", "| rule - action 0 (IQM [95 %]) | " + " | ".join(REPORTED) + " |",
               "|---" * (len(REPORTED) + 1) + "|"]
     d_return, d_j = [], []
@@ -159,7 +162,7 @@ def report(result: dict) -> str:
                 d_return += diff.tolist()
             if k == "J":
                 d_j += diff.tolist()
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {cell(name)} | " + " | ".join(cells) + " |")
     rho = spearmanr(d_return, d_j).statistic
     wrong = int(np.sum((np.array(d_return) > 0) & (np.array(d_j) > 0)))
     lines.append(f"\nSpearman(return change, J change) over the {len(d_j)} paired episodes: {rho:+.2f} "

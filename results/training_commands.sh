@@ -271,3 +271,10 @@ profile_solves; print(json.dumps({'load_before': os.getloadavg(), 'profile': [pr
 # ... and the levers against today's residual path, in one run (not niced)
 (cd bench && python params_training_speed.py --steps 800 --residual-steps 200 --learning-starts 64 \
     --settings residual,params,params_2x512,params_1x1024,params_16_worlds --out ../results/params/training_speed.json)
+# ... the same with the profile, re-run when the load had dropped (14:38 UTC, load average 2.9)
+(cd bench && python params_training_speed.py --steps 1600 --residual-steps 300 --learning-starts 64 --profile \
+    --settings residual,params,params_2x512,params_1x1024,params_16_worlds --out ../results/params/training_speed_quiet.json)
+# the headroom's last three rules, flown after the trainings (the random rule into a copy, merged into headroom.json)
+python bench/params_headroom.py --seeds 100:116 --rules random --out /tmp/headroom_random.json
+python bench/params_headroom.py --seeds 100:116 --rules "distance gain |e|,offset +0.2" --out results/params/headroom.json
+python bench/params_headroom.py --report --out results/params/headroom.json
