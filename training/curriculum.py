@@ -20,7 +20,8 @@ cost, with a termination penalty).
 
 Inside the exponential a violation costs a factor ``exp(-w / scale)`` of the step's reward, i.e. little where
 the task terms are bad anyway: at an episode's start (target far, ``r_task`` ~ -1 on the development seeds) a
-violating step lost 0.36 (1 - e^-0.5) = 0.14 against 0.54 later, and the policies broke the body-rate bound on
+violating step lost 0.40 x (1 - e^-0.5) = 0.16 of its reward against 1.46 x 0.39 = 0.57 once following (the
+median survival factors exp(r_task) of steps 0-52 and 106-158), and the policies broke the body-rate bound on
 ~30 % of their first 53 steps (docs/training.md, "Pricing the bounds"). A stage's ``excess_penalties`` entry
 ``c`` therefore prices the amount of the violation outside it:
 
