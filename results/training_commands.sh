@@ -289,6 +289,13 @@ OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noprox_s100
     "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0], "proximity_price": 0.0, "actor_delay": 500000}'
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/abl14/noexcess_s1001/final_model.zip runs/abl14/noprox_s1001/final_model.zip \
     --json results/pure_rl/dev_eval.jsonl
+# ... then (15:09-15:14 UTC) without the actor delay, and with c = 2 throughout instead of the ramp to 4
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/nodelay_s1001 --curriculum '{"stage_steps": [0, 3000000],
+    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0], "proximity_price": 1.0, "actor_delay": 0}'
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noramp_s1001 --curriculum '{"stage_steps": [0, 3000000],
+    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 2.0], "proximity_price": 1.0, "actor_delay": 500000}'
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/abl14/nodelay_s1001/final_model.zip runs/abl14/noramp_s1001/final_model.zip \
+    --json results/pure_rl/dev_eval.jsonl
 # ---- issue 13 sections 3-4, second pass (helper params2, 2026-12-16 13:05-14:50 UTC, load average 6-10) ----
 # the headroom of hand-made parameter policies on development seeds 100-115, and its tables
 python bench/params_headroom.py --seeds 100:116 --out results/params/headroom.json
