@@ -26,11 +26,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from controllers.schedule import APPROACH_TIME  # noqa: E402
+from controllers.schedule import APPROACH_TIME, SEARCH_PRICES  # noqa: E402
 from training.benchmark import parse_seeds  # noqa: E402
 from training.config import ParamsConfig  # noqa: E402
 from training.envs import make_env  # noqa: E402
-from training.params import GOAL_WEIGHTS, ParamsVecEnv, action_names, params_action_space  # noqa: E402
+from training.params import ParamsVecEnv, action_names, params_action_space  # noqa: E402
 
 ENV = "UAVPerception/FollowRandom-v0"
 Rule = Callable[[dict, np.ndarray, float, np.random.Generator], np.ndarray]
@@ -68,8 +68,8 @@ def episode_row(log: np.ndarray, ended_early: bool) -> dict[str, float]:
     return {"distance_error": dist, "distance_error_late": float(np.mean(np.abs(err[late]))),
             "signed_error_late": float(np.mean(err[late])), "in_view": in_view, "violations": violations,
             "ended_early": float(ended_early), "return": float(reward.sum()),
-            "J": dist + GOAL_WEIGHTS["view"] * (1 - in_view) + GOAL_WEIGHTS["violation"] * violations
-            + GOAL_WEIGHTS["early_end"] * float(ended_early)}
+            "J": dist + SEARCH_PRICES["view"] * (1 - in_view) + SEARCH_PRICES["violation"] * violations
+            + SEARCH_PRICES["early_end"] * float(ended_early)}
 
 
 def constant(action) -> Rule:

@@ -37,14 +37,11 @@ from typing import Any
 import numpy as np
 
 from controllers import NMPCConfig
-from controllers.schedule import PhaseSchedule, ScheduledNMPCPolicy, vector_names
+from controllers.schedule import SEARCH_PRICES, PhaseSchedule, ScheduledNMPCPolicy, vector_names
 from controllers.weights import follower_view
 from training.envs import make_env
 from training.evaluate import EpisodeMetrics, WorldPolicies, iqm, run_episodes_batched, stratified_bootstrap, summarize
 
-VIEW_PENALTY = 5.0  # per unit of in-view fraction lost
-VIOLATION_PENALTY = 50.0  # per unit of violation fraction
-EARLY_END_PENALTY = 10.0  # per episode ended early
 LOG_BOUND = 3.0  # log-factor bounds: weights within e^-3 .. e^3 of the base's
 OFFSET_BOUNDS = (-0.4, 1.5)  # m, desired distance d_target + offset (d_min is 0.5 m below d_target)
 BASE_LABEL, BEST_LABEL = "nmpc_offset_free_view", "nmpc_schedule"
@@ -76,9 +73,9 @@ def cma_options(popsize: int, seed: int) -> dict[str, Any]:
 
 def episode_objective(e: EpisodeMetrics) -> float:
     """One episode's penalised distance error J (module docstring)."""
-    return (e.distance_error + VIEW_PENALTY * (1.0 - e.in_view_fraction)
-            + VIOLATION_PENALTY * e.constraint_violation_fraction
-            + EARLY_END_PENALTY * float(e.termination_reason != ""))
+    return (e.distance_error + SEARCH_PRICES["view"] * (1.0 - e.in_view_fraction)
+            + SEARCH_PRICES["violation"] * e.constraint_violation_fraction
+            + SEARCH_PRICES["early_end"] * float(e.termination_reason != ""))
 
 
 def objective(episodes: list[EpisodeMetrics]) -> float:

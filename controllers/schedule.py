@@ -14,6 +14,7 @@ generation. :func:`searched_schedule` is the best schedule of the CMA-ES search 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,10 @@ from .weights import RUNTIME_WEIGHTS, NMPCWeights, follower_view
 APPROACH_TIME = 1.5  # s: the approach phase of issue 13's headroom study (the first 100 control steps)
 SEARCH_WEIGHTS = ("target_distance", "centering", "velocity")
 """The runtime weights the search scales per phase (by exp of its log-factor)."""
+SEARCH_PRICES = MappingProxyType({"view": 5.0, "violation": 50.0, "early_end": 10.0})
+"""The prices of the search's objective, per episode J = distance error [m] + 5 (1 - in-view fraction)
++ 50 violation fraction + 10 [ended early] (``bench/schedule_search.py``; the NMPC-parameter agent's
+``"goal"`` reward, :func:`training.params.goal_reward`, is its per-step form)."""
 PHASES = ("approach", "follow")
 
 

@@ -353,7 +353,7 @@ class ParamsConfig:
             body-rate constraints violated (the benchmark's definition, as ``residual.violation_penalty``:
             the env's reward prices none but obstacle proximity), >= 0; 0 keeps the env's reward.
         reward: what the agent maximises, one of ``PARAMS_REWARDS``: ``"env"``, the env's own reward; ``"goal"``,
-            the per-step form of the search's J (:data:`training.params.GOAL_WEIGHTS`: distance error, target
+            the per-step form of the search's J (:data:`controllers.schedule.SEARCH_PRICES`: distance error, target
             out of view, violated step, early end), the metrics of issue 13's goal.
     """
 

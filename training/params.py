@@ -35,7 +35,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from controllers.schedule import SEARCH_WEIGHTS, PhaseSchedule
+from controllers.schedule import SEARCH_PRICES, SEARCH_WEIGHTS, PhaseSchedule
 
 from .config import PARAMS_BASES, ParamsConfig, TrainConfig
 from .residual import PENALISED_VIOLATIONS, make_base_policy
@@ -45,13 +45,10 @@ TRAIN_SEED_OFFSET = 1000
 development (100-199) or test (200-299) scenario."""
 TIME_FEATURES = ("time", "approach")
 """The entries between the env observation and the held action in the agent's observation."""
-GOAL_WEIGHTS = {"view": 5.0, "violation": 50.0, "early_end": 10.0}
-"""The ``"goal"`` reward's prices, those of the schedule search's J (``bench/schedule_search.py``):
-J = distance error + 5 (1 - in view) + 50 violation fraction + 10 [ended early], per episode."""
 
 
 def goal_reward(info: dict[str, Any], d_target: float, terminated: bool, episode_steps: int) -> float:
-    """One control step's ``"goal"`` reward, minus the step's share of J (:data:`GOAL_WEIGHTS`).
+    """One control step's ``"goal"`` reward, minus the step's share of J (:data:`SEARCH_PRICES`).
 
     ``-(|d - d*| + 5 [target out of view] + 50 [obstacle, speed or body-rate bound violated])``, and on a
     termination ``-10 episode_steps`` (J's early-end price times the full episode's steps, the sum's scale):
@@ -61,9 +58,9 @@ def goal_reward(info: dict[str, Any], d_target: float, terminated: bool, episode
     """
     cv = info["constraint_violations"]
     violated = bool(cv["obstacle"] or cv["speed"] or cv["body_rate"])
-    cost = (abs(info["target_distance"] - d_target) + GOAL_WEIGHTS["view"] * (1.0 - float(info["target_in_fov"]))
-            + GOAL_WEIGHTS["violation"] * float(violated))
-    return -cost - (GOAL_WEIGHTS["early_end"] * episode_steps if terminated else 0.0)
+    cost = (abs(info["target_distance"] - d_target) + SEARCH_PRICES["view"] * (1.0 - float(info["target_in_fov"]))
+            + SEARCH_PRICES["violation"] * float(violated))
+    return -cost - (SEARCH_PRICES["early_end"] * episode_steps if terminated else 0.0)
 
 
 def action_names() -> tuple[str, ...]:
