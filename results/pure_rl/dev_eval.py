@@ -28,34 +28,46 @@ from training.lean_ppo import action_map, env_action, load_agent, make_lean_vec_
 ENV_ID = "UAVPerception/FollowRandom-v0"
 
 
-def episode_metrics(model: str, first: int, count: int) -> dict[str, np.ndarray]:
-    """Per episode, for ``model`` (a lean PPO run or model, or ``hover``: the agent's zero action, i.e. the hover
-    command, through the lean PPO defaults' hover band): ``early`` (ended early), ``view``, ``rate_speed`` and
-    ``any`` (the fractions of the module docstring) and ``steps``."""
+def load_for_eval(model: str, count: int):
+    """``(env, agent, band)`` for flying ``model`` (a lean PPO run or model, or ``hover``: the agent's zero action,
+    i.e. the hover command, through the lean PPO defaults' hover band; ``agent`` None) on ``count`` batched worlds."""
     if model == "hover":
         cfg, agent = default_config("lean_ppo", ENV_ID), None
     else:
         path = resolve_model_path(model)
         cfg, agent = saved_config(path), load_agent(path)
     env = make_lean_vec_env(cfg, count, evaluation=True)
-    band = action_map(cfg, env)
+    return env, agent, action_map(cfg, env)
+
+
+def policy_steps(env, agent, band, first: int):
+    """Fly the deterministic actor (``agent`` None: the zero action) from ``env.reset(seed=first)`` until every
+    world's first episode has ended; per vector step yields ``(running, reward, terminated, truncated, info)``,
+    ``running`` the worlds still in their first episode before the step (read only)."""
     obs, _ = env.reset(seed=first)
-    running = np.ones(count, dtype=np.bool_)
-    early = np.zeros(count, dtype=np.bool_)
-    steps, view, rate_speed, any_viol = (np.zeros(count) for _ in range(4))
+    running = np.ones(env.num_envs, dtype=np.bool_)
     with torch.no_grad():
         while running.any():
-            mean = (np.zeros((count, env.single_action_space.shape[0])) if agent is None
+            mean = (np.zeros((env.num_envs, env.single_action_space.shape[0])) if agent is None
                     else agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy())
-            obs, _, terminated, truncated, info = env.step(env_action(mean, band))
-            cv = info["constraint_violations"]
-            r = running
-            steps[r] += 1
-            view[r] += info["target_in_fov"][r]
-            rate_speed[r] += (cv["body_rate"] | cv["speed"])[r]
-            any_viol[r] += (cv["body_rate"] | cv["speed"] | cv["obstacle"])[r]
-            early |= r & terminated
-            running = r & ~(terminated | truncated)
+            obs, reward, terminated, truncated, info = env.step(env_action(mean, band))
+            yield running, reward, terminated, truncated, info
+            running = running & ~(terminated | truncated)
+
+
+def episode_metrics(model: str, first: int, count: int) -> dict[str, np.ndarray]:
+    """Per episode, for ``model`` (see :func:`load_for_eval`): ``early`` (ended early), ``view``, ``rate_speed`` and
+    ``any`` (the fractions of the module docstring) and ``steps``."""
+    env, agent, band = load_for_eval(model, count)
+    early = np.zeros(count, dtype=np.bool_)
+    steps, view, rate_speed, any_viol = (np.zeros(count) for _ in range(4))
+    for r, _, terminated, _, info in policy_steps(env, agent, band, first):
+        cv = info["constraint_violations"]
+        steps[r] += 1
+        view[r] += info["target_in_fov"][r]
+        rate_speed[r] += (cv["body_rate"] | cv["speed"])[r]
+        any_viol[r] += (cv["body_rate"] | cv["speed"] | cv["obstacle"])[r]
+        early |= r & terminated
     return {"early": early, "view": view / steps, "rate_speed": rate_speed / steps, "any": any_viol / steps,
             "steps": steps}
 
@@ -73,6 +85,23 @@ def evaluate_run(model: str, first: int, count: int) -> dict[str, float]:
     return summarize(episode_metrics(model, first, count))
 
 
+def dev_seeds(text: str) -> tuple[int, int]:
+    """``FIRST:END`` parsed, refused unless within the development seeds 100:200."""
+    first, end = (int(x) for x in text.split(":"))
+    if not (100 <= first < end <= 200):
+        raise ValueError(f"--seeds must lie within the development seeds 100:200 (got {text!r})")
+    return first, end
+
+
+def print_rows(rows: list[dict], json_path: str | None) -> None:
+    """Print each row as a JSON line, and append it to ``json_path`` if given."""
+    for row in rows:
+        print(json.dumps(row))
+        if json_path:
+            with Path(json_path).open("a") as f:
+                f.write(json.dumps(row) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", help="lean PPO run dirs or model .zip files, or 'hover'")
@@ -80,9 +109,7 @@ def main() -> None:
     parser.add_argument("--json", help="append one JSON line per model to this file")
     parser.add_argument("--pool", metavar="LABEL", help="add a row LABEL of all the models' episodes pooled")
     args = parser.parse_args()
-    first, end = (int(x) for x in args.seeds.split(":"))
-    if not (100 <= first < end <= 200):
-        raise ValueError(f"--seeds must lie within the development seeds 100:200 (got {args.seeds!r})")
+    first, end = dev_seeds(args.seeds)
     rows, episodes = [], []
     for model in args.models:
         episodes.append(episode_metrics(model, first, end - first))
@@ -90,11 +117,7 @@ def main() -> None:
     if args.pool:
         pooled = {k: np.concatenate([e[k] for e in episodes]) for k in episodes[0]}
         rows.append({"model": args.pool, "pooled": args.models, "seeds": args.seeds, **summarize(pooled)})
-    for row in rows:
-        print(json.dumps(row))
-        if args.json:
-            with Path(args.json).open("a") as f:
-                f.write(json.dumps(row) + "\n")
+    print_rows(rows, args.json)
 
 
 if __name__ == "__main__":

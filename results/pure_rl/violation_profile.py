@@ -14,15 +14,11 @@ termination reasons of the early ends (a collision with the target or an obstacl
 from __future__ import annotations
 
 import argparse
-import json
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
-import torch
+from dev_eval import dev_seeds, load_for_eval, policy_steps, print_rows
 
-from training.agents import resolve_model_path, saved_config
-from training.lean_ppo import action_map, env_action, load_agent, make_lean_vec_env
 from uav_perception_env import kernels as K
 
 PHASES = 10
@@ -31,47 +27,37 @@ PHASES = 10
 
 def profile(model: str, first: int, count: int) -> dict:
     """The profile of the module docstring for the lean PPO model ``model`` on seeds ``first .. first+count-1``."""
-    path = resolve_model_path(model)
-    cfg, agent = saved_config(path), load_agent(path)
-    env = make_lean_vec_env(cfg, count, evaluation=True)
+    env, agent, band = load_for_eval(model, count)
     world, platform = env.unwrapped._world, env.unwrapped.platform
     horizon = int(world._max_steps if env.unwrapped.max_episode_steps is None else env.unwrapped.max_episode_steps)
-    band = action_map(cfg, env)
-    obs, _ = env.reset(seed=first)
-    running = np.ones(count, dtype=np.bool_)
     step = np.zeros(count, dtype=np.int64)
     kinds = Counter()
     phase_steps, phase_viol = np.zeros(PHASES), np.zeros(PHASES)
     factors: list[list[float]] = [[] for _ in range(PHASES)]
     rate_excess, speed_excess, ends = [], [], []
-    with torch.no_grad():
-        while running.any():
-            mean = agent.actor(agent.inputs(torch.from_numpy(obs), None)[0]).numpy()
-            obs, reward, terminated, truncated, info = env.step(env_action(mean, band))
-            cv = info["constraint_violations"]
-            r = running
-            rate, speed = cv["body_rate"] & r, cv["speed"] & r
-            kinds["steps"] += int(r.sum())
-            kinds["rate_only"] += int((rate & ~speed).sum())
-            kinds["speed_only"] += int((speed & ~rate).sum())
-            kinds["both"] += int((rate & speed).sum())
-            phase = np.minimum(step * PHASES // horizon, PHASES - 1)
-            np.add.at(phase_steps, phase[r], 1)
-            np.add.at(phase_viol, phase[r], (rate | speed)[r])
-            terms = info["reward_terms"]
-            factor = np.exp(reward - terms["alive"] - terms["termination"])
-            for b in np.flatnonzero(r):
-                factors[phase[b]].append(float(factor[b]))
-            rate_excess += list(world.metrics[K.M_BODY_RATE, rate] / platform.max_body_rate - 1.0)
-            speed_excess += list(world.metrics[K.M_SPEED, speed] / platform.max_speed - 1.0)
-            for b in np.flatnonzero(r & terminated):
-                reason = str(info["termination_reason"][b])
-                if reason == "collision":  # with the target or an obstacle
-                    target = info["target_distance"][b] <= info["min_obstacle_distance"][b]
-                    reason += "_target" if target else "_obstacle"
-                ends.append((reason, int(step[b]) + 1))
-            step[r] += 1
-            running = r & ~(terminated | truncated)
+    for r, reward, terminated, _, info in policy_steps(env, agent, band, first):
+        cv = info["constraint_violations"]
+        rate, speed = cv["body_rate"] & r, cv["speed"] & r
+        kinds["steps"] += int(r.sum())
+        kinds["rate_only"] += int((rate & ~speed).sum())
+        kinds["speed_only"] += int((speed & ~rate).sum())
+        kinds["both"] += int((rate & speed).sum())
+        phase = np.minimum(step * PHASES // horizon, PHASES - 1)
+        np.add.at(phase_steps, phase[r], 1)
+        np.add.at(phase_viol, phase[r], (rate | speed)[r])
+        terms = info["reward_terms"]
+        factor = np.exp(reward - terms["alive"] - terms["termination"])
+        for b in np.flatnonzero(r):
+            factors[phase[b]].append(float(factor[b]))
+        rate_excess += list(world.metrics[K.M_BODY_RATE, rate] / platform.max_body_rate - 1.0)
+        speed_excess += list(world.metrics[K.M_SPEED, speed] / platform.max_speed - 1.0)
+        for b in np.flatnonzero(r & terminated):
+            reason = str(info["termination_reason"][b])
+            if reason == "collision":  # with the target or an obstacle
+                target = info["target_distance"][b] <= info["min_obstacle_distance"][b]
+                reason += "_target" if target else "_obstacle"
+            ends.append((reason, int(step[b]) + 1))
+        step[r] += 1
     q = (0.5, 0.9, 0.99)
 
     def quantiles(x: list[float]) -> list[float]:
@@ -94,15 +80,9 @@ def main() -> None:
     parser.add_argument("--seeds", default="100:200", help="FIRST:END (development seeds: within 100:200)")
     parser.add_argument("--json", help="append one JSON line per model to this file")
     args = parser.parse_args()
-    first, end = (int(x) for x in args.seeds.split(":"))
-    if not (100 <= first < end <= 200):
-        raise ValueError(f"--seeds must lie within the development seeds 100:200 (got {args.seeds!r})")
+    first, end = dev_seeds(args.seeds)
     for model in args.models:
-        row = profile(model, first, end - first)
-        print(json.dumps(row))
-        if args.json:
-            with Path(args.json).open("a") as f:
-                f.write(json.dumps(row) + "\n")
+        print_rows([profile(model, first, end - first)], args.json)
 
 
 if __name__ == "__main__":
