@@ -79,9 +79,10 @@ def compiled_calls(policy: NMPCPolicy) -> tuple[CTimer, CTimer]:
     if hasattr(solver.backend, "_solve_c"):
         timer.wrap(solver.backend, "_solve_c", also=qp_timer)
     # the per-step glue in C (controllers.glue; its shift calls the model step from C, not through _fun)
-    for glue, calls in ((solver.glue, ("_apply", "_shift")), (policy._glue, ("_peaks_plan", "_peaks_state"))):
-        if glue is not None:
-            for attr in calls:
+    for glue, calls in ((solver.glue, ("_apply", "_check", "_shift")), (policy._glue, ("_peaks_plan", "_peaks_state")),
+                        (getattr(policy, "_action_glue", None), ("_call",))):
+        for attr in calls:
+            if hasattr(glue, attr):  # (None: no glue; the bench also times older trees, without some calls)
                 timer.wrap(glue, attr)
     if policy._glue is not None:
         calls = policy._glue._observe

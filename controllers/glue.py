@@ -14,7 +14,8 @@ one of the numpy code to the bit (``tests/unit/controllers/test_glue.py``):
   (:class:`~controllers.plan_check.Envelope` turns them into its verdict);
 - :meth:`StepGlue.apply`: the QP solution's finiteness, max |z| and the full step on the guess
   (:meth:`StageQP.deltas`);
-- :meth:`StepGlue.shift`: the guess shifted with x_N from the compiled model step (:meth:`RTISolver.shift`).
+- :meth:`StepGlue.shift`: the guess shifted with x_N from the compiled model step (:meth:`RTISolver.shift`);
+- :class:`ActionGlue`: u_0 to the env's normalised action (:meth:`NMPCPolicy._action <controllers.policy.NMPCPolicy>`).
 
 The numpy code stays: it is the path without a C compiler and for the cases the C does not cover
 (the scenario's known paths, a reference trajectory), and the reference the tests compare with.
@@ -30,6 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from uav_perception_env.observation import ObservationLayout
+from uav_perception_env.platform import Platform
+from uav_perception_env.simulator import ACTION_MODES
 from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL
 
 from .build import cache_key, compile_shared, cpu_identity, load_library
@@ -60,7 +63,7 @@ def glue_library() -> ctypes.CDLL:
 
     lib = load_library(compile_shared("rti_glue", cache_key(SOURCE.read_text(), repr(FLAGS), cpu_identity()),
                                       write_source, FLAGS))
-    for name in ("glue_apply", "glue_shift", "glue_peaks"):  # glue_observe returns nothing
+    for name in ("glue_apply", "glue_shift", "glue_peaks", "glue_action"):  # glue_observe returns nothing
         getattr(lib, name).restype = ctypes.c_int
     return lib
 
@@ -163,20 +166,53 @@ class StepGlue:
         self._norm = np.zeros(1)
         self._keep = (qp, parts, xs, ws, ps, model, model_in, model_out)
         self._scales = (qp.scale_x, np.ascontiguousarray(qp.scale_u), np.ascontiguousarray(qp.scale_s))
-        self._apply = functools.partial(lib.glue_apply, n, nx, nu, ns, *(_ptr(a) for a in parts),
-                                        *(_ptr(s) for s in self._scales), _ptr(xs), _ptr(ws), _ptr(self._norm))
+        call = functools.partial(lib.glue_apply, n, nx, nu, ns, *(_ptr(a) for a in parts),
+                                 *(_ptr(s) for s in self._scales), _ptr(xs), _ptr(ws), _ptr(self._norm))
+        self._apply = functools.partial(call, 1)
+        self._check = functools.partial(call, 0)
         fun = ctypes.cast(model._fun, ctypes.c_void_p)
         arg, res, iw, w, _ = model._call
         self._shift = functools.partial(lib.glue_shift, n, nx, nu + ns, ps.shape[1], _ptr(xs), _ptr(ws), _ptr(ps),
                                         fun, arg, res, iw, w, *(_ptr(a) for a in model_in), _ptr(model_out))
 
-    def apply(self) -> float | None:
-        """The full step of the QP solution in ``parts`` (x, u, s) on the guess; max |z|, or ``None`` (guess
-        untouched) if an entry is not finite."""
-        if not self._apply():
+    def apply(self, step: bool = True) -> float | None:
+        """The full step of the QP solution in ``parts`` (x, u, s) on the guess (``step=False``: only the check);
+        max |z|, or ``None`` (guess untouched) if an entry is not finite."""
+        if not (self._apply() if step else self._check()):
             return None
         return float(self._norm[0])
 
     def shift(self) -> int:
         """:meth:`RTISolver.shift` of the guess (u_{N-1} repeated, x_N propagated); the model step's flag."""
         return int(self._shift())
+
+
+class ActionGlue:
+    """u_0 = gamma_dot to the env's normalised action, the numpy operations of ``NMPCPolicy._action`` in C.
+
+    Rate mode: the rotor-rate command sqrt(clip(gamma + u_0 dt, omega_min^2, omega_max^2)) through
+    :func:`~uav_perception_env.spaces.rate_action`; acceleration mode: Omega_dot = u_0 / (2 Omega) through
+    :func:`~uav_perception_env.spaces.acceleration_action`; both clipped to [-1, 1], float32.
+    """
+
+    def __init__(self, platform: Platform, action_mode: str, control_period: float) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"ActionGlue: action_mode must be one of {ACTION_MODES} (got {action_mode!r})")
+        k = platform.num_rotors
+        self.u, self.gamma = np.zeros(k), np.zeros(k)
+        self._out = np.zeros(k, dtype=np.float32)
+        # the Python floats of _action: omega_min**2 and omega_max - omega_min are rounded as there
+        self._c = np.array([control_period, platform.omega_min**2, platform.omega_max**2, platform.omega_min,
+                            platform.omega_max - platform.omega_min, platform.omega_dot_max, platform.omega_dot_min],
+                           dtype=np.float64)
+        self._call = functools.partial(glue_library().glue_action, k, int(action_mode == "acceleration"),
+                                       _ptr(self.u), _ptr(self.gamma), _ptr(self._c),
+                                       self._out.ctypes.data_as(ctypes.POINTER(ctypes.c_float)))
+
+    def __call__(self, u0: np.ndarray, x0: np.ndarray) -> np.ndarray | None:
+        """The action (K,) float32 for u_0 (K,) at the state x_0; ``None`` where u_0 is not finite."""
+        np.copyto(self.u, u0)
+        np.copyto(self.gamma, x0[GAMMA_START:])
+        if not self._call():
+            return None
+        return self._out.copy()

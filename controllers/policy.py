@@ -40,7 +40,7 @@ from uav_perception_env.state import GAMMA_START, hover_state
 
 from .baselines import GeometricBaseline
 from .disturbance import ModelErrorObserver
-from .glue import ObservationGlue
+from .glue import ActionGlue, ObservationGlue
 from .ocp import OCPOptions, PerceptionOCP
 from .plan_check import PlanCheck
 from .prediction import PREDICTIONS, horizon_parameters, unpack
@@ -137,6 +137,8 @@ class NMPCPolicy:
         self._glue = (ObservationGlue(layout, self.ocp.params, horizon, self.config.ocp.dt, self.solver.ps,
                                       self.solver.xs, self.config.plan_check.first_node(horizon))
                       if self.solver.glue is not None else None)
+        self._action_glue = (ActionGlue(platform, self.config.action_mode, self.config.control_period)
+                             if self._glue is not None else None)
         self.scenario = scenario
         self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
                                             self.config.disturbance_time_constant)
@@ -367,6 +369,10 @@ class NMPCPolicy:
 
     def _action(self, u0: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """Map u_0 = gamma_dot to the env's normalised action (exact inverse of the plant's mapping)."""
+        if self._action_glue is not None:  # the same operations in C (controllers.glue.ActionGlue)
+            action = self._action_glue(u0, x0)
+            if action is not None:
+                return action
         pf = self.platform
         gamma = np.maximum(x0[GAMMA_START:], 0.0)
         if not np.isfinite(np.add.reduce(u0)):

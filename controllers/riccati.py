@@ -218,6 +218,10 @@ class RiccatiSettings:
         return cls(step_tol=1e-2, mu0=0.1, dual_floor=0.1)
 
 
+# the solver's return code -> (QPStatus, the name in the message)
+_STATUS_NAMES = {int(c): (QP_STATUS[c], c.name.lower()) for c in RiccatiStatus}
+
+
 def _ptr(a: np.ndarray, ctype=ctypes.c_double):
     return a.ctypes.data_as(ctypes.POINTER(ctype))
 
@@ -263,6 +267,15 @@ class RiccatiBackend:
     def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The solver's output buffers x ((N+1) n_x), u (N n_u), s (N n_s), scaled, overwritten by each solve."""
         return self._parts
+
+    def solve_in_place(self) -> tuple[QPStatus, int, float, str]:
+        """Solve the bound QP and leave the solution in :attr:`solution_parts`: (status, iterations, inequality
+        residual, message) as :meth:`solve` reports them, less its check that the solution is finite (the
+        caller's, e.g. :meth:`controllers.glue.StepGlue.apply`), without stacking z."""
+        code = int(self._solve_c())
+        info = self._info
+        status, name = _STATUS_NAMES[code]
+        return status, int(info[1]), float(info[3]), f"riccati {name}, mu {info[2]:.2e}"
 
     def solve(self) -> QPResult:
         """Solve the bound QP; ``z`` is (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) stacked, scaled."""

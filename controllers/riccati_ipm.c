@@ -63,9 +63,7 @@ typedef struct {
 
 /* per-stage workspace */
 typedef struct {
-    double P[NX][NXP];     /* cost-to-go Hessian at x_k (symmetric, full) */
     double p[NX];
-    double M[NZ][NZP];     /* augmented stage Hessian after slack elimination */
     double m[NZ];          /* stage linear term (RHS) */
     double L[NU][NU];      /* Cholesky of Quu */
     double K[NU][NXP];
@@ -182,7 +180,8 @@ static inline void stage_rows(int k, int N, const double *xk, const double *uk, 
 long long riccati_ipm_work_size(int N) {
     if (N < 1) return -1;
     long long n1 = (long long)N + 1;
-    long long need = n1 * (long long)STAGE_DOUBLES + n1 * MROW * 9 + n1 * NX + (long long)N * (NU + 2 * NS + NX * NXP) + MROW + 16;
+    long long need = n1 * (long long)STAGE_DOUBLES + n1 * MROW * 9 + n1 * NX + (long long)N * (NU + 2 * NS + NX * NXP) + MROW +
+                     NZ * NZP + 2 * NX * NXP + 16;
     long long widest = NX * NX > NG * NZ ? NX * NX : NG * NZ;
     if (widest < MROW) widest = MROW;
     if (need > INT_MAX / 2 || n1 * widest > INT_MAX / 2) return -1;
@@ -272,6 +271,11 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
     double *srel = dta + (size_t)(N + 1) * MROW; /* 1: slack with Z = z = 0, its rows dropped */
     double *apad = srel + (size_t)N * NS;          /* A_k with rows padded to NXP */
     double *g = apad + (size_t)N * NX * NXP;       /* the MROW row values of one stage */
+    /* the augmented stage Hessian M = H + G'DG of the stage being factorised, and the cost-to-go Hessians
+     * P_k, P_{k+1} (symmetric, full): each is read by its own and the next stage only, so one scratch and
+     * two alternating buffers instead of one per stage keep the solver's working set in the caches */
+    double(*Ms)[NZP] = (double(*)[NZP])(g + MROW);
+    double(*Pbuf)[NX][NXP] = (double(*)[NX][NXP])(g + MROW + NZ * NZP);
 
     /* bounds and masks */
     for (int k = 0; k <= N; k++) {
@@ -389,13 +393,15 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
              * updates skip the exact zeros of a row (a's outside its column span, zero entries) */
             for (int k = N; k >= 0; k--) {
                 stage_ws *W = ws + k;
+                double(*Pk)[NXP] = Pbuf[k & 1];
+                const double(*Pn)[NXP] = (const double(*)[NXP])Pbuf[(k + 1) & 1];
                 const double *xk = x + k * NX;
                 const double *Qk = Q + (size_t)k * NX * NX, *qk = q + k * NX;
                 const double *Ck = C + (size_t)(k < N ? k : 0) * NG * NX, *Dk = D + (size_t)(k < N ? k : 0) * NG * NU;
                 if (pass == 0) {
-                    memset(W->M, 0, sizeof(W->M));
+                    memset(Ms, 0, sizeof(double) * NZ * NZP);
                     for (int i = 0; i < NX; i++)
-                        for (int j = 0; j < NX; j++) W->M[i][j] = Qk[i * NX + j];
+                        for (int j = 0; j < NX; j++) Ms[i][j] = Qk[i * NX + j];
                 }
                 for (int i = 0; i < NX; i++) {
                     double v = qk[i];
@@ -406,7 +412,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 if (k < N) {
                     const double *uk = u + k * NU, *sk = s + k * NS;
                     for (int i = 0; i < NU; i++) {
-                        if (pass == 0) W->M[NX + i][NX + i] += R[k * NU + i];
+                        if (pass == 0) Ms[NX + i][NX + i] += R[k * NU + i];
                         W->m[NX + i] = R[k * NU + i] * uk[i] + r[k * NU + i];
                     }
                     for (int j = 0; j < NS; j++) {
@@ -430,7 +436,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                             for (int a = lo; a < hi; a++) {
                                 double ra = Dr * row[a];
                                 if (ra == 0.0) continue;
-                                for (int c = 0; c < NZP; c++) W->M[a][c] += ra * row[c];
+                                for (int c = 0; c < NZP; c++) Ms[a][c] += ra * row[c];
                             }
                         for (int a = lo; a < hi; a++) W->m[a] += y * row[a];
                         int j = sidx[i];
@@ -445,11 +451,11 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     for (int i = 0; i < NU; i++) {
                         int iu = NG + i, il = NG + NU + i;
                         if (ak[iu] > 0.5) {
-                            if (pass == 0) W->M[NX + i][NX + i] += lk[iu] / tk[iu];
+                            if (pass == 0) Ms[NX + i][NX + i] += lk[iu] / tk[iu];
                             W->m[NX + i] += lk[iu] + wk[iu];
                         }
                         if (ak[il] > 0.5) {
-                            if (pass == 0) W->M[NX + i][NX + i] += lk[il] / tk[il];
+                            if (pass == 0) Ms[NX + i][NX + i] += lk[il] / tk[il];
                             W->m[NX + i] -= lk[il] + wk[il];
                         }
                     }
@@ -464,7 +470,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                             for (int a = lo; a < hi; a++) {
                                 double ca = W->cs[j][a] * inv;
                                 if (ca == 0.0) continue;
-                                for (int c = 0; c < NZP; c++) W->M[a][c] -= ca * W->cs[j][c];
+                                for (int c = 0; c < NZP; c++) Ms[a][c] -= ca * W->cs[j][c];
                             }
                         for (int a = lo; a < hi; a++) W->m[a] -= W->cs[j][a] * inv * zsv[j];
                     }
@@ -475,11 +481,11 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     for (int i = 0; i < NBX; i++) {
                         int iu = o + i, il = o + NBX + i, j = idxbx[i];
                         if (ak[iu] > 0.5) {
-                            if (pass == 0) W->M[j][j] += lk[iu] / tk[iu];
+                            if (pass == 0) Ms[j][j] += lk[iu] / tk[iu];
                             W->m[j] += lk[iu] + wk[iu];
                         }
                         if (ak[il] > 0.5) {
-                            if (pass == 0) W->M[j][j] += lk[il] / tk[il];
+                            if (pass == 0) Ms[j][j] += lk[il] / tk[il];
                             W->m[j] -= lk[il] + wk[il];
                         }
                     }
@@ -488,7 +494,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 if (k == N) {
                     if (pass == 0)
                         for (int i = 0; i < NX; i++)
-                            for (int j = 0; j < NXP; j++) W->P[i][j] = j < i ? W->M[j][i] : (j < NX ? W->M[i][j] : 0.0);
+                            for (int j = 0; j < NXP; j++) Pk[i][j] = j < i ? Ms[j][i] : (j < NX ? Ms[i][j] : 0.0);
                     for (int i = 0; i < NX; i++) W->p[i] = W->m[i];
                     continue;
                 }
@@ -502,7 +508,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                         for (int j = 0; j < NXP; j++) acc[j] = 0.0;
                         for (int j = 0; j < NU; j++) accb[j] = 0.0;
                         for (int l = 0; l < NX; l++) {
-                            double pil = Wn->P[i][l];
+                            double pil = Pn[i][l];
                             for (int j = 0; j < NXP; j++) acc[j] += pil * Ap[l][j];
                             for (int j = 0; j < NU; j++) accb[j] += pil * Bk[l * NU + j];
                         }
@@ -511,8 +517,8 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     }
                     double Quu[NU][NU];
                     for (int i = 0; i < NU; i++) {
-                        for (int j = 0; j < NU; j++) Quu[i][j] = W->M[NX + i][NX + j];
-                        for (int j = 0; j < NXP; j++) W->Qux[i][j] = j < NX ? W->M[NX + i][j] : 0.0;
+                        for (int j = 0; j < NU; j++) Quu[i][j] = Ms[NX + i][NX + j];
+                        for (int j = 0; j < NXP; j++) W->Qux[i][j] = j < NX ? Ms[NX + i][j] : 0.0;
                     }
                     for (int l = 0; l < NX; l++) /* Quu += B' P B, Qux += B' P A */
                         for (int i = 0; i < NU; i++) {
@@ -544,7 +550,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                     if (k > 0) { /* P = M_xx + A' P A + Qux' K, row by row, then its upper triangle mirrored */
                         for (int i = 0; i < NX; i++) {
                             double acc[NXP];
-                            for (int j = 0; j < NXP; j++) acc[j] = j < NX ? W->M[i][j] : 0.0;
+                            for (int j = 0; j < NXP; j++) acc[j] = j < NX ? Ms[i][j] : 0.0;
                             for (int l = 0; l < NX; l++) {
                                 double ali = Ap[l][i];
                                 if (ali == 0.0) continue;
@@ -554,10 +560,10 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                                 double qi = W->Qux[l][i];
                                 for (int j = 0; j < NXP; j++) acc[j] += qi * W->K[l][j];
                             }
-                            for (int j = 0; j < NXP; j++) W->P[i][j] = acc[j];
+                            for (int j = 0; j < NXP; j++) Pk[i][j] = acc[j];
                         }
                         for (int i = 0; i < NX; i++)
-                            for (int j = i + 1; j < NX; j++) W->P[j][i] = W->P[i][j];
+                            for (int j = i + 1; j < NX; j++) Pk[j][i] = Pk[i][j];
                     }
                 }
                 /* linear terms */
@@ -583,7 +589,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             for (int i = 0; i < NX; i++) dx[i] = 0.0;
             for (int k = 0; k < N; k++) {
                 stage_ws *W = ws + k;
-                const double *Ak = A + (size_t)k * NX * NX, *Bk = B + (size_t)k * NX * NU;
+                const double *Ak = apad + (size_t)k * NX * NXP, *Bk = B + (size_t)k * NX * NU; /* A_k, padded */
                 double *dxk = dx + k * NX, *duk = du + k * NU;
                 for (int i = 0; i < NU; i++) {
                     double v = W->kff[i];
@@ -592,7 +598,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 }
                 for (int i = 0; i < NX; i++) {
                     double v = 0.0;
-                    for (int j = sp.a_lo[i]; j < sp.a_hi[i]; j++) v += Ak[i * NX + j] * dxk[j];
+                    for (int j = sp.a_lo[i]; j < sp.a_hi[i]; j++) v += Ak[i * NXP + j] * dxk[j];
                     for (int j = sp.b_lo[i]; j < sp.b_hi[i]; j++) v += Bk[i * NU + j] * duk[j];
                     dx[(k + 1) * NX + i] = v;
                 }

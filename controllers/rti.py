@@ -30,6 +30,9 @@ from .qp_structure import SparseQP
 from .riccati import RiccatiSettings
 from .weights import NMPCWeights
 
+_SOLVED = frozenset((QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE))
+_USABLE = frozenset(s for s in QPStatus if s.usable)
+
 
 @dataclass(frozen=True)
 class RTIOptions:
@@ -118,8 +121,8 @@ class RTISolver:
         # the per-step glue in C (controllers.glue) where the linearisation, the model step and the QP are compiled
         parts = getattr(self.backend, "solution_parts", None)
         self.glue: StepGlue | None = None
-        if (self.options.glue and self.stagewise and parts is not None and self._F_native is not None
-                and self.stage.compiled):
+        if (self.options.glue and self.stagewise and parts is not None and hasattr(self.backend, "solve_in_place")
+                and self._F_native is not None and self.stage.compiled):
             self.glue = StepGlue(self.stage.qp, parts, self.xs, self.ws, self.ps, self._F_native, self._F_in,
                                  self._F_out[0])
         self._is_setup = False
@@ -241,6 +244,8 @@ class RTISolver:
         if not (self._finite and np.isfinite(np.add.reduce(x0))):
             return StepInfo(QPStatus.NON_FINITE, False, times={"feedback": time.perf_counter() - t0, "qp": 0.0},
                             message="non-finite linearisation or state")
+        if self.glue is not None:
+            return self._feedback_glue(x0, t0)
         try:
             res: QPResult = self._solve_qp(x0)
         except Exception as exc:  # a backend must not take the controller down
@@ -269,6 +274,27 @@ class RTISolver:
         t1 = time.perf_counter()
         return StepInfo(res.status, accepted, res.iterations, 1, res.primal_residual, step_norm,
                         {"feedback": t1 - t0, "qp": res.solve_time}, res.message)
+
+    def _feedback_glue(self, x0: np.ndarray, t0: float) -> StepInfo:
+        """:meth:`feedback` on the Riccati solver's own buffers: its status, then the finiteness check and the step
+        on the guess in one C call (:meth:`~controllers.glue.StepGlue.apply`); the same decisions as the general
+        path (a usable status with a non-finite solution is ``NON_FINITE``, the guess untouched)."""
+        self.stage.qp.set_initial_state(x0, self.xs[0])
+        t_qp = time.perf_counter()
+        status, iterations, residual, message = self.backend.solve_in_place()
+        t_solved = time.perf_counter()
+        usable = status in _USABLE
+        accepted = status in _SOLVED or (usable and residual <= self.options.accept_primal_residual)
+        norm = self.glue.apply(accepted)
+        if norm is None:
+            if usable:
+                status = QPStatus.NON_FINITE
+            accepted, norm = False, float("nan")
+        elif not accepted:
+            norm = float("nan")
+        self._y = None
+        return StepInfo(status, accepted, iterations, 1, residual, norm,
+                        {"feedback": time.perf_counter() - t0, "qp": t_solved - t_qp}, message)
 
     def step(self, x0: np.ndarray) -> StepInfo:
         """One RTI step: prepare then feedback (the caller shifts afterwards)."""

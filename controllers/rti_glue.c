@@ -9,6 +9,7 @@
  *   glue_apply       the QP solution's finiteness, max |z| and the full step on the guess (StageQP.deltas)
  *   glue_shift       the guess moved one interval, x_N propagated by the compiled model step (RTISolver.shift)
  *   glue_peaks       the largest |v_j|, |omega_j| and the smallest cos(tilt) of a run of states (Envelope)
+ *   glue_action      u_0 = gamma_dot to the env's normalised action (policy.NMPCPolicy._action)
  *
  * No allocation, no global state: safe to call from several threads on different buffers.
  */
@@ -101,8 +102,8 @@ void glue_observe(const double *obs, const long long *o_state, int num_rotors, d
 }
 
 /* The QP solution in the Riccati solver's buffers x (N+1, nx), u (N, nu), s (N, ns): returns 0 and leaves xs, ws
- * untouched if an entry is not finite; else xs += x * scale_x, ws[:, :nu] += u * scale_u,
- * ws[:, nu:] += s * scale_s, *norm = max(|x|, |u|, |s|), and returns 1. */
+ * untouched if an entry is not finite; else *norm = max(|x|, |u|, |s|), and where apply, xs += x * scale_x,
+ * ws[:, :nu] += u * scale_u, ws[:, nu:] += s * scale_s; returns 1. */
 static int all_finite_max(long long n, const double *a, double *m)
 {
     for (long long i = 0; i < n; i++) {
@@ -117,12 +118,15 @@ static int all_finite_max(long long n, const double *a, double *m)
 
 int glue_apply(int N, int nx, int nu, int ns, const double *zx, const double *zu, const double *zs,
                const double *scale_x, const double *scale_u, const double *scale_s, double *xs, double *ws,
-               double *norm)
+               double *norm, int apply)
 {
     double m = 0.0;
     if (!all_finite_max((long long)(N + 1) * nx, zx, &m) || !all_finite_max((long long)N * nu, zu, &m) ||
         !all_finite_max((long long)N * ns, zs, &m))
         return 0;
+    *norm = m;
+    if (!apply)
+        return 1;
     for (int k = 0; k <= N; k++)
         for (int i = 0; i < nx; i++)
             xs[k * nx + i] += zx[k * nx + i] * scale_x[i];
@@ -133,7 +137,6 @@ int glue_apply(int N, int nx, int nu, int ns, const double *zx, const double *zu
         for (int i = 0; i < ns; i++)
             ws[k * nw + nu + i] += zs[k * ns + i] * scale_s[i];
     }
-    *norm = m;
     return 1;
 }
 
@@ -183,5 +186,36 @@ int glue_peaks(int M, int nx, const double *x, double *out)
     out[0] = speed;
     out[1] = rate;
     out[2] = c;
+    return 1;
+}
+
+/* numpy's maximum and minimum: the first argument where it is NaN (NaN propagates) */
+static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
+static double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
+
+/* NMPCPolicy._action's numpy operations: u (K) = gamma_dot, g (K) = the rotor part of x_0 (gamma).
+ * c: control period, omega_min^2, omega_max^2, omega_min, omega_max - omega_min, omega_dot_max, omega_dot_min.
+ * rate mode (acceleration 0): sqrt(clip(max(g, 0) + u dt, omega_min^2, omega_max^2)) mapped by spaces.rate_action;
+ * acceleration mode: u / (2 sqrt(max(max(g, 0), omega_min^2))) by spaces.acceleration_action; clipped to [-1, 1]
+ * into out (float32). Returns 0 (out untouched) where the sum of u is not finite (the caller's hover case). */
+int glue_action(int K, int acceleration, const double *u, const double *g, const double *c, float *out)
+{
+    double sum = 0.0;
+    for (int i = 0; i < K; i++)
+        sum += u[i];
+    if (!isfinite(sum))
+        return 0;
+    for (int i = 0; i < K; i++) {
+        double gamma = np_max(g[i], 0.0), a;
+        if (!acceleration) {
+            double gamma_next = gamma + u[i] * c[0];
+            double cmd = sqrt(np_min(np_max(gamma_next, c[1]), c[2]));
+            a = 2.0 * (cmd - c[3]) / c[4] - 1.0;
+        } else {
+            double od = u[i] / (2.0 * sqrt(np_max(gamma, c[1])));
+            a = od >= 0 ? od / c[5] : -od / c[6];
+        }
+        out[i] = (float)np_min(np_max(a, -1.0), 1.0);
+    }
     return 1;
 }

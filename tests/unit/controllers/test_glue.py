@@ -1,5 +1,7 @@
 """The per-step glue in C (controllers.glue) computes what the numpy code computes, to the bit."""
 
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,10 +9,11 @@ import pytest
 import uav_perception_env  # noqa: F401
 from controllers import NMPCConfig, NMPCPolicy, RTIOptions
 from controllers.build import compiler_available
-from controllers.glue import ObservationGlue
+from controllers.glue import ActionGlue, ObservationGlue
 from controllers.ocp import ParameterLayout
 from controllers.plan_check import PlanCheck
 from controllers.prediction import horizon_parameters, unpack
+from controllers.qp import QPStatus
 from uav_perception_env.presets import quad_x
 
 pytestmark = pytest.mark.skipif(not compiler_available(), reason="the glue is compiled C (needs gcc)")
@@ -137,3 +140,53 @@ def test_non_finite_solution_and_model_step_leave_the_guess_as_the_numpy_code_do
                                                                             equal_nan=True)
     assert np.array_equal(fast.solver.xs[-1], fast.solver.xs[-2])
 
+
+
+@pytest.mark.parametrize("mode", ["rate", "acceleration"])
+def test_action_glue_is_the_numpy_action_to_the_bit(mode):
+    pf, period = quad_x(), 0.015
+    glue = ActionGlue(pf, mode, period)
+    # NMPCPolicy._action's numpy code on a stand-in policy without the glue (u_0 finite: no hover case)
+    numpy_policy = SimpleNamespace(platform=pf, config=SimpleNamespace(action_mode=mode, control_period=period),
+                                   _action_glue=None)
+    rng = np.random.default_rng(5)
+    x0 = np.zeros(13 + pf.num_rotors)
+    for i in range(3000):
+        omega = rng.uniform(0.5 * pf.omega_min, 1.2 * pf.omega_max, pf.num_rotors)
+        x0[13:] = omega**2 * rng.choice([1.0, -1.0], pf.num_rotors, p=[0.9, 0.1])  # a negative gamma: clipped at 0
+        u0 = rng.normal(size=pf.num_rotors) * rng.choice([10.0, 1e3, 1e5])  # inside, near and beyond the bounds
+        if i % 7 == 0:
+            u0[rng.integers(pf.num_rotors)] = (pf.omega_max**2 - x0[13]) / period  # exactly at omega_max
+        want = NMPCPolicy._action(numpy_policy, u0, x0)
+        got = glue(u0, x0)
+        assert got.dtype == np.float32 and np.array_equal(got, want)
+    u0[1] = np.nan  # not finite: the policy's hover case, left to the numpy code
+    assert glue(u0, x0) is None
+    with pytest.raises(ValueError, match="action_mode"):
+        ActionGlue(pf, "thrust", period)
+
+
+def test_feedback_on_the_solver_buffers_rejects_a_non_finite_or_inaccurate_solution():
+    policy, *_ = _rollout("UAVPerception/Follow-v0", True, 3)
+    solver, backend = policy.solver, policy.solver.backend
+    x0 = solver.xs[0] + 0.01
+    info = backend._info
+    for code, residual, nan, want in ((0, 0.0, True, QPStatus.NON_FINITE),  # solved, but a NaN in the solution
+                                      (1, 1.0, False, QPStatus.MAX_ITERATIONS),  # capped, residual above 5e-2
+                                      (1, 1e-3, False, QPStatus.MAX_ITERATIONS)):  # capped, residual accepted
+        guess = solver.xs.copy(), solver.ws.copy()
+
+        def fake(code=code, residual=residual, nan=nan):
+            info[1], info[2], info[3] = 30, 1e-3, residual
+            backend.solution_parts[0][:] = np.nan if nan else 0.0
+            backend.solution_parts[1][:] = 0.0
+            backend.solution_parts[2][:] = 0.0
+            return code
+
+        backend._solve_c = fake
+        solver.prepare()
+        step = solver.feedback(x0)
+        assert step.status is want and step.qp_iterations == 30 and step.primal_residual == residual
+        assert step.accepted == (residual < 5e-2 and not nan)
+        assert np.array_equal(solver.xs, guess[0]) and np.array_equal(solver.ws, guess[1])  # a zero step or none
+        assert step.accepted == np.isfinite(step.step_norm)
