@@ -31,9 +31,11 @@ median survival factors exp(r_task) of steps 0-52 and 106-158), and the policies
 (:func:`bound_excess`): a cost that does not fade with the task terms and whose gradient points back inside
 the bound. ``p`` is the env's ``obstacle_proximity`` cost (``-info["reward_terms"]["obstacle_proximity"]``,
 w_obs sum_l max(0, d_min - d_l) / d_min, target included), priced once more outside at ``proximity_price`` k
-for the same reason: the development episodes that end early end in collisions with the (moving) obstacles.
+for the same reason: the development episodes that end early end in collisions with the (moving) obstacles
+(k per run, or per stage with ``proximity_prices``).
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
-anchor ramps its penalties after hovering is learnt), e.g. by fine-tuning a flying run.
+anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
+stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
 
 :class:`CurriculumConfig` schedules stages by env steps: stage k starts at ``stage_steps[k]`` and trains on
 the registered id's scenario randomization and plant perturbation scaled by ``difficulties[k]``
@@ -78,7 +80,10 @@ class CurriculumConfig:
         excess_penalties: per stage, the price c >= 0 of the bounds' relative excess, outside the exponential
             (module docstring); empty: 0 in every stage.
         proximity_price: k >= 0, the multiple of the env's ``obstacle_proximity`` cost priced outside the
-            exponential (module docstring).
+            exponential (module docstring), in every stage.
+        proximity_prices: per stage, k >= 0 instead of ``proximity_price`` (which must then be 0); empty: the
+            run's ``proximity_price`` in every stage. With ``excess_penalties`` it lets one run from scratch price
+            the bounds and the obstacles only in its later stages, once the policy flies.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -92,6 +97,7 @@ class CurriculumConfig:
     termination_penalty: float = 10.0
     excess_penalties: tuple[float, ...] = ()
     proximity_price: float = 0.0
+    proximity_prices: tuple[float, ...] = ()
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -113,6 +119,15 @@ class CurriculumConfig:
         if not all(np.isfinite(c) and c >= 0 for c in self.excess_penalties):
             raise ConfigError(f"CurriculumConfig.excess_penalties must be finite and >= 0 "
                               f"(got {self.excess_penalties})")
+        if len(self.proximity_prices) not in (0, k):
+            raise ConfigError(f"CurriculumConfig.proximity_prices needs one entry per stage ({k}) or none "
+                              f"(got {len(self.proximity_prices)})")
+        if not all(np.isfinite(p) and p >= 0 for p in self.proximity_prices):
+            raise ConfigError(f"CurriculumConfig.proximity_prices must be finite and >= 0 "
+                              f"(got {self.proximity_prices})")
+        if self.proximity_prices and self.proximity_price != 0:
+            raise ConfigError(f"CurriculumConfig: give proximity_price (one for the run, got {self.proximity_price!r}) "
+                              f"or proximity_prices (per stage), not both")
         if isinstance(self.actor_delay, bool) or not isinstance(self.actor_delay, int) or self.actor_delay < 0:
             raise ConfigError(f"CurriculumConfig.actor_delay must be an int >= 0 (got {self.actor_delay!r})")
         for name in ("alive_bonus", "scale"):
@@ -134,6 +149,11 @@ class CurriculumConfig:
     def excess_penalty(self, stage: int) -> float:
         """Stage ``stage``'s price of the bounds' relative excess (0 without ``excess_penalties``)."""
         return float(self.excess_penalties[stage]) if self.excess_penalties else 0.0
+
+    def proximity_price_at(self, stage: int) -> float:
+        """Stage ``stage``'s multiple k of the ``obstacle_proximity`` cost (``proximity_prices[stage]``, else the
+        run's ``proximity_price``)."""
+        return float(self.proximity_prices[stage]) if self.proximity_prices else float(self.proximity_price)
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -220,14 +240,20 @@ class VectorSurvivalReward(NextStepAutoreset):
         cfg: the curriculum (its reward fields).
         penalty: this stage's violation weight w >= 0.
         excess_penalty: this stage's price c >= 0 of the bounds' relative excess (:func:`bound_excess`).
+        proximity_price: this stage's multiple k >= 0 of the ``obstacle_proximity`` cost; None: the run's
+            ``cfg.proximity_price``.
     """
 
-    def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0) -> None:
+    def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
+                 proximity_price: float | None = None) -> None:
         super().__init__(env)
-        for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty)):
+        proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
+        for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
+                            ("proximity_price", proximity_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
+        self.proximity_price = float(proximity_price)
         self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -239,7 +265,7 @@ class VectorSurvivalReward(NextStepAutoreset):
         terms = info["reward_terms"]
         n = violation_count(info["constraint_violations"])
         outside = (self.excess_penalty * bound_excess(self._world.metrics, self._platform)
-                   - self.cfg.proximity_price * terms["obstacle_proximity"])
+                   - self.proximity_price * terms["obstacle_proximity"])
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)
