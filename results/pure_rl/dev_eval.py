@@ -3,10 +3,12 @@
 World i of a batch reset with seed s plays the episode of ``uavpe evaluate --seeds s+i`` (the vector env seeds
 world i with s + i; ``tests/unit/training/test_lean_ppo.py`` holds the agent's observations equal). Per run:
 the fraction of episodes that ended early, the target-in-view fraction (IQM), the body-rate-or-speed violation
-fraction (IQM and mean) and the benchmark's constraint violation fraction (obstacle, speed or body rate; IQM),
-as ``training.evaluate.EpisodeStats`` defines them. For development seeds only (100-199); the held-out
-evaluation goes through ``uavpe benchmark``. With ``--pool LABEL`` a last row pools the episodes of all the
-models (e.g. the training seeds of one recipe: 4 x 100 episodes).
+fraction (IQM and mean), the obstacle violation fraction (IQM and mean) and the benchmark's constraint violation
+fraction (obstacle, speed or body rate; IQM), as ``training.evaluate.EpisodeStats`` defines them. The env is the
+run's own (its saved config: ``FollowRandom-v0``, ``FollowObstaclesRandom-v0``, ...; ``hover`` flies
+``FollowRandom-v0``). For development seeds only (100-199); the held-out evaluation goes through ``uavpe benchmark``.
+With ``--pool LABEL`` a last row pools the episodes of all the models (e.g. the training seeds of one recipe:
+4 x 100 episodes).
 
     python results/pure_rl/dev_eval.py --seeds 100:200 hover RUN_DIR[/best_model.zip] ... [--pool LABEL]
 """
@@ -57,19 +59,20 @@ def policy_steps(env, agent, band, first: int):
 
 def episode_metrics(model: str, first: int, count: int) -> dict[str, np.ndarray]:
     """Per episode, for ``model`` (see :func:`load_for_eval`): ``early`` (ended early), ``view``, ``rate_speed`` and
-    ``any`` (the fractions of the module docstring) and ``steps``."""
+    ``obstacle`` and ``any`` (the fractions of the module docstring) and ``steps``."""
     env, agent, band = load_for_eval(model, count)
     early = np.zeros(count, dtype=np.bool_)
-    steps, view, rate_speed, any_viol = (np.zeros(count) for _ in range(4))
+    steps, view, rate_speed, obstacle, any_viol = (np.zeros(count) for _ in range(5))
     for r, _, terminated, _, info in policy_steps(env, agent, band, first):
         cv = info["constraint_violations"]
         steps[r] += 1
         view[r] += info["target_in_fov"][r]
         rate_speed[r] += (cv["body_rate"] | cv["speed"])[r]
+        obstacle[r] += cv["obstacle"][r]
         any_viol[r] += (cv["body_rate"] | cv["speed"] | cv["obstacle"])[r]
         early |= r & terminated
-    return {"early": early, "view": view / steps, "rate_speed": rate_speed / steps, "any": any_viol / steps,
-            "steps": steps}
+    return {"early": early, "view": view / steps, "rate_speed": rate_speed / steps, "obstacle": obstacle / steps,
+            "any": any_viol / steps, "steps": steps}
 
 
 def summarize(e: dict[str, np.ndarray]) -> dict[str, float]:
@@ -77,6 +80,8 @@ def summarize(e: dict[str, np.ndarray]) -> dict[str, float]:
     return {"episodes": len(e["steps"]), "early_end_fraction": float(e["early"].mean()),
             "in_view_iqm": float(iqm(e["view"])), "rate_speed_violation_iqm": float(iqm(e["rate_speed"])),
             "rate_speed_violation_mean": float(np.mean(e["rate_speed"])),
+            "obstacle_violation_iqm": float(iqm(e["obstacle"])),
+            "obstacle_violation_mean": float(np.mean(e["obstacle"])),
             "constraint_violation_iqm": float(iqm(e["any"])), "mean_steps": float(e["steps"].mean())}
 
 
