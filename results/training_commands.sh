@@ -332,3 +332,18 @@ profile_solves; print(json.dumps({'load_before': os.getloadavg(), 'profile': [pr
 python bench/params_headroom.py --seeds 100:116 --rules random --out /tmp/headroom_random.json
 python bench/params_headroom.py --seeds 100:116 --rules "distance gain |e|,offset +0.2" --out results/params/headroom.json
 python bench/params_headroom.py --report --out results/params/headroom.json
+# ---- Pure RL under mismatch: obstacles (issue 14, the rest; docs/training.md "Pure RL under mismatch: obstacles";
+# helper purerl3, 2026-12-16 15:53- UTC, shared 2-core machine, load average 8-10 with other helpers' benchmarks):
+# the two-phase recipe of "Pricing the bounds" as ONE run from scratch on FollowObstaclesRandom-v0: the default
+# curriculum's four stages without a price, then the excess price c = 2 and the proximity price k = 1 from 8M env
+# steps (training.curriculum.CurriculumConfig.proximity_prices, per stage), c = 4 from 12M; no --init-model, no
+# actor delay. Four training seeds at once, one thread each, niced, 18M env steps each, capped at 4800 s.
+CUR='{"stage_steps": [0, 1000000, 2000000, 3000000, 8000000, 12000000], "difficulties": [0.0, 0.4, 0.7, 1.0, 1.0, 1.0],
+      "penalties": [0.1, 0.25, 0.5, 0.5, 0.5, 0.5], "excess_penalties": [0.0, 0.0, 0.0, 0.0, 2.0, 4.0],
+      "proximity_prices": [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]}'
+for s in 1000 1001 1002 1003; do  # four at once
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 18000000 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $s --max-seconds 4800 \
+      --out runs/fobr/single_s$s --curriculum "$CUR" &
+done; wait

@@ -27,7 +27,7 @@ EARLY_END_GOAL, IN_VIEW_GOAL, VIOLATION_MARGIN = 0.05, 0.9, 0.01
 
 def metrics(rows: pd.DataFrame) -> dict[str, float]:
     """The module docstring's metrics of the episodes ``rows``."""
-    early = rows["termination_reason"].fillna("").astype(str) != ""
+    early = rows["termination_reason"].astype(object).fillna("").astype(str) != ""
     rate_speed = ((rows["speed_violation_steps"] + rows["body_rate_violation_steps"]) / rows["steps"]).to_numpy()
     obstacle = (rows["obstacle_violation_steps"] / rows["steps"]).to_numpy()
     return {"episodes": len(rows), "early_end_fraction": float(early.mean()),
