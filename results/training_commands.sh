@@ -347,3 +347,24 @@ for s in 1000 1001 1002 1003; do  # four at once
       --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $s --max-seconds 4800 \
       --out runs/fobr/single_s$s --curriculum "$CUR" &
 done; wait
+# development evaluation (seeds 100-199; appended to results/pure_rl/dev_eval.jsonl), the learning curves
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr/single_s100{0,1,2,3}/final_model.zip \
+    --pool single_obstacles_pooled --json results/pure_rl/dev_eval.jsonl
+R=results/pure_rl/run_dirs  # copied small: config, curriculum, final model, eval
+python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_obstacles.png \
+    s1000=$R/single_obstacles_s1000 s1001=$R/single_obstacles_s1001 s1002=$R/single_obstacles_s1002 s1003=$R/single_obstacles_s1003
+# the held-out seeds 200-249, once: the NMPC row (15:57-16:25 UTC, beside the trainings) and the four final models
+# (17:09 UTC) in two invocations of the same code, their episodes.csv concatenated, then one report and the goals
+python -m training.cli benchmark --policy nmpc --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 --worlds 8 \
+    --threads 1 --out runs/heldout_obstacles/nmpc
+python -m training.cli benchmark --policy ppo_single_s1000=$R/single_obstacles_s1000/final_model.zip \
+    --policy ppo_single_s1001=$R/single_obstacles_s1001/final_model.zip \
+    --policy ppo_single_s1002=$R/single_obstacles_s1002/final_model.zip \
+    --policy ppo_single_s1003=$R/single_obstacles_s1003/final_model.zip \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 --out runs/heldout_obstacles/ppo
+O=results/pure_rl/heldout_obstacles
+{ cat runs/heldout_obstacles/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --pool ppo_single_pooled=ppo_single_s1000,ppo_single_s1001,ppo_single_s1002,ppo_single_s1003 \
+    --title "Pure RL (lean PPO, one run from scratch) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 200-249"
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_single_s --obstacles --json $O/goals.json
