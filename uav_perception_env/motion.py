@@ -59,11 +59,17 @@ class BodyPath:
     def from_valid_arrays(cls, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> BodyPath:
         """A path from arrays that already satisfy ``__post_init__``'s checks (float64, shapes (M,), (M, 3),
         (M, 3), finite, strictly increasing times), without checking them again: the randomized
-        scenarios build one per body at every reset from knots of a validated path."""
-        path = object.__new__(cls)
-        for name, arr in (("times", times), ("positions", positions), ("velocities", velocities)):
+        scenarios build one per body at every reset from knots of a validated path. The arrays are made
+        read-only."""
+        for arr in (times, positions, velocities):
             arr.setflags(write=False)
-            object.__setattr__(path, name, arr)
+        return cls.from_read_only_arrays(times, positions, velocities)
+
+    @classmethod
+    def from_read_only_arrays(cls, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> BodyPath:
+        """:meth:`from_valid_arrays` of arrays that are read-only already (views of a read-only array are)."""
+        path = object.__new__(cls)
+        path.__dict__.update(times=times, positions=positions, velocities=velocities)
         return path
 
     def state(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

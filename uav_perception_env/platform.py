@@ -225,11 +225,12 @@ class Platform:
         for arr in arrays.values():
             arr.setflags(write=False)
         shared = {name: getattr(self, name) for name in _SHARED_WHEN_SCALED}
+        names = tuple(arrays)
         plants = []
-        for w, (m, c) in enumerate(zip(mass.tolist(), thrust.tolist(), strict=True)):
+        for m, c, *rows in zip(mass.tolist(), thrust.tolist(), *arrays.values(), strict=True):
             plant = object.__new__(Platform)
             plant.__dict__.update(shared)
-            plant.__dict__.update({name: arr[w] for name, arr in arrays.items()}, mass=m, thrust_coefficient=c)
+            plant.__dict__.update(zip(names, rows, strict=True), mass=m, thrust_coefficient=c)
             plants.append(plant)
         return plants
 

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
-from numba.extending import register_jitable
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic, register_jitable
 
 from ._numba_cache import inlined
 
@@ -139,3 +142,59 @@ def seed_state(rng: np.random.Generator) -> np.uint64 | int:
     if type(bit_generator) is np.random.PCG64:
         return bit_generator.random_raw()
     return rng.integers(0, _UINT64_MAX, dtype=np.uint64, endpoint=True)
+
+
+# ---- NumPy generators called from compiled code ------------------------------------------------
+# A NumPy BitGenerator's C interface (numpy/random/bitgen.h) is a struct of its state pointer and four functions:
+# {void *state; uint64_t (*next_uint64)(void *); uint32_t (*next_uint32)(void *); double (*next_double)(void *);
+#  uint64_t (*next_raw)(void *)}. Generator.random, .integers and .bit_generator.random_raw call these.
+
+
+def _bitgen_function(index: int, result: types.Type, name: str):
+    """An intrinsic ``f(address) -> result`` that calls function ``index`` of the bitgen_t struct at ``address``
+    (uint64) on its state: what the Generator's methods call, the same draw and the same generator state after it."""
+
+    def typer(typingctx, address):
+        def codegen(context, builder, signature, args):
+            void_p = ir.IntType(8).as_pointer()
+            fields = builder.inttoptr(args[0], void_p.as_pointer())
+            function_type = ir.FunctionType(context.get_value_type(result), [void_p])
+            function = builder.bitcast(builder.load(builder.gep(fields, [ir.Constant(ir.IntType(32), index)])),
+                                       function_type.as_pointer())
+            return builder.call(function, [builder.load(fields)])
+        return result(types.uint64), codegen
+
+    typer.__name__ = name
+    return intrinsic(typer)
+
+
+bitgen_uint64 = _bitgen_function(1, types.uint64, "bitgen_uint64")
+bitgen_uint32 = _bitgen_function(2, types.uint32, "bitgen_uint32")
+bitgen_double = _bitgen_function(3, types.float64, "bitgen_double")
+
+
+def bitgen_addresses(rngs) -> np.ndarray:
+    """The addresses of the generators' bitgen_t structs (uint64 (W,)), for :func:`bitgen_double` and its kin.
+
+    Compiled code that calls them takes neither the generator's lock nor a reference to it: the caller holds the
+    generators for the call and uses each from one thread (as every env does with its ``np_random``)."""
+    return np.array([rng.bit_generator.ctypes.bit_generator.value for rng in rngs], dtype=np.uint64)
+
+
+@numba.njit(cache=True, nogil=True)
+def bitgen_integer(address, low, high):
+    """``Generator.integers(low, high + 1)`` (int64, high - low < 2**32 - 1) of the generator at ``address``: no
+    draw when low == high, else NumPy's Lemire rejection on 32-bit draws (``buffered_bounded_lemire_uint32``, the
+    bit generator's own buffer of a 64-bit output's halves), the same number and generator state."""
+    if high == low:
+        return low
+    span = np.uint64(high - low)
+    span_excl = span + np.uint64(1)
+    m = np.uint64(bitgen_uint32(address)) * span_excl
+    leftover = m & np.uint64(0xFFFFFFFF)
+    if leftover < span_excl:
+        threshold = (np.uint64(0xFFFFFFFF) - span) % span_excl
+        while leftover < threshold:
+            m = np.uint64(bitgen_uint32(address)) * span_excl
+            leftover = m & np.uint64(0xFFFFFFFF)
+    return low + np.int64(m >> _S32)

@@ -7,6 +7,7 @@ env samples from at every reset with its own ``np_random``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -16,9 +17,11 @@ import numpy as np
 from .errors import ConfigError, require
 from .motion import BodyPath, constant_velocity, path_state, waypoints
 from .named import resolve_named
+from .rng import bitgen_addresses, bitgen_double, bitgen_integer
 
 TASKS = ("follow", "track")
 MAX_OBSTACLE_DRAWS = 20
+MAX_OBSTACLES = 2**31  # obstacle_count's bound (its draw takes 32-bit integers, rng.bitgen_integer)
 _T0 = np.zeros(1)  # the knot time of a drawn obstacle (read-only, shared)
 _T0.setflags(write=False)
 _NEAR = 1e-9  # relative band around the obstacles' minimum start distance decided with np.linalg.norm
@@ -34,22 +37,6 @@ def facing_yaw(target: np.ndarray, start: np.ndarray) -> np.ndarray:
     """Yaw [rad] that faces ``target`` from ``start`` (arrays (..., 3)): the start yaw of section 5.2."""
     rel = target - start
     return np.arctan2(rel[..., 1], rel[..., 0])
-
-
-@numba.njit(cache=True)
-def _path_positions(times, positions, velocities, which, ts, out):
-    """Position at time ``ts[i]`` of the path with knot times ``times`` (M,), knot velocities ``velocities``
-    (M, 3) and knot positions ``positions[which[i]]`` (P, M, 3) into ``out[i]``:
-    :func:`~uav_perception_env.motion.path_state`, compiled without fastmath, the same bits as ``BodyPath.state``."""
-    m = times.shape[0]
-    t_knots, p_knots, v_knots = np.empty((1, 1, m)), np.empty((1, 1, m, 3)), np.empty((1, 1, m, 3))
-    t_knots[0, 0] = times
-    v_knots[0, 0] = velocities
-    body = np.empty(9)
-    for i in range(ts.shape[0]):
-        p_knots[0, 0] = positions[which[i]]
-        path_state(t_knots, p_knots, v_knots, 0, 0, m, ts[i], body)
-        out[i, 0], out[i, 1], out[i, 2] = body[0], body[1], body[2]
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,10 +112,16 @@ class Scenario:
         builds it, not validated again: only the start can leave what ``__post_init__`` checked (the arena),
         which the caller checks (:meth:`Layouts.scenarios`, for all worlds at once)."""
         drawn = object.__new__(Scenario)
-        drawn.__dict__.update(self.__dict__)
-        drawn.__dict__.update(start_position=tuple(start), target=target, obstacles=obstacles, randomization=None,
-                              name=self.name + "-sample")
+        drawn.__dict__.update(self._drawn_fields())
+        drawn.__dict__.update(start_position=tuple(start), target=target, obstacles=obstacles)
         return drawn
+
+    def _drawn_fields(self) -> dict:
+        """The fields of a layout drawn from this one (:meth:`_drawn`) before its start, target and obstacles are
+        set: this one's, with no randomization and the name of a sample."""
+        fields = self.__dict__.copy()
+        fields.update(randomization=None, name=self.name + "-sample")
+        return fields
 
     @property
     def max_obstacles(self) -> int:
@@ -180,8 +173,9 @@ class Randomization:
             require(np.shape(getattr(self, name)) == (2,), f"Randomization.{name}", "a (low, high) pair",
                     getattr(self, name))
         lo, hi = self.obstacle_count
-        require(0 <= lo <= hi and all(isinstance(n, int | np.integer) for n in (lo, hi)),
-                "Randomization.obstacle_count", "(low, high) integers with 0 <= low <= high", self.obstacle_count)
+        require(0 <= lo <= hi < MAX_OBSTACLES and all(isinstance(n, int | np.integer) for n in (lo, hi)),
+                "Randomization.obstacle_count", f"(low, high) integers with 0 <= low <= high < {MAX_OBSTACLES}",
+                self.obstacle_count)
         s_lo, s_hi = self.obstacle_speed
         require(0 < s_lo <= s_hi, "Randomization.obstacle_speed", "(low, high) with 0 < low <= high",
                 self.obstacle_speed)
@@ -202,115 +196,158 @@ class Randomization:
         Each world consumes its generator as one draw after the other would: the start jitter (2), the
         target jitter (M knots x 2), the obstacle count (``rng.integers``), per obstacle the crossing time,
         heading and speed (redrawn while the obstacle would start within 2 d_min of the UAV, at most
-        MAX_OBSTACLE_DRAWS times), then the trailing draws. Unit draws are consecutive doubles of the
-        stream, so each world calls its generator three times in the common case (no redraw) and the
-        arithmetic runs for all worlds at once; the numbers are those of one scalar draw after the other.
+        MAX_OBSTACLE_DRAWS times), then the trailing draws. The generator calls and the arithmetic are compiled,
+        for all worlds in one call (:func:`_draw_heads`, :func:`_place_obstacles`, the generators' own C
+        functions, :mod:`~uav_perception_env.rng`); a world whose redraws outrun the doubles drawn up front draws
+        on (rare). The numbers are those of one scalar draw after the other, bit for bit.
         """
         num, m, high = len(rngs), base.target.num_knots, self.obstacle_count[1]
-        head = np.empty((num, 2 + 2 * m))
-        counts = np.empty(num, dtype=np.int64)
-        stream = _Stream(num, 3 * high + trailing)  # each world's draws after its count: triples, then trailing
-        for w, rng in enumerate(rngs):
-            rng.random(out=head[w])
-            counts[w] = rng.integers(self.obstacle_count[0], high + 1)
-            stream.draw(w, rng, 3 * int(counts[w]) + trailing)
-        start = np.empty((num, 3))
-        start[:] = base.start_position
-        start[:, :2] += unit_to_range(head[:, :2], -self.start_jitter, self.start_jitter)
-        jitter = np.zeros((num, m, 3))
-        jitter[:, :, :2] = unit_to_range(head[:, 2:].reshape(num, m, 2), -self.target_jitter, self.target_jitter)
-        target = base.target.positions + jitter
+        bitgens = bitgen_addresses(rngs)
+        start, target = np.empty((num, 3)), np.empty((num, m, 3))
+        counts, length = np.empty(num, dtype=np.int64), np.empty(num, dtype=np.int64)
+        values = np.empty((num, 3 * high + trailing))  # each world's draws after its count: triples, then trailing
+        target_start = np.empty((num, 3))
+        _draw_heads(bitgens, np.asarray(base.start_position, dtype=np.float64), self.start_jitter,
+                    base.target.times, base.target.positions, base.target.velocities, self.target_jitter,
+                    self.obstacle_count[0], high, trailing, start, target, target_start, counts, values, length)
         target.setflags(write=False)
         if base.task == "track":  # the obstacles cross the reference, which is not drawn
             ref = base.reference
             guide, lag = (ref.times, ref.positions[None], ref.velocities), 0.0
         else:
             guide, lag = (base.target.times, target, base.target.velocities), self.crossing_lag
-        candidates = _ObstacleCandidates(self, base, guide, lag, start)
-        accept, position, velocity = candidates.evaluate(stream.values)
-        chosen = np.zeros((num, high), dtype=np.int64)
-        ours = np.empty((num, trailing))
-        for w, rng in enumerate(rngs):
-            j = 0  # the next triple of world w's stream
-            for l in range(int(counts[w])):
-                for _attempt in range(MAX_OBSTACLE_DRAWS):
-                    if 3 * (j + 1) > stream.length[w]:  # more redraws than drawn for: draw on, as the scalar loop
-                        stream.draw(w, rng, 3 * (j + 1) - stream.length[w])
-                        accept, position, velocity = candidates.evaluate(stream.values)
-                    j += 1
-                    if accept[w][j - 1]:
-                        break
-                chosen[w, l] = j - 1
-            if stream.length[w] < 3 * j + trailing:
-                stream.draw(w, rng, 3 * j + trailing - stream.length[w])
-            ours[w] = stream.values[w, 3 * j:3 * j + trailing]
-        has = np.arange(high) < counts[:, None]
-        rows = np.arange(num)[:, None]
-        positions = np.where(has[..., None], position[rows, chosen], 0.0)
-        obstacle_velocities = np.where(has[..., None], velocity[rows, chosen], 0.0)
+        positions, velocities = np.zeros((num, high, 3)), np.zeros((num, high, 3))
+        used, status = np.empty(num, dtype=np.int64), np.empty(num, dtype=np.int64)
+        near = np.empty((num, 3))  # the offset of a candidate that the compiled test cannot decide
+        decided = np.zeros((num, 0), dtype=np.int8)
+        window = (float(self.crossing_window[0]), float(self.crossing_window[1]), float(base.duration))
+        speed = (float(self.obstacle_speed[0]), float(self.obstacle_speed[1]))
+        while True:
+            _place_obstacles(values, length, counts, start, *guide, guide[1].shape[0] > 1, *window, *speed, lag,
+                             2.0 * base.d_min, _NEAR, decided, MAX_OBSTACLE_DRAWS, positions, velocities, used, status,
+                             near)
+            if not status.any():
+                break
+            for w in np.flatnonzero(status).tolist():
+                if status[w] == _DRAW_ON:  # up to the next triple, as the scalar loop draws on
+                    end = 3 * int(used[w]) + 3
+                    values, decided = _widen(values, decided, end)
+                    rngs[w].random(out=values[w, length[w]:end])
+                    length[w] = end
+                else:  # _UNDECIDED: the scalar draw tests np.linalg.norm (a BLAS dot, its own rounding)
+                    j = int(used[w])
+                    values, decided = _widen(values, decided, values.shape[1])
+                    decided[w, j] = 1 if np.linalg.norm(near[w]) > 2.0 * base.d_min else -1
+        short = 3 * used + trailing - length
+        for w in np.flatnonzero(short > 0).tolist():  # the trailing draws past the stream: draw on
+            values, decided = _widen(values, decided, int(length[w] + short[w]))
+            rngs[w].random(out=values[w, length[w]:length[w] + short[w]])
+        ours = np.take_along_axis(values, 3 * used[:, None] + np.arange(trailing), axis=1)
         if base.start_yaw is None:
-            target_start = np.empty((num, 3))
-            _path_positions(base.target.times, target, base.target.velocities, np.arange(num), np.zeros(num),
-                            target_start)
             yaw = facing_yaw(target_start, start)
         else:
             yaw = np.full(num, float(base.start_yaw))
-        return Layouts(start, target, counts, positions, obstacle_velocities, yaw), ours
+        return Layouts(start, target, counts, positions, velocities, yaw), ours
 
 
-class _Stream:
-    """Unit draws of W worlds, world w's in row w (its first ``length[w]``), widened when a world draws on."""
-
-    def __init__(self, num: int, width: int) -> None:
-        self.values = np.full((num, width), 0.5)  # past a world's length: placeholders, never used
-        self.length = [0] * num
-
-    def draw(self, w: int, rng: np.random.Generator, n: int) -> None:
-        """Append world w's next ``n`` unit draws."""
-        end = self.length[w] + n
-        if end > self.values.shape[1]:
-            self.values = np.concatenate([self.values, np.full((self.values.shape[0], end - self.values.shape[1]),
-                                                               0.5)], axis=1)
-        rng.random(out=self.values[w, self.length[w]:end])
-        self.length[w] = end
+_DRAW_ON, _UNDECIDED = 1, 2  # _place_obstacles' status of a world: it needs another triple, a test decided
 
 
-class _ObstacleCandidates:
-    """The obstacle each triple (crossing time, heading, speed) of unit draws gives, and whether it starts far
-    enough from the UAV, for every whole triple of the worlds' streams at once (the same arithmetic as one
-    scalar draw: elementwise, and the path compiled without fastmath)."""
+def _widen(values: np.ndarray, decided: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` (W, N) widened to at least ``width`` columns and ``decided`` (W, J) to its triples (J = N // 3),
+    the new entries 0."""
+    if width > values.shape[1]:
+        values = np.concatenate([values, np.zeros((values.shape[0], width - values.shape[1]))], axis=1)
+    triples = values.shape[1] // 3 + 1
+    if decided.shape[1] < triples:
+        decided = np.concatenate([decided, np.zeros((decided.shape[0], triples - decided.shape[1]), np.int8)], axis=1)
+    return values, decided
 
-    def __init__(self, randomization: Randomization, base: Scenario, guide: tuple, lag: float,
-                 start: np.ndarray) -> None:
-        self.r, self.duration, self.guide, self.lag, self.start = randomization, base.duration, guide, lag, start
-        self.min_distance = 2.0 * base.d_min
 
-    def evaluate(self, values: np.ndarray) -> tuple[list[list[bool]], np.ndarray, np.ndarray]:
-        """For each world (row of ``values``) and triple: accepted (lists), start position and velocity (W, J, 3)."""
-        r = self.r
-        num, n = values.shape[0], values.shape[1] // 3
-        u = values[:, :3 * n].reshape(num, n, 3)
-        t_cross = unit_to_range(u[..., 0], *r.crossing_window) * self.duration
-        heading = unit_to_range(u[..., 1], 0, 2 * np.pi)
-        speed = unit_to_range(u[..., 2], *r.obstacle_speed)
-        which = np.zeros(num * n, dtype=np.int64) if self.guide[1].shape[0] == 1 else np.repeat(np.arange(num), n)
-        points = np.empty((num * n, 3))
-        _path_positions(*self.guide, which, np.maximum(t_cross - self.lag, 0.0).ravel(), points)
-        direction = np.zeros((num, n, 3))
-        np.cos(heading, out=direction[..., 0])
-        np.sin(heading, out=direction[..., 1])
-        velocity = speed[..., None] * direction
-        position = points.reshape(num, n, 3) - velocity * t_cross[..., None]
-        offset = position - self.start[:, None]
-        distance = np.sqrt(np.einsum("wjk,wjk->wj", offset, offset))
-        accept = distance > self.min_distance
-        # The scalar draw tests np.linalg.norm (a BLAS dot, its own rounding): within a few ulp of the bound,
-        # decide as it does.
-        near = np.abs(distance - self.min_distance) <= _NEAR * self.min_distance
-        if near.any():
-            for w, j in zip(*np.nonzero(near), strict=True):
-                accept[w, j] = np.linalg.norm(offset[w, j]) > self.min_distance
-        return accept.tolist(), position, velocity
+@numba.njit(cache=True, nogil=True)
+def _draw_heads(bitgens, base_start, start_jitter, times, base_target, velocities, target_jitter, count_low,
+                count_high, trailing, start, target, target_start, counts, values, length):
+    """Each world's first draws from its generator (``bitgens``, :func:`~uav_perception_env.rng.bitgen_addresses`),
+    one after the other as :meth:`Randomization.draw` describes: the start jitter into ``start``, the target
+    jitter into ``target`` (the base knots plus ``low + (high - low) u``, as ``rng.uniform`` computes it; z
+    plus 0), the obstacle count, then 3 doubles per obstacle and ``trailing`` into ``values`` (``length``);
+    ``target_start`` the drawn target's position at t = 0 (``path_state``, for the start yaw)."""
+    m = times.shape[0]
+    t_knots, p_knots, v_knots = np.empty((1, 1, m)), np.empty((1, 1, m, 3)), np.empty((1, 1, m, 3))
+    t_knots[0, 0] = times
+    v_knots[0, 0] = velocities
+    body = np.empty(9)
+    lo_s, hi_s, lo_t, hi_t = -start_jitter, start_jitter, -target_jitter, target_jitter
+    for w in range(bitgens.shape[0]):
+        g = bitgens[w]
+        for a in range(2):
+            start[w, a] = base_start[a] + (lo_s + (hi_s - lo_s) * bitgen_double(g))
+        start[w, 2] = base_start[2]
+        for k in range(m):
+            for a in range(2):
+                target[w, k, a] = base_target[k, a] + (lo_t + (hi_t - lo_t) * bitgen_double(g))
+            target[w, k, 2] = base_target[k, 2] + 0.0
+        counts[w] = bitgen_integer(g, count_low, count_high)
+        n = 3 * counts[w] + trailing
+        for i in range(n):
+            values[w, i] = bitgen_double(g)
+        length[w] = n
+        p_knots[0, 0] = target[w]
+        path_state(t_knots, p_knots, v_knots, 0, 0, m, 0.0, body)
+        target_start[w, 0], target_start[w, 1], target_start[w, 2] = body[0], body[1], body[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _place_obstacles(values, length, counts, start, times, guide, velocities, per_world, window_low, window_high,
+                     duration, speed_low, speed_high, lag, min_distance, near, decided, max_draws, positions,
+                     obstacle_velocities, used, status, offset_out):
+    """Each world's obstacles from its triples of unit draws (``values[w, :length[w]]``), one after the other:
+    crossing time, heading, speed, the obstacle crossing the guide path (the world's drawn target if
+    ``per_world``, else ``guide[0]``) where it was ``lag`` earlier; accepted if it starts farther than
+    ``min_distance`` from the UAV, else the next triple (at most ``max_draws`` per obstacle; the last is kept).
+    The arithmetic of one scalar draw, elementwise, without fastmath (cos and sin are libm's, as NumPy's).
+
+    Writes ``positions``, ``obstacle_velocities`` (slot l of world w, the others left), ``used`` (triples taken)
+    and ``status``: 0 done; ``_DRAW_ON`` if a world needs a triple it has not drawn; ``_UNDECIDED`` if a distance
+    lies within ``near`` (relative) of the bound and ``decided[w, j]`` (+1 accept, -1 reject) does not say,
+    its offset in ``offset_out[w]``: the caller decides as the scalar draw did and calls again."""
+    m = times.shape[0]
+    t_knots, p_knots, v_knots = np.empty((1, 1, m)), np.empty((1, 1, m, 3)), np.empty((1, 1, m, 3))
+    t_knots[0, 0] = times
+    v_knots[0, 0] = velocities
+    body = np.empty(9)
+    two_pi = 2 * np.pi
+    for w in range(values.shape[0]):
+        p_knots[0, 0] = guide[w if per_world else 0]
+        status[w] = 0
+        j = 0
+        for l in range(counts[w]):
+            for _attempt in range(max_draws):
+                if 3 * (j + 1) > length[w]:
+                    status[w] = _DRAW_ON
+                    break
+                t_cross = (window_low + (window_high - window_low) * values[w, 3 * j]) * duration
+                heading = 0.0 + (two_pi - 0.0) * values[w, 3 * j + 1]
+                speed = speed_low + (speed_high - speed_low) * values[w, 3 * j + 2]
+                t = t_cross - lag
+                path_state(t_knots, p_knots, v_knots, 0, 0, m, t if (t >= 0.0 or t != t) else 0.0, body)
+                vx, vy, vz = speed * math.cos(heading), speed * math.sin(heading), speed * 0.0
+                px, py, pz = body[0] - vx * t_cross, body[1] - vy * t_cross, body[2] - vz * t_cross
+                ox, oy, oz = px - start[w, 0], py - start[w, 1], pz - start[w, 2]
+                distance = math.sqrt(ox * ox + oy * oy + oz * oz)
+                verdict = decided[w, j] if j < decided.shape[1] else 0
+                if verdict == 0 and abs(distance - min_distance) <= near * min_distance:
+                    status[w] = _UNDECIDED
+                    offset_out[w, 0], offset_out[w, 1], offset_out[w, 2] = ox, oy, oz
+                    break
+                positions[w, l, 0], positions[w, l, 1], positions[w, l, 2] = px, py, pz
+                obstacle_velocities[w, l, 0], obstacle_velocities[w, l, 1], obstacle_velocities[w, l, 2] = vx, vy, vz
+                j += 1
+                if (verdict > 0) if verdict != 0 else distance > min_distance:
+                    break
+            if status[w]:
+                break
+        used[w] = j
 
 
 @dataclass(frozen=True, eq=False)
@@ -335,22 +372,32 @@ class Layouts:
 
     def scenarios(self, base: Scenario) -> list[Scenario]:
         """The drawn layouts as scenarios (no randomization of their own), built without validating again
-        what the draw keeps valid; only the start can leave the arena, and that is checked (all at once)."""
+        what the draw keeps valid; only the start can leave the arena, and that is checked (all at once).
+
+        Each is :meth:`Scenario._drawn` of its world's start, target and obstacles, the objects built here for
+        all worlds in one loop (a vector env builds one per autoreset): the bodies' arrays are read-only views
+        of this draw's (:meth:`~uav_perception_env.motion.BodyPath.from_valid_arrays`)."""
         lo, hi = np.asarray(base.arena_low, float), np.asarray(base.arena_high, float)
         inside = np.all((self.start > lo) & (self.start < hi), axis=1)
         if not inside.all():
             base._require_start_in_arena(self.start[np.flatnonzero(~inside)[0]])
         times, velocities = base.target.times, base.target.velocities
-        positions, obstacle_velocities = self.obstacle_positions, self.obstacle_velocities
-        positions.setflags(write=False)
-        obstacle_velocities.setflags(write=False)
+        for arr in (self.target, self.obstacle_positions, self.obstacle_velocities):
+            arr.setflags(write=False)  # so are their views, the bodies' knots
+        path = BodyPath.from_read_only_arrays
+        fields = base._drawn_fields()
+        # (W, L, 1, 3): obstacle l of a world is one knot, a view [l]
+        positions, obstacle_velocities = self.obstacle_positions[:, :, None], self.obstacle_velocities[:, :, None]
         out = []
-        for w, count in enumerate(self.obstacle_counts.tolist()):
-            target = BodyPath.from_valid_arrays(times, self.target[w], velocities)
+        for start, target, count, position, velocity in zip(self.start, self.target, self.obstacle_counts.tolist(),
+                                                            positions, obstacle_velocities, strict=True):
             # constant_velocity(position, velocity), from arrays that are finite by construction
-            obstacles = tuple(BodyPath.from_valid_arrays(_T0, positions[w, l:l + 1], obstacle_velocities[w, l:l + 1])
-                              for l in range(count))
-            out.append(base._drawn(self.start[w], target, obstacles))
+            obstacles = tuple(path(_T0, position[l], velocity[l]) for l in range(count))
+            drawn = object.__new__(Scenario)
+            drawn.__dict__.update(fields)
+            drawn.__dict__.update(start_position=tuple(start), target=path(times, target, velocities),
+                                  obstacles=obstacles)
+            out.append(drawn)
         return out
 
 
