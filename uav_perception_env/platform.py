@@ -9,9 +9,11 @@ With ``gamma_k = Omega_k^2`` the body force and torque are ``F_c gamma`` and ``M
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numba
 import numpy as np
 from numpy.linalg import _umath_linalg
 
@@ -211,14 +213,16 @@ class Platform:
             col = int(np.flatnonzero(bad.any(axis=0))[0])
             require(False, f"Platform.scaled({('mass', 'inertia', 'thrust')[col]}=...)", "finite and > 0",
                     float(factors[bad[:, col], col][0]))
-        # Each operation as the nominal platform's properties do it on one plant, elementwise: the same bits.
-        mass = self.mass * factors[:, 0]
-        inertia = self.inertia * factors[:, 1, None, None]
-        thrust = self.thrust_coefficient * factors[:, 2]
-        force = (thrust[:, None, None] * self.rotor_axes).transpose(0, 2, 1).copy()
-        torque = (thrust[:, None, None] * self._moment_arms + self._drag_torques).transpose(0, 2, 1).copy()
-        allocation = np.concatenate([force, torque], axis=1)
-        inertia_inv = np.linalg.inv(inertia)
+        # Each operation as the nominal platform's properties do it on one plant, elementwise (compiled without
+        # fastmath): the same bits. J^-1 by NumPy's own gufunc (LAPACK's gesv, as np.linalg.inv).
+        num, k = factors.shape[0], self.num_rotors
+        mass, thrust, inertia = np.empty(num), np.empty(num), np.empty((num, 3, 3))
+        allocation = np.empty((num, 6, k))
+        _scale_plants(factors, self.mass, self.inertia, self.thrust_coefficient, self.rotor_axes, self._moment_arms,
+                      self._drag_torques, mass, inertia, thrust, allocation)
+        with np.errstate(call=_inverse_failed, invalid="call", over="ignore", divide="ignore", under="ignore"):
+            inertia_inv = _umath_linalg.inv(inertia, signature="d->d")
+        force, torque = allocation[:, :3], allocation[:, 3:]
         gamma = hover_gammas(allocation, mass * self.gravity, self.omega_min, self.omega_max)
         arrays = {"inertia": inertia, "force_matrix": force, "torque_matrix": torque, "allocation_matrix": allocation,
                   "inertia_inv": inertia_inv, "hover_gamma": gamma}
@@ -257,24 +261,63 @@ def hover_gammas(allocation: np.ndarray, weight: np.ndarray, omega_min: float, o
     with np.errstate(call=_lstsq_failed, invalid="call", over="ignore", divide="ignore", under="ignore"):
         gamma = _umath_linalg.lstsq(allocation, wrench, np.finfo(np.float64).eps * max(rows, cols),
                                     signature="ddd->ddid")[0][..., 0]
-    error = np.einsum("wrk,wk->wr", allocation, gamma) - wrench[..., 0]
-    residual = np.sqrt(np.einsum("wr,wr->w", error, error))
-    bad = np.flatnonzero(residual > 1e-8 * weight)
-    if bad.size:
+    residual, bad_residual, bad_range = _hover_checks(allocation, gamma, weight, omega_min**2, omega_max**2)
+    if bad_residual >= 0:
         raise ConfigError(
             "Platform allocation must be able to hover level: [F_c; M_c] gamma = (0, 0, m g, 0, 0, 0) "
-            f"has no solution (residual {residual[bad[0]]:.3g} N); check rotor_axes, spin_directions and "
+            f"has no solution (residual {residual:.3g} N); check rotor_axes, spin_directions and "
             "rotor_positions"
         )
-    lo, hi = omega_min**2, omega_max**2
-    bad = np.flatnonzero(np.any((gamma < lo - 1e-9) | (gamma > hi + 1e-9), axis=1))
-    if bad.size:
+    if bad_range >= 0:
         raise ConfigError(
             "Platform hover rotor rates must lie in [omega_min, omega_max] = "
-            f"[{omega_min}, {omega_max}] Hz (got {np.sqrt(np.maximum(gamma[bad[0]], 0)).round(2).tolist()}); "
+            f"[{omega_min}, {omega_max}] Hz (got {np.sqrt(np.maximum(gamma[bad_range], 0)).round(2).tolist()}); "
             "check mass and thrust_coefficient"
         )
     return gamma
+
+
+@numba.njit(cache=True, nogil=True)
+def _hover_checks(allocation, gamma, weight, gamma_low, gamma_high):
+    """The first plant whose hover wrench is not met (residual norm > 1e-8 m g), its residual, and the first whose
+    gamma leaves [gamma_low, gamma_high] by more than 1e-9 (-1: none). Only tests: a residual of a solvable plant is
+    round-off, eight orders below the bound."""
+    bad_residual, bad_range, residual = -1, -1, 0.0
+    for w in range(allocation.shape[0]):
+        total = 0.0
+        for r in range(allocation.shape[1]):
+            e = -weight[w] if r == 2 else 0.0
+            for k in range(allocation.shape[2]):
+                e += allocation[w, r, k] * gamma[w, k]
+            total += e * e
+        if bad_residual < 0 and math.sqrt(total) > 1e-8 * weight[w]:
+            bad_residual, residual = w, math.sqrt(total)
+        for k in range(gamma.shape[1]):
+            if bad_range < 0 and (gamma[w, k] < gamma_low - 1e-9 or gamma[w, k] > gamma_high + 1e-9):
+                bad_range = w
+    return residual, bad_residual, bad_range
+
+
+@numba.njit(cache=True, nogil=True)
+def _scale_plants(factors, mass0, inertia0, thrust0, axes, arms, drag, mass, inertia, thrust, allocation):
+    """Plant w of ``factors[w]`` = (mass, inertia, thrust) factors: m, J, c_f scaled, and [F_c; M_c] (6, K) with
+    F_c = c_f z_k^T, M_c = c_f (p_k x z_k)^T + drag^T (:attr:`Platform.force_matrix`, :attr:`Platform.torque_matrix`),
+    each entry by the same operations as the properties: the same bits."""
+    for w in range(factors.shape[0]):
+        mass[w] = mass0 * factors[w, 0]
+        c = thrust0 * factors[w, 2]
+        thrust[w] = c
+        for r in range(3):
+            for q in range(3):
+                inertia[w, r, q] = inertia0[r, q] * factors[w, 1]
+        for k in range(axes.shape[0]):
+            for a in range(3):
+                allocation[w, a, k] = c * axes[k, a]
+                allocation[w, 3 + a, k] = c * arms[k, a] + drag[k, a]
+
+
+def _inverse_failed(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("Singular matrix (a scaled plant's inertia)")
 
 
 def _lstsq_failed(err: str, flag: int) -> None:

@@ -6,8 +6,10 @@ Everything is off in the thesis ids. Each episode draws its perturbation from th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .errors import require
@@ -71,24 +73,15 @@ class Realism:
         nothing is perturbed): :meth:`~uav_perception_env.platform.Platform.scaled_many`."""
         if not self.plant_draws:
             return [platform] * u.shape[0]
-        bounds = (self.mass_scale, self.inertia_scale, self.thrust_scale)
-        return platform.scaled_many(np.stack([unit_to_range(u[:, i], *b) for i, b in enumerate(bounds)], axis=1))
+        low, high = np.array((self.mass_scale, self.inertia_scale, self.thrust_scale), dtype=np.float64).T
+        return platform.scaled_many(unit_to_range(u, low, high))
 
     def winds(self, u: np.ndarray) -> np.ndarray:
         """Wind parameters (W, 1 + 3 * NUM_GUSTS, 3) of W episodes from their unit draws ``u`` (W, wind_draws):
-        per episode the mean force, then the gusts' amplitude, frequency and phase."""
+        per episode the mean force, then the gusts' amplitude, frequency and phase (:func:`_winds`)."""
         wind = np.zeros((u.shape[0], 1 + 3 * NUM_GUSTS, 3))
-        if self.wind_force > 0:
-            heading = unit_to_range(u[:, 0], 0, 2 * np.pi)
-            wind[:, 0, :2] = unit_to_range(u[:, 1], 0, self.wind_force)[:, None] * np.stack(
-                [np.cos(heading), np.sin(heading)], axis=1)
-            u = u[:, 2:]
-        if self.gust_force > 0:
-            g = NUM_GUSTS
-            draws = u[:, :3 * g * 3].reshape(-1, 3, g, 3)  # amplitude, frequency, phase blocks of (NUM_GUSTS, 3)
-            wind[:, 1:1 + g] = self.gust_force / NUM_GUSTS * unit_to_range(draws[:, 0], 0.5, 1.0)
-            wind[:, 1 + g:1 + 2 * g] = unit_to_range(draws[:, 1], *self.gust_frequency)
-            wind[:, 1 + 2 * g:] = unit_to_range(draws[:, 2], 0, 2 * np.pi)
+        _winds(np.ascontiguousarray(u, dtype=np.float64), self.wind_force, self.gust_force,
+               *map(float, self.gust_frequency), wind)
         return wind
 
     def sample_platform(self, platform: Platform, rng: np.random.Generator) -> Platform:
@@ -99,6 +92,29 @@ class Realism:
         """Wind parameters (1 + 3 * NUM_GUSTS, 3) of one episode: mean force, then gust amplitude, frequency,
         phase."""
         return self.winds(rng.random((1, self.wind_draws)))[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _winds(u, wind_force, gust_force, frequency_low, frequency_high, wind):
+    """:meth:`Realism.winds` into ``wind`` (zeros): the mean force from (heading, magnitude) draws if ``wind_force``
+    > 0, then blocks of NUM_GUSTS x 3 amplitude, frequency and phase draws if ``gust_force`` > 0, each uniform as
+    ``rng.uniform`` computes it (``low + (high - low) u``), compiled without fastmath (cos, sin: libm's, as NumPy's)."""
+    g, two_pi = NUM_GUSTS, 2 * np.pi
+    amplitude = gust_force / NUM_GUSTS
+    for w in range(u.shape[0]):
+        i = 0
+        if wind_force > 0:
+            heading = 0.0 + (two_pi - 0.0) * u[w, 0]
+            magnitude = 0.0 + (wind_force - 0.0) * u[w, 1]
+            wind[w, 0, 0], wind[w, 0, 1] = magnitude * math.cos(heading), magnitude * math.sin(heading)
+            i = 2
+        if gust_force > 0:
+            for j in range(g):
+                for a in range(3):
+                    wind[w, 1 + j, a] = amplitude * (0.5 + (1.0 - 0.5) * u[w, i + j * 3 + a])
+                    f = u[w, i + 3 * g + j * 3 + a]
+                    wind[w, 1 + g + j, a] = frequency_low + (frequency_high - frequency_low) * f
+                    wind[w, 1 + 2 * g + j, a] = 0.0 + (two_pi - 0.0) * u[w, i + 6 * g + j * 3 + a]
 
 
 ROBUSTNESS = Realism(

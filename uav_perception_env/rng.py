@@ -198,3 +198,17 @@ def bitgen_integer(address, low, high):
             m = np.uint64(bitgen_uint32(address)) * span_excl
             leftover = m & np.uint64(0xFFFFFFFF)
     return low + np.int64(m >> _S32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bitgen_uint64s(bitgens, out):
+    for w in range(bitgens.shape[0]):
+        out[w] = bitgen_uint64(bitgens[w])
+
+
+def seed_states(rngs) -> np.ndarray:
+    """:func:`seed_state` of each generator (uint64 (W,)), in one compiled call: the full-range ``integers`` draw is
+    the bit generator's ``next_uint64`` for every NumPy bit generator (and PCG64's ``random_raw`` the same function)."""
+    out = np.empty(len(rngs), dtype=np.uint64)
+    _bitgen_uint64s(bitgen_addresses(rngs), out)
+    return out

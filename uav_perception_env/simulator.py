@@ -7,6 +7,7 @@ caller passes (the env's ``np_random``).
 
 from __future__ import annotations
 
+import math
 import threading
 import warnings
 from collections.abc import Callable, Sequence
@@ -27,7 +28,7 @@ from .observation import ObservationLayout
 from .platform import Platform
 from .realism import Realism
 from .rewards import RewardWeights
-from .rng import seed_state
+from .rng import seed_states
 from .scenarios import Scenario
 from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
 from .state import GAMMA_START, POS, QUAT, hover_state, state_size
@@ -216,6 +217,26 @@ def _write_starts(worlds, x0, columns, seeds, wind_rows, has_wind, drawn, target
         termination[b] = K.TERM_NONE
 
 
+@numba.njit(cache=True, nogil=True)
+def _write_wind_rows(wind, dt, rows, has_wind):
+    """Each world's wind parameters (``wind[w]``: mean force, gust amplitudes, frequencies, phases) into its kernel
+    rows (``rows[w]``, zeros): the parameters, then each gust's phasor at t = 0 (sin and cos of its phase) and its
+    advance per substep of ``dt`` (sin and cos of 2 pi f dt); ``has_wind[w]``: any parameter nonzero. libm's sin and
+    cos, as NumPy's; without fastmath."""
+    g, two_pi = K.NUM_GUSTS, 2.0 * np.pi
+    for w in range(wind.shape[0]):
+        has_wind[w] = False
+        for r in range(wind.shape[1]):
+            for a in range(3):
+                rows[w, r, a] = wind[w, r, a]
+                has_wind[w] |= wind[w, r, a] != 0.0
+        for j in range(g):
+            for a in range(3):
+                phase, advance = wind[w, K.WIND_PHASE + j, a], two_pi * wind[w, K.WIND_FREQ + j, a] * dt
+                rows[w, K.WIND_SIN + j, a], rows[w, K.WIND_COS + j, a] = math.sin(phase), math.cos(phase)
+                rows[w, K.WIND_STEP_SIN + j, a], rows[w, K.WIND_STEP_COS + j, a] = math.sin(advance), math.cos(advance)
+
+
 @dataclass(frozen=True, eq=False)
 class EpisodeDraws:
     """The episodes :meth:`WorldBatch.draw_episodes` drew for ``worlds`` (W,), ready to be written by
@@ -370,7 +391,7 @@ class WorldBatch:
             layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
             scenarios = layouts.scenarios(scenario)
         # drawn last, and only when used: the other draws are those of before
-        seeds = np.array([seed_state(rng) for rng in rngs], dtype=np.uint64) if self.needs_stream else None
+        seeds = seed_states(rngs) if self.needs_stream else None
         plants = realism.plants(self.platform, draws[:, :n_plant])
         wind = realism.winds(draws[:, n_plant:])
         if layouts is None and not n_plant:
@@ -382,8 +403,7 @@ class WorldBatch:
                 start, yaw = layouts.start, layouts.yaw
             x0 = self._start_states(start, yaw, np.array([plant.hover_gamma for plant in plants]))
             columns = self._nominal_column if not n_plant else plant_columns(plants)
-        return EpisodeDraws(worlds, scenarios, plants, seeds, layouts, self._wind_rows(wind), wind.any(axis=(1, 2)),
-                            x0, columns)
+        return EpisodeDraws(worlds, scenarios, plants, seeds, layouts, *self._wind_rows(wind), x0, columns)
 
     def start_episodes(self, draws: EpisodeDraws) -> None:
         """The second part of :meth:`reset_worlds`: the drawn episodes written into their worlds' rows (state,
@@ -407,19 +427,12 @@ class WorldBatch:
               self.path_v, self.path_n, self.state, self.step_index, self.max_steps, self._lanes3, self._fext4,
               self.metrics, self.terms, self.termination)
 
-    def _wind_rows(self, wind: np.ndarray) -> np.ndarray:
-        """The kernel's wind rows (``kernels.WIND_*``) of drawn wind parameters (W, 1 + 3 NUM_GUSTS, 3): each
-        gust's phasor at t = 0 (sin and cos of its phase) and its advance per substep (of 2 pi f dt)."""
-        rows = np.zeros((wind.shape[0], K.WIND_ROWS, 3))
-        rows[:, :K.WIND_PARAMETERS] = wind
-        g = K.NUM_GUSTS
-        phase = wind[:, K.WIND_PHASE:K.WIND_PHASE + g]
-        dt = self.config.control_period / self.config.substeps
-        advance = 2.0 * np.pi * wind[:, K.WIND_FREQ:K.WIND_FREQ + g] * dt
-        for row, value in ((K.WIND_SIN, np.sin(phase)), (K.WIND_COS, np.cos(phase)),
-                           (K.WIND_STEP_SIN, np.sin(advance)), (K.WIND_STEP_COS, np.cos(advance))):
-            rows[:, row:row + g] = value
-        return rows
+    def _wind_rows(self, wind: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's wind rows (``kernels.WIND_*``) of drawn wind parameters (W, 1 + 3 NUM_GUSTS, 3) and whether each
+        world has wind (:func:`_write_wind_rows`)."""
+        rows, has_wind = np.zeros((wind.shape[0], K.WIND_ROWS, 3)), np.empty(wind.shape[0], dtype=np.bool_)
+        _write_wind_rows(wind, self.config.control_period / self.config.substeps, rows, has_wind)
+        return rows, has_wind
 
     @staticmethod
     def _start_state(scenario: Scenario, plant: Platform) -> np.ndarray:

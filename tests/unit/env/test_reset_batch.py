@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from uav_perception_env import scenarios
 from uav_perception_env.motion import BodyPath
 from uav_perception_env.platform import hover_gammas
 from uav_perception_env.presets import quad_x, tilted_hexa
@@ -99,6 +100,25 @@ def test_batched_draw_equals_the_scalar_draws(name, is_crowded, realism):
         assert rngs[w].random() == rng.random()  # the same stream consumed
     if is_crowded:  # redraws; without trailing draws, beyond the doubles drawn up front (then drawn on)
         assert redraws > 0 and (past_stream > 0 or realism)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_draws_near_the_distance_bound_are_decided_as_the_scalar_draw(name, monkeypatch):
+    """A candidate obstacle whose start distance lies near 2 d_min is decided by np.linalg.norm, as the scalar draw
+    decides it (``_UNDECIDED``): with the band widened to every candidate, the draws still equal the scalar ones."""
+    monkeypatch.setattr(scenarios, "_NEAR", 10.0)
+    base = crowded(name)
+    rngs = [np.random.default_rng(s) for s in range(30)]
+    layouts, _ = base.randomization.draw(base, rngs, 5)
+    for w in range(30):
+        rng = np.random.default_rng(w)
+        start, target, obstacles, yaw, _ = scalar_layout(base, rng)
+        assert layouts.obstacle_counts[w] == len(obstacles) and layouts.yaw[w] == yaw
+        for l, (position, velocity) in enumerate(obstacles):
+            np.testing.assert_array_equal(layouts.obstacle_positions[w, l], position)
+            np.testing.assert_array_equal(layouts.obstacle_velocities[w, l], velocity)
+        rng.random(5)
+        assert rngs[w].random() == rng.random()
 
 
 @pytest.mark.parametrize("env_id", ["UAVPerception/FollowObstaclesRandom-v0", "UAVPerception/TrackTrajectoryRandom-v0"])

@@ -18,9 +18,13 @@ from uav_perception_env.rng import (
     ZIGGURAT_K,
     ZIGGURAT_R,
     ZIGGURAT_W,
+    bitgen_addresses,
+    bitgen_double,
+    bitgen_integer,
     gaussian,
     gaussian_next,
     seed_state,
+    seed_states,
     uniform,
 )
 from uav_perception_env.sensing import S_NOISE
@@ -180,3 +184,33 @@ def test_seed_state_is_the_generators_full_range_uint64_draw(bit_generator):
     np.testing.assert_array_equal(np.array(seeds, dtype=np.uint64), np.array(expected, dtype=np.uint64))
     assert max(int(s) for s in seeds) >= 2**63  # the high bit is drawn too
     np.testing.assert_equal(fast.bit_generator.state, reference.bit_generator.state)
+
+
+@numba.njit
+def _compiled_draws(bitgens, plan, low, high, out):
+    """For each generator, the draws of ``plan`` one after the other: 0 a double, 1 an integer in [low, high]."""
+    for w in range(bitgens.shape[0]):
+        for i in range(plan.shape[0]):
+            out[w, i] = bitgen_double(bitgens[w]) if plan[i] == 0 else bitgen_integer(bitgens[w], low, high)
+
+
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox])
+@pytest.mark.parametrize(("low", "high"), [(1, 4), (0, 2), (3, 3), (0, 2**31), (5, 2**32 - 3)])
+def test_compiled_generator_calls_are_the_generators_draws(bit_generator, low, high):
+    """``bitgen_double`` is ``random()`` and ``bitgen_integer`` is ``integers(low, high + 1)`` (rejections and the
+    32-bit half a bounded draw leaves buffered included), bit for bit, each generator left where those calls leave
+    it; ``seed_states`` is ``seed_state`` of each (after a buffered half too)."""
+    plan = np.random.default_rng(0).integers(0, 2, 60)
+    fast = [np.random.Generator(bit_generator(s)) for s in range(50)]
+    reference = [np.random.Generator(bit_generator(s)) for s in range(50)]
+    out = np.empty((50, plan.size))
+    _compiled_draws(bitgen_addresses(fast), plan, low, high, out)
+    expected = np.array([[rng.random() if p == 0 else rng.integers(low, high + 1) for p in plan] for rng in reference])
+    np.testing.assert_array_equal(out, expected)
+    for a, b in zip(fast, reference, strict=True):
+        np.testing.assert_equal(a.bit_generator.state, b.bit_generator.state)
+    for a, b in zip(fast, reference, strict=True):  # leave half a 64-bit output buffered where the plan did not
+        assert a.integers(0, 5) == b.integers(0, 5)
+    np.testing.assert_array_equal(seed_states(fast), np.array([seed_state(r) for r in reference], dtype=np.uint64))
+    for a, b in zip(fast, reference, strict=True):
+        np.testing.assert_equal(a.bit_generator.state, b.bit_generator.state)
