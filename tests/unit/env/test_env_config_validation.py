@@ -99,6 +99,8 @@ INVALID = {
     "obstacle count low above high": (lambda: Randomization(obstacle_count=(3, 1)), r"Randomization\.obstacle_count"),
     "obstacle count not a pair": (lambda: Randomization(obstacle_count=3), r"Randomization\.obstacle_count.*pair"),
     "fractional obstacle count": (lambda: Randomization(obstacle_count=(0.5, 2)), r"Randomization\.obstacle_count"),
+    "obstacle count past 32-bit draws": (lambda: Randomization(obstacle_count=(0, 2**31)),
+                                         r"Randomization\.obstacle_count.*2147483648"),
     "negative start jitter": (lambda: Randomization(start_jitter=-0.1), r"Randomization\.start_jitter"),
     "zero obstacle speed": (lambda: Randomization(obstacle_speed=(0.0, 1.0)), r"Randomization\.obstacle_speed"),
     "crossing window beyond 1": (lambda: Randomization(crossing_window=(0.5, 1.5)), r"Randomization\.crossing_window"),
