@@ -113,18 +113,13 @@ class CurriculumConfig:
             raise ConfigError(f"CurriculumConfig.difficulties must lie in [0, 1] (got {self.difficulties})")
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
-        if len(self.excess_penalties) not in (0, k):
-            raise ConfigError(f"CurriculumConfig.excess_penalties needs one entry per stage ({k}) or none "
-                              f"(got {len(self.excess_penalties)})")
-        if not all(np.isfinite(c) and c >= 0 for c in self.excess_penalties):
-            raise ConfigError(f"CurriculumConfig.excess_penalties must be finite and >= 0 "
-                              f"(got {self.excess_penalties})")
-        if len(self.proximity_prices) not in (0, k):
-            raise ConfigError(f"CurriculumConfig.proximity_prices needs one entry per stage ({k}) or none "
-                              f"(got {len(self.proximity_prices)})")
-        if not all(np.isfinite(p) and p >= 0 for p in self.proximity_prices):
-            raise ConfigError(f"CurriculumConfig.proximity_prices must be finite and >= 0 "
-                              f"(got {self.proximity_prices})")
+        for name in ("excess_penalties", "proximity_prices"):  # optional per-stage prices
+            prices = getattr(self, name)
+            if len(prices) not in (0, k):
+                raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
+                                  f"(got {len(prices)})")
+            if not all(np.isfinite(c) and c >= 0 for c in prices):
+                raise ConfigError(f"CurriculumConfig.{name} must be finite and >= 0 (got {prices})")
         if self.proximity_prices and self.proximity_price != 0:
             raise ConfigError(f"CurriculumConfig: give proximity_price (one for the run, got {self.proximity_price!r}) "
                               f"or proximity_prices (per stage), not both")

@@ -134,17 +134,23 @@ def test_without_survival_the_reward_is_the_env_minus_the_penalty():
     np.testing.assert_allclose(r, info["env_reward"] - 0.4 * violation_count(info["constraint_violations"]))
 
 
-def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatch):
-    built: list[tuple[int, float, float]] = []
+def _record_training_envs(monkeypatch, describe) -> list:
+    """Patch the lean loop's env builder to append ``(stage, *describe(env))`` for every training env it builds."""
+    built: list[tuple] = []
     original = lean_ppo.make_lean_vec_env
 
     def recording(cfg, num_envs, *, evaluation=False, curriculum=None, stage=0):
         env = original(cfg, num_envs, evaluation=evaluation, curriculum=curriculum, stage=stage)
         if not evaluation:
-            built.append((stage, env.penalty, env.unwrapped.realism.wind_force))
+            built.append((stage, *describe(env)))
         return env
 
     monkeypatch.setattr(lean_ppo, "make_lean_vec_env", recording)
+    return built
+
+
+def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatch):
+    built = _record_training_envs(monkeypatch, lambda env: (env.penalty, env.unwrapped.realism.wind_force))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=5 * per_update, seed=3, eval_freq=0,
@@ -162,16 +168,7 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
 def test_later_stages_carry_the_excess_and_proximity_prices(tmp_path, monkeypatch):
     """One run from scratch: the training env of each stage is priced with that stage's excess price c and proximity
     price k (``proximity_prices``), 0 until the stage that switches them on."""
-    built: list[tuple[int, float, float]] = []
-    original = lean_ppo.make_lean_vec_env
-
-    def recording(cfg, num_envs, *, evaluation=False, curriculum=None, stage=0):
-        env = original(cfg, num_envs, evaluation=evaluation, curriculum=curriculum, stage=stage)
-        if not evaluation:
-            built.append((stage, env.excess_penalty, env.proximity_price))
-        return env
-
-    monkeypatch.setattr(lean_ppo, "make_lean_vec_env", recording)
+    built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=4 * per_update, seed=3, eval_freq=0,
