@@ -253,16 +253,10 @@ class RTISolver:
                            message=f"{type(exc).__name__}: {exc}")
         accepted = res.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE) or (
             res.status.usable and res.primal_residual <= self.options.accept_primal_residual)
-        if accepted and self.glue is None and not np.isfinite(np.add.reduce(res.z) + np.add.reduce(res.y)):
+        if accepted and not np.isfinite(np.add.reduce(res.z) + np.add.reduce(res.y)):
             res.status, accepted = QPStatus.NON_FINITE, False
         step_norm = float("nan")
-        if accepted and self.glue is not None:  # the step on the guess in C, from the solver's own buffers
-            norm = self.glue.apply()
-            if norm is None:
-                res.status, accepted = QPStatus.NON_FINITE, False
-            else:
-                step_norm = norm
-        elif accepted:
+        if accepted:
             z = res.z if self.stagewise else self.qp.stage_solution(res.z)
             dx, dw = self.stage.qp.deltas(z)
             self.xs += dx

@@ -283,17 +283,17 @@ python results/pure_rl/heldout_goals.py results/pure_rl/heldout/episodes.csv --j
 A="python -m training.cli train --algo lean_ppo --env UAVPerception/FollowRandom-v0 --timesteps 5439488 --no-progress \
    --eval-freq 1000000 --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed 1001 --max-seconds 2400 \
    --init-model results/pure_rl/run_dirs/long_s1001/final_model.zip"
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noexcess_s1001 --curriculum '{"stage_steps": [0, 3000000],
-    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [0.0, 0.0], "proximity_price": 1.0, "actor_delay": 500000}'
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noprox_s1001 --curriculum '{"stage_steps": [0, 3000000],
-    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0], "proximity_price": 0.0, "actor_delay": 500000}'
+ablate() {  # NAME EXCESS_PENALTIES PROXIMITY_PRICE ACTOR_DELAY: the fine-tune's curriculum with one ingredient changed
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/$1_s1001 --curriculum "{\"stage_steps\": [0, 3000000],
+    \"difficulties\": [1.0, 1.0], \"penalties\": [0.5, 0.5], \"excess_penalties\": $2, \"proximity_price\": $3, \"actor_delay\": $4}"
+}
+ablate noexcess "[0.0, 0.0]" 1.0 500000
+ablate noprox "[2.0, 4.0]" 0.0 500000
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/abl14/noexcess_s1001/final_model.zip runs/abl14/noprox_s1001/final_model.zip \
     --json results/pure_rl/dev_eval.jsonl
 # ... then (15:09-15:14 UTC) without the actor delay, and with c = 2 throughout instead of the ramp to 4
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/nodelay_s1001 --curriculum '{"stage_steps": [0, 3000000],
-    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 4.0], "proximity_price": 1.0, "actor_delay": 0}'
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 $A --out runs/abl14/noramp_s1001 --curriculum '{"stage_steps": [0, 3000000],
-    "difficulties": [1.0, 1.0], "penalties": [0.5, 0.5], "excess_penalties": [2.0, 2.0], "proximity_price": 1.0, "actor_delay": 500000}'
+ablate nodelay "[2.0, 4.0]" 1.0 0
+ablate noramp "[2.0, 2.0]" 1.0 500000
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/abl14/nodelay_s1001/final_model.zip runs/abl14/noramp_s1001/final_model.zip \
     --json results/pure_rl/dev_eval.jsonl
 # ---- issue 13 sections 3-4, second pass (helper params2, 2026-12-16 13:05-14:50 UTC, load average 6-10) ----
