@@ -13,6 +13,7 @@ Usage::
     python bench/nmpc_robustness.py --seeds 0:5 --ids UAVPerception/FollowObstaclesRandom-v0 --no-plan-check
     python bench/nmpc_robustness.py --seeds 200:250 --workers 8   # episodes in 8 processes
     python bench/nmpc_robustness.py --seeds 250:275 --fast-qp     # RiccatiSettings.fast() (opt-in QP start)
+    python bench/nmpc_robustness.py --seeds 100:125 --warm-qp     # RiccatiSettings(warm_start=True)
 """
 
 from __future__ import annotations
@@ -49,21 +50,23 @@ def seed_range(text: str) -> range:
     return range(lo, hi)
 
 
-def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False) -> NMPCPolicy:
+def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False,
+                warm_qp: bool = False) -> NMPCPolicy:
     """The NMPC base ``nmpc`` for ``env``; ``plan_check=False`` is the ladder without the envelope checks,
-    ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``."""
+    ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``, ``warm_qp=True`` its warm start."""
     offset_free, weights = NMPC_BASES[nmpc]
-    riccati = RiccatiSettings.fast() if fast_qp else RiccatiSettings()
+    riccati = replace(RiccatiSettings.fast() if fast_qp else RiccatiSettings(), warm_start=warm_qp)
     config = NMPCConfig(disturbance_observer=offset_free, plan_check=replace(PlanCheck(), enabled=plan_check),
                         rti=RTIOptions(riccati=riccati))
     kw = {} if weights is None else {"weights": weights}
     return NMPCPolicy.from_env(env, config, **kw)
 
 
-def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fast_qp: bool = False) -> list[dict]:
+def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fast_qp: bool = False,
+                 warm_qp: bool = False) -> list[dict]:
     """One episode per seed; a row per episode with the outcome, status and rung counts."""
     env = gym.make(env_id)
-    policy = make_policy(env, nmpc, plan_check, fast_qp)
+    policy = make_policy(env, nmpc, plan_check, fast_qp, warm_qp)
     rows = []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
@@ -130,6 +133,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-plan-check", action="store_true", help="the ladder without the envelope checks")
     parser.add_argument("--fast-qp", action="store_true",
                         help="the QP solver's opt-in start RiccatiSettings.fast() (default: RiccatiSettings())")
+    parser.add_argument("--warm-qp", action="store_true",
+                        help="the QP solver's warm start from the previous QP (RiccatiSettings.warm_start)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
     parser.add_argument("--out", type=Path, default=OUT, help="output folder (default: results/nmpc_robustness)")
     args = parser.parse_args(argv)
@@ -138,7 +143,8 @@ def main(argv: list[str] | None = None) -> None:
     plan_check = not args.no_plan_check
     seeds = list(args.seeds)
     groups = [[s] for s in seeds] if args.workers > 1 else [seeds]  # one env and policy per job
-    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp) for env_id in args.ids for nmpc in args.nmpcs for g in groups]
+    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp, args.warm_qp)
+            for env_id in args.ids for nmpc in args.nmpcs for g in groups]
     if args.workers == 1:
         results = [run_episodes(*job) for job in jobs]
     else:
@@ -146,13 +152,15 @@ def main(argv: list[str] | None = None) -> None:
             results = list(pool.map(run_episodes, *zip(*jobs, strict=True)))
     rows = [row for result in results for row in result]
     args.out.mkdir(parents=True, exist_ok=True)
-    suffix = ("" if plan_check else "_no_plan_check") + ("_fast_qp" if args.fast_qp else "")
+    suffix = ("" if plan_check else "_no_plan_check") + ("_fast_qp" if args.fast_qp else "") + (
+        "_warm_qp" if args.warm_qp else "")
     with open(args.out / f"episodes{suffix}.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     text = table(rows, args.seeds, plan_check).replace(
-        ".\n", f", QP start {'RiccatiSettings.fast()' if args.fast_qp else 'RiccatiSettings() (defaults)'}.\n", 1)
+        ".\n", f", QP start {'RiccatiSettings.fast()' if args.fast_qp else 'RiccatiSettings() (defaults)'}"
+        f"{', warm-started' if args.warm_qp else ''}.\n", 1)
     (args.out / f"robustness{suffix}.md").write_text(text)
     print(text)
 

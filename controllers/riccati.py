@@ -70,7 +70,18 @@ class _Args(ctypes.Structure):
     _fields_ = [("N", ctypes.c_int), ("max_iter", ctypes.c_int), ("tol", ctypes.c_double),
                 ("mu0", ctypes.c_double), ("step_tol", ctypes.c_double), ("nx", ctypes.c_int),
                 ("nu", ctypes.c_int), ("ns", ctypes.c_int), ("ng", ctypes.c_int), ("nbx", ctypes.c_int),
-                ("work_len", ctypes.c_longlong), ("dual_floor", ctypes.c_double)]
+                ("work_len", ctypes.c_longlong), ("dual_floor", ctypes.c_double), ("warm", ctypes.c_int),
+                ("warm_mu_min", ctypes.c_double), ("warm_mu_max", ctypes.c_double),
+                ("warm_alpha_min", ctypes.c_double)]
+
+
+class WarmStart(enum.IntEnum):
+    """What the next call starts from (``ipm_args.warm``): cold, or the pairs the previous call left, as they are
+    (an SQP iteration on the same guess) or shifted one stage (the RTI's shifted guess)."""
+
+    COLD = 0
+    SAME = 1
+    SHIFTED = 2
 
 
 @dataclass(frozen=True)
@@ -172,10 +183,12 @@ class RiccatiLibrary:
             if np.any((a < low) | (a >= high)):
                 raise ConfigError(f"RiccatiLibrary.bind: {name!r} entries must lie in [{low}, {high}) (got {a})")
         args = _Args(int(N), settings.max_iter, settings.tol, settings.mu0, settings.step_tol, dims.nx, dims.nu,
-                     dims.ns, dims.ng, dims.nbx, want["work"], settings.dual_floor)
+                     dims.ns, dims.ng, dims.nbx, want["work"], settings.dual_floor, int(WarmStart.COLD),
+                     settings.warm_mu_min, settings.warm_mu_max, settings.warm_alpha_min)
         ptrs = [_ptr(buffers[k], ctypes.c_int if k in ("sidx", "idxbx") else ctypes.c_double) for k in _ARG_ORDER]
         call = functools.partial(self._fun, ctypes.byref(args), *ptrs)
         call.keep = (args, buffers)  # type: ignore[attr-defined]
+        call.ipm_args = args  # type: ignore[attr-defined]  # its ``warm`` field is set per call (WarmStart)
         return call
 
 
@@ -198,6 +211,10 @@ class RiccatiSettings:
     max_iter: int = 30
     mu0: float = 1.0
     dual_floor: float = 1.0
+    warm_start: bool = False
+    warm_mu_min: float = 1e-2
+    warm_mu_max: float = 0.1
+    warm_alpha_min: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("tol", "step_tol", "mu0"):
@@ -208,6 +225,13 @@ class RiccatiSettings:
             raise ConfigError(f"RiccatiSettings.dual_floor must be finite and >= 0 (got {self.dual_floor!r})")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ConfigError(f"RiccatiSettings.max_iter must be an integer >= 1 (got {self.max_iter!r})")
+        if not isinstance(self.warm_start, bool):
+            raise ConfigError(f"RiccatiSettings.warm_start must be a bool (got {self.warm_start!r})")
+        if not (np.isfinite(self.warm_mu_max) and 0 < self.warm_mu_min <= self.warm_mu_max):
+            raise ConfigError(f"RiccatiSettings.warm_mu_min and warm_mu_max must satisfy 0 < warm_mu_min <= "
+                              f"warm_mu_max < inf (got {self.warm_mu_min!r}, {self.warm_mu_max!r})")
+        if not (0 <= self.warm_alpha_min <= 1):
+            raise ConfigError(f"RiccatiSettings.warm_alpha_min must lie in [0, 1] (got {self.warm_alpha_min!r})")
 
     @classmethod
     def fast(cls) -> RiccatiSettings:
@@ -230,7 +254,10 @@ class RiccatiBackend:
     """Structure-exploiting interior point on a :class:`~controllers.qp_structure.StageQP` (needs gcc).
 
     ``setup(qp)`` binds the solver to the stage QP's arrays once; ``solve()`` then reads them in
-    place (no copy, no regrouping). The solver returns no duals (it cold-starts every QP).
+    place (no copy, no regrouping). The solver returns no duals to the caller; with
+    ``RiccatiSettings.warm_start`` it starts each QP from the inequality pairs of the previous solved one,
+    shifted one stage after :meth:`note_shift` (the RTI's shift), cold after :meth:`reset_warm` or a QP
+    that did not solve.
     """
 
     name = "riccati"
@@ -262,6 +289,23 @@ class RiccatiBackend:
                    "idxbx": qp.idxbx, "lbx": qp.lbx, "ubx": qp.ubx, "x0": qp.x0, "x": self.x, "u": self.u,
                    "s": self.s, "lam": self._lam, "t": self._t, "work": self._work, "info": self._info}
         self._solve_c = self._lib.bind(N, self.settings, buffers)
+        self._args = self._solve_c.ipm_args
+        self._warm = WarmStart.COLD
+
+    def note_shift(self) -> None:
+        """The guess was shifted one stage: the next QP starts from the stored pairs shifted alike (a second
+        shift without a QP between: cold)."""
+        self._warm = WarmStart.SHIFTED if self._warm is WarmStart.SAME else WarmStart.COLD
+
+    def reset_warm(self) -> None:
+        """The next QP starts cold (a new guess)."""
+        self._warm = WarmStart.COLD
+
+    def _call(self) -> int:
+        self._args.warm = self._warm
+        code = int(self._solve_c())
+        self._warm = WarmStart.SAME if code == 0 and self.settings.warm_start else WarmStart.COLD
+        return code
 
     @property
     def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -272,7 +316,7 @@ class RiccatiBackend:
         """Solve the bound QP and leave the solution in :attr:`solution_parts`: (status, iterations, inequality
         residual, message) as :meth:`solve` reports them, less its check that the solution is finite (the
         caller's, e.g. :meth:`controllers.glue.StepGlue.apply`), without stacking z."""
-        code = int(self._solve_c())
+        code = self._call()
         info = self._info
         status, name = _STATUS_NAMES[code]
         return status, int(info[1]), float(info[3]), f"riccati {name}, mu {info[2]:.2e}"
@@ -280,7 +324,7 @@ class RiccatiBackend:
     def solve(self) -> QPResult:
         """Solve the bound QP; ``z`` is (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) stacked, scaled."""
         t0 = time.perf_counter()
-        code = RiccatiStatus(int(self._solve_c()))
+        code = RiccatiStatus(self._call())
         info = self._info
         status = QP_STATUS[code]
         z = np.concatenate(self._parts)

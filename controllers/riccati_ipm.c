@@ -59,6 +59,11 @@ typedef struct {
     int nx, nu, ns, ng, nbx;
     long long work_len; /* doubles in work */
     double dual_floor;  /* initial multipliers lam = max(mu0 / t, dual_floor); 0: each pair starts at lam t = mu0 */
+    /* warm start of the inequality pairs from lam and t as the previous call left them: 0 cold, 1 the same stages,
+     * 2 shifted one stage (stage k from the previous stage k + 1, as the RTI shifts its guess) */
+    int warm;
+    double warm_mu_min, warm_mu_max; /* the warm start's target complementarity is clipped to this range */
+    double warm_alpha_min;           /* the warm start's first step shorter than this: restart cold */
 } ipm_args;
 
 /* per-stage workspace */
@@ -206,6 +211,10 @@ static int check_args(const ipm_args *args, const int *sidx, const int *idxbx) {
     if (need < 0 || args->work_len < need || args->max_iter < 0) return 0;
     if (!(args->tol > 0 && args->mu0 > 0 && args->step_tol > 0 && isfinite(args->mu0))) return 0;
     if (!(args->dual_floor >= 0 && isfinite(args->dual_floor))) return 0;
+    if (args->warm < 0 || args->warm > 2) return 0;
+    if (args->warm && !(args->warm_mu_min > 0 && args->warm_mu_min <= args->warm_mu_max && isfinite(args->warm_mu_max) &&
+                        args->warm_alpha_min >= 0 && args->warm_alpha_min <= 1))
+        return 0;
     for (int i = 0; i < NG; i++)
         if (sidx[i] < -1 || sidx[i] >= NS) return 0;
     for (int i = 0; i < NBX; i++)
@@ -243,7 +252,7 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
                 const double *C, const double *D, const int *sidx, const double *d, const double *lbu,
                 const double *ubu, const int *idxbx, const double *lbx, const double *ubx, const double *x0,
                 double *x, double *u, double *s, double *lam, double *t, double *work, double *info) {
-    for (int i = 0; i < 5; i++) info[i] = 0.0;
+    for (int i = 0; i < 6; i++) info[i] = 0.0;
     if (!check_args(args, sidx, idxbx)) {
         info[0] = RIP_INVALID_ARGS;
         return RIP_INVALID_ARGS;
@@ -305,6 +314,29 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             }
         }
     }
+    spans sp;
+    find_spans(N, A, B, C, D, sidx, &sp);
+    for (int k = 0; k < N; k++)
+        for (int l = 0; l < NX; l++)
+            for (int j = 0; j < NXP; j++) apad[((size_t)k * NX + l) * NXP + j] = j < NX ? A[((size_t)k * NX + l) * NX + j] : 0.0;
+#define STAGE_ROWS(k, xv, uv, sv)                                                                              \
+    stage_rows(k, N, xv + (k) * NX, (k) < N ? uv + (k) * NU : uv, (k) < N ? sv + (k) * NS : sv,              \
+               C + (size_t)((k) < N ? (k) : 0) * NG * NX, D + (size_t)((k) < N ? (k) : 0) * NG * NU, sidx, idxbx, \
+               &sp, g)
+    /* the warm start reads the pairs the previous call left in lam and t; shifted, stage k takes stage k + 1's
+     * (the general and u rows of stage N - 1 keep their own: stage N has none) */
+    int warm = args->warm;
+    if (warm == 2)
+        for (int k = 0; k < N; k++)
+            for (int i = 0; i < MROW; i++) {
+                int src = (k + 1 < N || i >= NG + 2 * NU) ? k + 1 : k;
+                lam[k * MROW + i] = lam[src * MROW + i];
+                t[k * MROW + i] = t[src * MROW + i];
+            }
+    int iter = 0, iter0 = 0, n_active = 0;
+    double mu = 0.0, res_in = 0.0, alpha = 0.0, step_inf = INFINITY, mu_first = 0.0, res_first = 0.0;
+    info[5] = warm ? 1.0 : 0.0;
+restart:
     /* initial point: u = 0, s = 0, x from the dynamics (kept feasible by every step) */
     memcpy(x, x0, sizeof(double) * NX);
     for (int k = 0; k < N; k++) {
@@ -316,34 +348,53 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
             x[(k + 1) * NX + i] = v;
         }
     }
-    spans sp;
-    find_spans(N, A, B, C, D, sidx, &sp);
-    for (int k = 0; k < N; k++)
-        for (int l = 0; l < NX; l++)
-            for (int j = 0; j < NXP; j++) apad[((size_t)k * NX + l) * NXP + j] = j < NX ? A[((size_t)k * NX + l) * NX + j] : 0.0;
-#define STAGE_ROWS(k, xv, uv, sv)                                                                              \
-    stage_rows(k, N, xv + (k) * NX, (k) < N ? uv + (k) * NU : uv, (k) < N ? sv + (k) * NS : sv,              \
-               C + (size_t)((k) < N ? (k) : 0) * NG * NX, D + (size_t)((k) < N ? (k) : 0) * NG * NU, sidx, idxbx, \
-               &sp, g)
-    /* inequality slacks t = max(h - g, mu0) and multipliers lam = mu0 / t (floored at dual_floor): with the floor
-     * at 0 every active pair starts on the central path, lam t = mu0 */
+    /* each row's slack at the start, h - g(z_0), into rin (scratch until the first residual); stage N's general
+     * and u rows do not exist. Warm: the target complementarity mu_w is the previous pairs' multipliers against
+     * these slacks, mean of lam |h - g|, clipped to [warm_mu_min, warm_mu_max] (the rows the previous QP found
+     * active and that still hold give ~0: a small mu_w; a changed active set a larger one) */
+    double warm_sum = 0.0;
+    int warm_rows = 0;
     for (int k = 0; k <= N; k++) {
         STAGE_ROWS(k, x, u, s);
         for (int i = 0; i < MROW; i++) {
             int id = k * MROW + i;
-            if (act[id] < 0.5 || (k == N && i < NG + 2 * NU)) { lam[id] = 0.0; t[id] = 1.0; act[id] = 0.0; continue; }
-            double slack = hh[id] - g[i];
-            t[id] = slack > args->mu0 ? slack : args->mu0;
-            lam[id] = args->mu0 / t[id] > args->dual_floor ? args->mu0 / t[id] : args->dual_floor;
+            if (act[id] < 0.5 || (k == N && i < NG + 2 * NU)) { act[id] = 0.0; rin[id] = 0.0; continue; }
+            rin[id] = hh[id] - g[i];
+            if (warm && lam[id] > 0.0 && lam[id] < BIG && t[id] > 0.0 && t[id] < BIG) {
+                warm_sum += lam[id] * fabs(rin[id]);
+                warm_rows++;
+            }
         }
     }
-    int n_active = 0;
+    /* cold: t = max(h - g, mu0), lam = max(mu0 / t, dual_floor) (with the floor at 0 every pair starts on the central
+     * path, lam t = mu0). Warm: a row with a previous pair keeps its multiplier where that is larger than the centred
+     * one, lam = max(lam_prev, mu_w / max(h - g, mu_w)), t = max(h - g, mu_w / lam): a row active before starts
+     * near its bound with its multiplier, an inactive one centred at mu_w; a row without one (new, or a non-finite
+     * pair) starts cold at mu0 = mu_w with the floor scaled alike */
+    double m0 = args->mu0, floor0 = args->dual_floor;
+    if (warm) {
+        double mw = warm_rows > 0 ? warm_sum / warm_rows : args->warm_mu_max;
+        m0 = mw < args->warm_mu_min ? args->warm_mu_min : (mw > args->warm_mu_max ? args->warm_mu_max : mw);
+        floor0 = args->dual_floor * m0 / args->mu0;
+    }
+    for (int id = 0; id < (N + 1) * MROW; id++) {
+        if (act[id] < 0.5) { lam[id] = 0.0; t[id] = 1.0; continue; }
+        double slack = rin[id], lp = lam[id];
+        if (warm && lp > 0.0 && lp < BIG && t[id] > 0.0 && t[id] < BIG) {
+            double tc = slack > m0 ? slack : m0;
+            lam[id] = lp > m0 / tc ? lp : m0 / tc;
+            t[id] = slack > m0 / lam[id] ? slack : m0 / lam[id];
+        } else {
+            t[id] = slack > m0 ? slack : m0;
+            lam[id] = m0 / t[id] > floor0 ? m0 / t[id] : floor0;
+        }
+    }
+    n_active = 0;
     for (int i = 0; i < (N + 1) * MROW; i++) n_active += act[i] > 0.5;
 
-    int iter = 0;
     status = RIP_MAX_ITER;
-    double mu = 0.0, res_in = 0.0, alpha = 0.0, step_inf = INFINITY, mu_first = 0.0, res_first = 0.0;
-    for (iter = 0; iter < args->max_iter; iter++) {
+    step_inf = INFINITY;
+    for (iter = iter0; iter < args->max_iter; iter++) {
         /* residuals of the inequalities and the complementarity */
         mu = 0.0;
         res_in = 0.0;
@@ -360,11 +411,11 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
         }
         mu = n_active > 0 ? mu / n_active : 0.0;
         if (!isfinite(mu) || !isfinite(res_in)) { status = RIP_NON_FINITE; break; }
-        if (iter == 0) { mu_first = mu; res_first = res_in; }
+        if (iter == iter0) { mu_first = mu; res_first = res_in; }
         else if (mu > DIVERGE_MU * (mu_first > 1.0 ? mu_first : 1.0) &&
                  res_in > 1e-3 * (res_first > args->tol ? res_first : args->tol)) { status = RIP_INFEASIBLE; break; }
         /* stationarity check uses the step size: converged when mu and the residuals are small */
-        if (iter > 0 && mu < args->tol && res_in < args->tol && step_inf < args->step_tol) { status = RIP_SOLVED; break; }
+        if (iter > iter0 && mu < args->tol && res_in < args->tol && step_inf < args->step_tol) { status = RIP_SOLVED; break; }
 
         for (int pass = 0; pass < 2; pass++) {
             /* pass 0: affine (rc = lam t); pass 1: corrector (rc = lam t + dla dta - sigma mu) */
@@ -644,6 +695,14 @@ int riccati_ipm(const ipm_args *args, const double *A, const double *B, const do
         if (!(all_finite(x, (long long)(N + 1) * NX) && all_finite(u, (long long)N * NU) &&
               all_finite(s, (long long)N * NS) && all_finite(lam, (long long)(N + 1) * MROW) &&
               all_finite(t, (long long)(N + 1) * MROW))) { status = RIP_NON_FINITE; break; }
+        /* the warm start's first step blocked early: its pairs do not fit this QP, start again cold (the iteration
+         * spent counts) */
+        if (warm && iter == iter0 && alpha < args->warm_alpha_min) {
+            warm = 0;
+            iter0 = iter + 1;
+            info[5] = 2.0;
+            goto restart;
+        }
     }
     /* slacks of weight 0: the smallest nonnegative value that satisfies their (dropped) rows */
     for (int k = 0; k < N && status != RIP_NON_FINITE; k++)

@@ -100,6 +100,9 @@ class RTISolver:
         settings = getattr(self.options, backend, None) if isinstance(backend, str) else None
         self.backend = make_backend(backend, settings)
         self.stagewise = getattr(self.backend, "input_form", "sparse") == "stage"
+        # a backend that warm-starts from its own previous solution is told when the guess shifts or restarts
+        self._note_shift = getattr(self.backend, "note_shift", None)
+        self._reset_warm = getattr(self.backend, "reset_warm", None)
         self.returns_duals = bool(getattr(self.backend, "returns_duals", True))
         self._linearizer: Linearizer | None = None
         self.stage = StageLinearizer(ocp, compiled=self.options.compiled)
@@ -159,6 +162,8 @@ class RTISolver:
             self.xs[i + 1] = self._step_model(self.xs[i], self.ws[i], self.ps[i])
         self._y = None
         self._prepared = False
+        if self._reset_warm is not None:
+            self._reset_warm()
 
     def set_parameters(self, ps: np.ndarray) -> None:
         """Stage parameters over the horizon, (N + 1, n_p) (see :class:`~controllers.ocp.ParameterLayout`)."""
@@ -187,6 +192,8 @@ class RTISolver:
     def shift(self) -> None:
         """Shift the guess one interval (u_{N-1} repeated, x_N propagated) and the duals."""
         self._prepared = False
+        if self._note_shift is not None:
+            self._note_shift()
         if self.glue is not None:  # the stage backend keeps no duals
             flag = self.glue.shift()
             if flag != 0:

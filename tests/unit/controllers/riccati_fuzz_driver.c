@@ -4,11 +4,14 @@
  * AddressSanitizer reports any access outside them. Record (native byte order):
  *   int32 N, max_iter, nx, nu, ns, ng, nbx, work_short   (dims as the caller claims them; work_short
  *                                                          doubles fewer than the solver needs)
- *   double tol, mu0, step_tol, dual_floor
+ *   int32 warm, spoil   (warm 1 or 2: the QP is solved cold first, then again warm from the pairs that call left,
+ *                        spoil 1: some of those pairs overwritten by NaN, inf, 0, negative and huge values)
+ *   double tol, mu0, step_tol, dual_floor, warm_mu_min, warm_mu_max, warm_alpha_min
  *   int32 sidx[NG], idxbx[NBX]
  *   double A, B, b, Q, q, R, r, Z, z, C, D, d, lbu, ubu, lbx, ubx, x0  (sizes from max(N, 1) and NX..NBX)
- * Writes one line per QP: "status iterations finite", finite = 1 when x, u, s are all finite.
+ * Writes one line per QP (its last call): "status iterations finite", finite = 1 when x, u, s are all finite.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -27,15 +30,16 @@ static double *read_doubles(long long n) {
 }
 
 int main(void) {
-    int head[8];
-    while (fread(head, sizeof(int), 8, stdin) == 8) {
+    int head[10];
+    while (fread(head, sizeof(int), 10, stdin) == 10) {
         ipm_args args;
         args.N = head[0];
         args.max_iter = head[1];
         args.nx = head[2]; args.nu = head[3]; args.ns = head[4]; args.ng = head[5]; args.nbx = head[6];
-        double set[4];
-        if (fread(set, sizeof(double), 4, stdin) != 4) { fprintf(stderr, "short read\n"); return 2; }
+        double set[7];
+        if (fread(set, sizeof(double), 7, stdin) != 7) { fprintf(stderr, "short read\n"); return 2; }
         args.tol = set[0]; args.mu0 = set[1]; args.step_tol = set[2]; args.dual_floor = set[3];
+        args.warm_mu_min = set[4]; args.warm_mu_max = set[5]; args.warm_alpha_min = set[6];
         int *sidx = block(NG, sizeof(int)), *idxbx = block(NBX, sizeof(int));
         if ((NG && fread(sidx, sizeof(int), NG, stdin) != NG) || (NBX && fread(idxbx, sizeof(int), NBX, stdin) != NBX)) {
             fprintf(stderr, "short read\n");
@@ -51,11 +55,27 @@ int main(void) {
         double *x = block(n1 * NX, sizeof(double)), *u = block(n * NU, sizeof(double));
         double *s = block(n * NS, sizeof(double)), *lam = block(n1 * mrow, sizeof(double));
         double *t = block(n1 * mrow, sizeof(double)), info[8];
+        for (long long i = 0; i < n1 * mrow; i++) lam[i] = t[i] = 0.0;
         long long need = riccati_ipm_work_size(args.N);
         args.work_len = (need > 0 ? need : 1) - head[7];
         double *work = block(args.work_len, sizeof(double));
-        int status = riccati_ipm(&args, A, B, b, Q, q, R, r, Z, z, C, D, sidx, d, lbu, ubu, idxbx, lbx, ubx, x0, x, u,
-                                 s, lam, t, work, info);
+        int warm = head[8];
+        args.warm = 0;
+        int status = 0;
+        if (warm != 0) { /* the cold call whose pairs the warm one starts from */
+            riccati_ipm(&args, A, B, b, Q, q, R, r, Z, z, C, D, sidx, d, lbu, ubu, idxbx, lbx, ubx, x0, x, u, s, lam, t,
+                        work, info);
+            if (head[9]) {
+                const double bad[] = {NAN, INFINITY, -INFINITY, 0.0, -1.0, 1e300, 1e-300};
+                for (long long i = 0; i < n1 * mrow; i += 3) {
+                    lam[i] = bad[i % 7];
+                    t[i] = bad[(i / 3 + 2) % 7];
+                }
+            }
+        }
+        args.warm = warm;
+        status = riccati_ipm(&args, A, B, b, Q, q, R, r, Z, z, C, D, sidx, d, lbu, ubu, idxbx, lbx, ubx, x0, x, u, s,
+                             lam, t, work, info);
         int finite = 1;
         if (status == RIP_SOLVED || status == RIP_MAX_ITER)
             finite = all_finite(x, n1 * NX) && all_finite(u, n * NU) && all_finite(s, n * NS);

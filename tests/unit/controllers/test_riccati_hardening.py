@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,7 @@ from controllers.riccati import (
     RiccatiLibrary,
     RiccatiSettings,
     RiccatiStatus,
+    WarmStart,
     _Args,
 )
 from uav_perception_env.errors import ConfigError
@@ -295,10 +297,13 @@ FUZZ_DIMS = [RiccatiDims(1, 1, 0, 0, 0), RiccatiDims(2, 1, 0, 3, 0), RiccatiDims
 
 
 def _record(dims: RiccatiDims, N: int, qp: dict, claimed: RiccatiDims | None = None, work_short: int = 0,
-            max_iter: int = 40, mu0: float = 1.0, dual_floor: float = 1.0) -> bytes:
+            max_iter: int = 40, mu0: float = 1.0, dual_floor: float = 1.0, warm: int = 0, spoil: bool = False,
+            warm_mu: tuple[float, float] = (1e-3, 0.1), warm_alpha_min: float = 0.1) -> bytes:
+    """One record of the driver (its header comment): warm 1/2 solves the QP cold, then warm from those pairs
+    (``spoil``: some of them replaced by NaN, inf, 0, negative and huge values first)."""
     c = claimed or dims
-    head = np.array([N, max_iter, c.nx, c.nu, c.ns, c.ng, c.nbx, work_short], dtype=np.int32)
-    settings = np.array([1e-8, mu0, 1e-6, dual_floor])
+    head = np.array([N, max_iter, c.nx, c.nu, c.ns, c.ng, c.nbx, work_short, warm, int(spoil)], dtype=np.int32)
+    settings = np.array([1e-8, mu0, 1e-6, dual_floor, *warm_mu, warm_alpha_min])
     parts = [head.tobytes(), settings.tobytes(), qp["sidx"].tobytes(), qp["idxbx"].tobytes()]
     parts += [np.ascontiguousarray(qp[k], dtype=np.float64).tobytes() for k in DATA_KEYS]
     return b"".join(parts)
@@ -345,11 +350,17 @@ def _fuzz_cases(dims: RiccatiDims, rng: np.random.Generator):
         start = [{"mu0": 0.1, "dual_floor": 0.1}, {"mu0": 1.0, "dual_floor": 1.0},
                  {"mu0": 0.1, "dual_floor": 0.0}][int(rng.integers(3))]
         yield _record(dims, N, qp, **start), expect
+        # the same QP warm-started from its own solution, as it is and shifted, with the pairs intact or spoilt
+        warm = {"warm": int(rng.integers(1, 3)), "spoil": bool(rng.random() < 0.5),
+                "warm_alpha_min": float(rng.choice([0.0, 0.1, 1.0]))}
+        yield _record(dims, N, qp, **start, **warm), expect
     qp = random_qp(rng, dims, 4)
     wrong = RiccatiDims(dims.nx + 1, dims.nu, dims.ns, dims.ng, dims.nbx)
     for record in (_record(dims, 4, qp, claimed=wrong), _record(dims, 4, qp, work_short=1),
                    _record(dims, 4, qp, max_iter=-1), _record(dims, 4, qp, dual_floor=-1.0),
-                   _record(dims, 4, qp, dual_floor=np.inf)):
+                   _record(dims, 4, qp, dual_floor=np.inf), _record(dims, 4, qp, warm=3),
+                   _record(dims, 4, qp, warm=1, warm_mu=(0.0, 0.1)), _record(dims, 4, qp, warm=2, warm_mu=(0.2, 0.1)),
+                   _record(dims, 4, qp, warm=2, warm_alpha_min=1.5)):
         yield record, {S.INVALID_ARGS}
     yield _record(dims, 0, random_qp(rng, dims, 1)), {S.INVALID_ARGS}
 
@@ -500,3 +511,181 @@ def test_settings_out_of_range_are_refused():
         with pytest.raises(ConfigError, match="dual_floor"):
             RiccatiSettings(dual_floor=bad)
     assert RiccatiSettings.fast() == RiccatiSettings(step_tol=1e-2, mu0=0.1, dual_floor=0.1)
+
+
+# ---- warm start (RiccatiSettings.warm_start) ---------------------------------------------------------------
+
+TIGHT = RiccatiSettings(tol=1e-10, step_tol=1e-9, max_iter=60)
+
+
+def _bound(solver: Solver, qp: dict, N: int, settings: RiccatiSettings):
+    """A call of the solver on ``qp``'s arrays (its ``ipm_args`` settable) and its output buffers."""
+    sizes = solver.dims.buffer_sizes(N)
+    bufs = {k: np.zeros(sizes[k]) for k in ("x", "u", "s", "lam", "t", "info")}
+    bufs.update({k: qp[k] for k in (*DATA_KEYS, "sidx", "idxbx")}, work=np.zeros(solver.lib.work_size(N)))
+    return solver.lib.bind(N, settings, bufs), bufs
+
+
+def _active_soft(qp: dict, N: int) -> dict:
+    """``qp`` with its general rows' bounds lowered so that many are active at the solution."""
+    qp = {k: v.copy() for k, v in qp.items()}
+    qp["d"][:] = np.where(np.arange(qp["d"].size) % 2 == 0, -0.3, qp["d"])
+    return qp
+
+
+@pytest.mark.parametrize("settings", [RiccatiSettings(warm_start=True), replace(RiccatiSettings.fast(),
+                                                                                  warm_start=True)])
+def test_a_warm_start_solves_a_perturbed_qp_to_the_cold_solution_in_fewer_iterations(solver, settings):
+    """The pairs of one QP's solution start the next, slightly changed QP (as consecutive RTI QPs are): the same
+    solution as a cold start (both within the stopping test of the tight settings) and fewer iterations."""
+    N = 20
+    saved, cold_its, warm_its = 0, [], []
+    for seed in range(6):
+        rng = np.random.default_rng(60 + seed)
+        qp = _active_soft(random_qp(rng, DIMS, N), N)
+        call, bufs = _bound(solver, qp, N, replace(TIGHT, warm_start=True, warm_mu_min=settings.warm_mu_min))
+        assert call() == RiccatiStatus.SOLVED
+        qp["q"] += 1e-2 * rng.standard_normal(qp["q"].size)
+        qp["x0"] += 1e-2 * rng.standard_normal(qp["x0"].size)
+        _, exact = solver.solve(qp, N, TIGHT)
+        call.ipm_args.warm = int(WarmStart.SAME)
+        assert call() == RiccatiStatus.SOLVED and bufs["info"][5] == 1.0
+        warm_its.append(bufs["info"][1])
+        status, cold = solver.solve(qp, N, TIGHT)
+        assert status is RiccatiStatus.SOLVED
+        cold_its.append(cold["info"][1])
+        for key in ("x", "u", "s"):
+            np.testing.assert_allclose(bufs[key], exact[key], atol=1e-7)
+        saved += cold["info"][1] - bufs["info"][1]
+    assert saved > 0 and np.mean(warm_its) < np.mean(cold_its), (warm_its, cold_its)
+
+
+def test_spoilt_warm_pairs_start_their_rows_cold_and_reach_the_same_solution(solver):
+    """NaN, inf, zero, negative and huge stored pairs are no start for their rows (those start cold): solved, the
+    cold solution."""
+    N = 12
+    qp = _active_soft(random_qp(np.random.default_rng(70), DIMS, N), N)
+    call, bufs = _bound(solver, qp, N, replace(TIGHT, warm_start=True))
+    assert call() == RiccatiStatus.SOLVED
+    _, exact = solver.solve(qp, N, TIGHT)
+    bad = np.array([np.nan, np.inf, -np.inf, 0.0, -1.0, 1e300])
+    bufs["lam"][::2] = np.resize(bad, bufs["lam"][::2].size)
+    bufs["t"][1::3] = np.resize(bad[::-1], bufs["t"][1::3].size)
+    for mode in (WarmStart.SAME, WarmStart.SHIFTED):
+        call.ipm_args.warm = int(mode)
+        assert call() == RiccatiStatus.SOLVED
+        assert np.all(np.isfinite(bufs["lam"])) and np.all(bufs["lam"] >= 0) and np.all(bufs["t"] > 0)
+        for key in ("x", "u", "s"):
+            np.testing.assert_allclose(bufs[key], exact[key], atol=1e-7)
+
+
+def test_the_shifted_warm_start_takes_stage_k_from_stage_k_plus_1(solver):
+    """No iteration: the start of a warm call. Stored multipliers 100 + k at stage k: shifted, every existing row of
+    stage k < N - 1 starts at lam = 101 + k (a large previous multiplier is kept), the general and u rows of stage
+    N - 1 keep their own (stage N has none), the x rows of stage N too; unshifted, stage k keeps 100 + k."""
+    N, mrow = 6, DIMS.mrow
+    qp = random_qp(np.random.default_rng(71), DIMS, N)
+    call, bufs = _bound(solver, qp, N, RiccatiSettings(warm_start=True))
+    call.ipm_args.max_iter = 0  # (the settings refuse 0; the C entry point returns its start)
+    stored = np.repeat(100.0 + np.arange(N + 1), mrow)
+    for mode, want in ((WarmStart.SHIFTED, 101.0), (WarmStart.SAME, 100.0)):
+        bufs["lam"][:], bufs["t"][:] = stored, 1.0
+        call.ipm_args.warm = int(mode)
+        assert call() == RiccatiStatus.MAX_ITERATIONS and bufs["info"][5] == 1.0
+        lam = bufs["lam"].reshape(N + 1, mrow)
+        active = lam > 0
+        gen_u = np.arange(mrow) < DIMS.ng + 2 * DIMS.nu
+        for k in range(N + 1):
+            expect = want + k if k < N - 1 else np.where(gen_u, 100.0 + k, want + k) if k == N - 1 else 100.0 + k
+            np.testing.assert_array_equal(lam[k][active[k]], np.broadcast_to(expect, mrow)[active[k]])
+        # each pair with its multiplier kept starts on the central path of mu_w or with its own slack h - g
+        t = bufs["t"].reshape(N + 1, mrow)
+        assert np.all(t[active] > 0) and np.all(lam[active] * t[active] >= RiccatiSettings().warm_mu_min * (1 - 1e-12))
+
+
+def test_a_poor_warm_start_restarts_cold_and_reports_it(solver):
+    """Stored pairs from another QP (the rows' activity reversed) with ``warm_alpha_min`` = 1: the first step is
+    shorter than 1, the solver starts again cold (info[5] = 2) and reaches the cold solution."""
+    N = 10
+    qp = _active_soft(random_qp(np.random.default_rng(72), DIMS, N), N)
+    call, bufs = _bound(solver, qp, N, replace(TIGHT, warm_start=True, warm_alpha_min=1.0))
+    assert call() == RiccatiStatus.SOLVED
+    _, exact = solver.solve(qp, N, TIGHT)
+    bufs["lam"][:], bufs["t"][:] = bufs["t"].copy(), bufs["lam"].copy()
+    call.ipm_args.warm = int(WarmStart.SAME)
+    assert call() == RiccatiStatus.SOLVED and bufs["info"][5] == 2.0
+    for key in ("x", "u", "s"):
+        np.testing.assert_allclose(bufs[key], exact[key], atol=1e-7)
+
+
+def test_warm_settings_out_of_range_are_refused(solver):
+    for override in ({"warm": 3}, {"warm": -1}, {"warm": 1, "warm_mu_min": 0.0, "warm_mu_max": 0.1},
+                     {"warm": 2, "warm_mu_min": 0.2, "warm_mu_max": 0.1},
+                     {"warm": 1, "warm_mu_min": 1e-2, "warm_mu_max": float("inf")},
+                     {"warm": 1, "warm_mu_min": 1e-2, "warm_mu_max": 0.1, "warm_alpha_min": 1.5}):
+        assert _raw_call(solver, 5, **override) is RiccatiStatus.INVALID_ARGS, override
+    for kw, name in (({"warm_start": 1}, "warm_start"), ({"warm_mu_min": 0.0}, "warm_mu_min"),
+                     ({"warm_mu_min": 0.5, "warm_mu_max": 0.1}, "warm_mu_max"),
+                     ({"warm_mu_max": float("nan")}, "warm_mu_max"), ({"warm_alpha_min": -0.1}, "warm_alpha_min")):
+        with pytest.raises(ConfigError, match=name):
+            RiccatiSettings(**kw)
+
+
+@pytest.mark.slow
+def test_the_backend_warm_starts_a_recorded_rti_sequence_to_the_cold_solutions_in_fewer_iterations():
+    """The QPs of a 40-step closed loop of the RTI (the small OCP with an obstacle row active, the plant the model
+    with a small disturbance), recorded with a cold start, solved again by a warm-started backend told of each
+    shift: each solution the cold one to the stopping test's accuracy, fewer iterations in all; the backend's warm
+    state follows its events (a new guess or a second shift without a QP: cold)."""
+    from controllers.ocp import OCPOptions, PerceptionOCP
+    from controllers.rti import RTIOptions, RTISolver
+    from uav_perception_env.camera import Camera
+    from uav_perception_env.presets import get_platform
+    from uav_perception_env.state import hover_state
+
+    platform = get_platform("quad_x")
+    ocp = PerceptionOCP(platform, Camera(), OCPOptions(horizon=20, num_obstacles=1))
+    ps = np.zeros((21, ocp.np))
+    ps[:, ocp.params.target_position] = [2.0, 0.5, 0.0]
+    ps[:, ocp.params.obstacles] = [0.6, 0.4, 0.0]
+    ps[:, ocp.params.target_distance] = 1.5
+    ps[:, ocp.params.d_min] = 1.0
+    cold = RTISolver(ocp, RTIOptions(qp_backend="riccati"))
+    cold.set_parameters(ps)
+    x = hover_state(platform, np.zeros(3))
+    cold.initialize(x)
+    records, rng = [], np.random.default_rng(5)
+    for _ in range(40):
+        cold.prepare()
+        info = cold.feedback(x)
+        assert info.status is QPStatus.SOLVED
+        qp = cold.stage.qp
+        records.append((qp.data.copy(), qp.x0.copy(), np.concatenate(cold.backend.solution_parts), info.qp_iterations))
+        x = cold.xs[1] + 1e-3 * rng.standard_normal(ocp.nx) * (np.arange(ocp.nx) < 6)
+        cold.shift()
+    warm = RTISolver(ocp, RTIOptions(qp_backend="riccati", riccati=RiccatiSettings(warm_start=True)))
+    backend, qp = warm.backend, warm.stage.qp
+    warm_its = []
+    for i, (data, x0, z_cold, _) in enumerate(records):
+        if i > 0:
+            backend.note_shift()
+        qp.data[:], qp.x0[:] = data, x0
+        res = backend.solve()
+        assert res.status is QPStatus.SOLVED and backend._info[5] in ((0.0,) if i == 0 else (1.0, 2.0))
+        np.testing.assert_allclose(res.z, z_cold, atol=2e-4)  # both within step_tol = 1e-4 of the exact solution
+        warm_its.append(res.iterations)
+    cold_its = [r[3] for r in records]
+    assert sum(warm_its[1:]) < 0.8 * sum(cold_its[1:]), (warm_its, cold_its)
+    backend.note_shift()
+    backend.note_shift()  # two shifts without a QP: the stored pairs are two stages off
+    backend.solve()
+    assert backend._info[5] == 0.0
+    backend.note_shift()
+    backend.reset_warm()
+    backend.solve()
+    assert backend._info[5] == 0.0
+    off = RTISolver(ocp, RTIOptions(qp_backend="riccati"))  # warm_start off (the default): always cold
+    off.backend.solve()
+    off.backend.note_shift()
+    off.backend.solve()
+    assert off.backend._info[5] == 0.0
