@@ -3,6 +3,7 @@
     python bench/nmpc_speed.py                     # N = 50, two obstacles, FoV slacks
     python bench/nmpc_speed.py --qp-backend piqp   # another QP backend (piqp, hpipm, osqp)
     python bench/nmpc_speed.py --fast-qp           # RiccatiSettings.fast(): fewer QP iterations (opt-in)
+    python bench/nmpc_speed.py --warm-qp           # RiccatiSettings(warm_start=True): the QP warm-started (opt-in)
 
 Times are measured from Python around ``NMPCPolicy.predict`` (everything: observation
 parsing, prediction, linearisation, QP, action). IPOPT solves the same OCP (same x0,
@@ -22,6 +23,7 @@ import gc
 import json
 import platform as host
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -101,6 +103,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="speed and body-rate limits as soft rows or hard boxes (OCPOptions)")
     parser.add_argument("--fast-qp", action="store_true",
                         help="RiccatiSettings.fast(): the start at mu0 = 0.1 with lam >= 0.1 and step_tol 1e-2")
+    parser.add_argument("--warm-qp", action="store_true",
+                        help="RiccatiSettings.warm_start: each QP started from the previous one's pairs, shifted")
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
     parser.add_argument("--seed", type=int, default=0)
@@ -112,6 +116,8 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     env = gym.make(args.env_id, platform=args.platform)
     riccati = RiccatiSettings.fast() if args.fast_qp else RiccatiSettings()
+    if args.warm_qp:
+        riccati = replace(riccati, warm_start=True)
     policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend, riccati=riccati)),
                                  horizon=args.horizon, kinematic_constraints=args.kinematic)
     ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)

@@ -204,6 +204,13 @@ class RiccatiSettings:
     iterations to grow its multiplier). :meth:`fast` (the default start scaled by mu0 = 0.1, and a
     looser step test) cuts the bench episode's iterations from 5.2 to 3.3 per QP; the defaults stay
     the settings every committed result was measured with (docs/nmpc.md, "Speed, fifth round").
+
+    ``warm_start`` (opt-in; docs/nmpc.md, "Speed, seventh round"): each QP after a solved one starts from that
+    QP's inequality pairs (lam, t), shifted one stage when the RTI shifted its guess, row by row: with h - g the
+    row's slack at the start, lam = max(lam_prev, mu_w / max(h - g, mu_w)), t = max(h - g, mu_w / lam), so a row
+    active before keeps its multiplier and starts near its bound, an inactive one starts centred; mu_w is the mean
+    of lam_prev |h - g| clipped to [``warm_mu_min``, ``warm_mu_max``]. Rows without a usable stored pair start cold
+    at mu0 = mu_w. A first step shorter than ``warm_alpha_min`` (the stored pairs block it) restarts the QP cold.
     """
 
     tol: float = 1e-6
