@@ -15,6 +15,10 @@
  *
  * A slack with Z = 0 and z = 0 costs nothing: its rows are dropped (the slack takes the smallest
  * nonnegative value that satisfies them). Statuses: see rip_status.
+ *
+ * ipm_args.warm != 0 starts the inequality pairs from the lam and t that the previous call left (optionally
+ * shifted one stage), row by row, with a cold restart where the first step is blocked; 0 is the cold start.
+ * info: status, iterations, mu, inequality residual, last step length, start (0 cold, 1 warm, 2 warm restarted).
  */
 #include <limits.h>
 #include <math.h>
