@@ -54,6 +54,7 @@ from .sensing import (
     F_SLOTS,
     F_VISIBLE,
     F_X,
+    KF_SCRATCH,
     S_CAMERA,
     S_LATENCY,
     S_MAX_RANGE,
@@ -99,6 +100,10 @@ WIND_AMP, WIND_FREQ, WIND_PHASE, WIND_SIN, WIND_COS, WIND_STEP_SIN, WIND_STEP_CO
     1 + k * NUM_GUSTS for k in range(7))
 WIND_PARAMETERS = WIND_SIN  # rows drawn per episode
 WIND_ROWS = 1 + 7 * NUM_GUSTS
+# scratch of observe_range: the filter's (sensing.KF_SCRATCH), then per world of a group of LANES the target's
+# true world position and camera point
+TARGET_SCRATCH = 6
+SCRATCH_SIZE = KF_SCRATCH + TARGET_SCRATCH * LANES
 # observation: indices into the layout's offset table (ObservationLayout.offsets), one per field
 OF_POSITION, OF_QUATERNION, OF_VELOCITY, OF_BODY_RATES, OF_ROTOR_RATES = (
     field_index(n) for n in ("position", "quaternion", "velocity", "body_rates", "rotor_rates"))
@@ -459,7 +464,7 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
     num_rotors = action.shape[1]
     size = block_rows(num_rotors)
     for b in range(lo, hi):
-        block, j, base = _lane_column(b, size)
+        _, _, base = _lane_column(b, size)
         for i in range(nx):
             x[i] = state[b, i]
             lanes[base + i * LANES] = x[i]
@@ -470,55 +475,73 @@ def prepare_worlds_impl(lo, hi, state, action, step_index, active, plant, wind, 
                 u[k] = 0.0
         for k in range(num_rotors):
             lanes[base + (nx + k) * LANES] = u[k]
+    for b in range(lo, hi):  # the gusts in a loop of their own (see observe_range)
         if active[b] and plant[b, P_HAS_WIND] > 0.5:  # a windless world's column stays 0 (set at reset)
+            block, j, _ = _lane_column(b, size)
             for s in range(substeps):
                 w = (block * substeps + s) * 3 * LANES + j
                 for axis in range(3):
                     fext[w + axis * LANES] = _wind(wind, b, axis)
 
 
-@inlined
-def _measure_and_noise(b, step, x, target, config, cam_q, cam_offset, sensor, noise, off, obs, metrics, filt, rng,
-                       kf):
-    """After :func:`_observe`: camera sensing (or the ideal sensor's metrics) and the observation noise."""
-    if sensor[S_CAMERA] > 0.5:
-        _sense(b, x, target[0], target[1], target[2], target[3], target[4], target[5], step, config, cam_q,
-               cam_offset, sensor, off, obs, metrics, filt, rng, kf)
-    else:
-        metrics[M_TARGET_VISIBLE, b] = 1.0
-        metrics[M_EST_ERR, b] = 0.0
-    if sensor[S_NOISE] > 0.5:
-        _add_noise(b, noise, obs, rng)
-
-
 def observe_range_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                       off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+                       off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, scratch):
     """Observation (sensing and noise included) and metrics of the active worlds among ``lo:hi`` at their
     state and step index (step 0, a reset, starts the target filter under camera sensing); ``x`` (n_x),
-    ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch.
+    ``body`` (9) and ``scratch`` (``SCRATCH_SIZE``) are scratch.
 
     The one kernel the observation code is compiled into: :func:`finish_worlds` (every step) and
     :func:`observe_worlds` (reset) both call it, so a first run compiles it once.
+
+    Per group of ``LANES`` worlds, three loops: the geometry (:func:`_observe`, the target's true position and
+    camera point kept in ``scratch`` after the filter's part), the camera sensor (:func:`_sense`) or the ideal
+    one's metrics, then the observation noise (:func:`_add_noise`). Each world's operations and its stream's
+    draws are in the same order as in one loop (the sensor's draws, then the noise's), so the numbers are the
+    same; apart, each of the sensor's and the noise's loops runs about twice as fast as inside the one loop
+    (results/sensing/env_speed.md, "Speed, 6th round").
     """
     period = config[C_PERIOD]
     cam_q = (cam[0], cam[1], cam[2], cam[3])
     cam_offset = (cam[4], cam[5], cam[6])
-    for b in range(lo, hi):
-        if active[b]:
-            for i in range(state.shape[1]):
-                x[i] = state[b, i]
-            target = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world, config, cam_q,
-                              cam_offset, preview, off, obs, metrics, obstacle_distances, body)
-            _measure_and_noise(b, step_index[b], x, target, config, cam_q, cam_offset, sensor, noise, off, obs,
-                               metrics, filt, rng, kf)
+    nx = state.shape[1]
+    camera = sensor[S_CAMERA] > 0.5
+    for group in range(lo, hi, LANES):
+        end = min(group + LANES, hi)
+        for b in range(group, end):
+            if active[b]:
+                for i in range(nx):
+                    x[i] = state[b, i]
+                tx, ty, tz, cx, cy, cz = _observe(b, step_index[b] * period, x, path_t, path_p, path_v, path_n, world,
+                                                  config, cam_q, cam_offset, preview, off, obs, metrics,
+                                                  obstacle_distances, body)
+                if camera:
+                    row = KF_SCRATCH + TARGET_SCRATCH * (b - group)
+                    scratch[row], scratch[row + 1], scratch[row + 2] = tx, ty, tz
+                    scratch[row + 3], scratch[row + 4], scratch[row + 5] = cx, cy, cz
+                else:
+                    metrics[M_TARGET_VISIBLE, b] = 1.0
+                    metrics[M_EST_ERR, b] = 0.0
+        if camera:
+            for b in range(group, end):
+                if active[b]:
+                    for i in range(nx):
+                        x[i] = state[b, i]
+                    row = KF_SCRATCH + TARGET_SCRATCH * (b - group)
+                    _sense(b, x, scratch[row], scratch[row + 1], scratch[row + 2], scratch[row + 3], scratch[row + 4],
+                           scratch[row + 5], step_index[b], config, cam_q, cam_offset, sensor, off, obs, metrics, filt,
+                           rng, scratch)
+        if sensor[S_NOISE] > 0.5:
+            for b in range(group, end):
+                if active[b]:
+                    _add_noise(b, noise, obs, rng)
 
 
 def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
                        weights, lanes, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, terms,
-                       reward, termination, x, body, kf):
+                       reward, termination, x, body, scratch):
     """Last part of a step for the active worlds among ``lo:hi``: the integrated state read back (the
     step index advanced), then :func:`observe_range` (observation, sensing, noise, metrics), then
-    termination and reward; ``x`` (n_x), ``body`` (9) and ``kf`` (``sensing.KF_SCRATCH``) are scratch."""
+    termination and reward; ``x`` (n_x), ``body`` (9) and ``scratch`` (``SCRATCH_SIZE``) are scratch."""
     nx = state.shape[1]
     size = block_rows(nx - GAMMA_START)
     for b in range(lo, hi):
@@ -528,7 +551,7 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
                 state[b, i] = lanes[base + i * LANES]
             step_index[b] += 1
     observe_range(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
-                  sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
+                  sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, scratch)
     for b in range(lo, hi):
         if active[b]:
             for i in range(nx):
@@ -539,7 +562,7 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
 
 
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,
-                        sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf):
+                        sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, scratch):
     """Fill observation and metrics of the active worlds without stepping (at reset: step 0 starts the
     target filter under camera sensing): :func:`observe_range`, block by block as ``step_blocks`` calls it
     (a literal 0 as ``lo`` would type, and compile, a second specialisation of it)."""
@@ -547,7 +570,7 @@ def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v
     for block in range((n + LANES - 1) // LANES):
         lo = block * LANES
         observe_range(lo, min(lo + LANES, n), state, step_index, active, world, path_t, path_p, path_v, path_n, config,
-                      cam, preview, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, kf)
+                      cam, preview, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, x, body, scratch)
 
 
 def _drop_stale_cache() -> None:

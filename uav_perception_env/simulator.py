@@ -30,7 +30,7 @@ from .realism import Realism
 from .rewards import RewardWeights
 from .rng import seed_states
 from .scenarios import Scenario
-from .sensing import KF_SCRATCH, Sensing, filter_size, ideal_sensor_row, resolve_sensing
+from .sensing import Sensing, filter_size, ideal_sensor_row, resolve_sensing
 from .state import GAMMA_START, POS, QUAT, hover_state, state_size
 
 ACTION_MODES = ("rate", "acceleration")
@@ -481,7 +481,7 @@ class WorldBatch:
         _call(K.observe_worlds, self.state, self.step_index, mask, self.world, self.path_t, self.path_p,
               self.path_v, self.path_n, self.sim_config, self.cam, self.preview, self.offsets, self.sensor,
               self.noise, self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances,
-              np.empty(self.state.shape[1]), np.empty(9), np.empty(KF_SCRATCH))
+              np.empty(self.state.shape[1]), np.empty(9), np.empty(K.SCRATCH_SIZE))
 
     def step(self, during: Callable[[], T] | None = None) -> T | None:
         """Advance the active worlds by one control period using ``self.action``.
@@ -536,4 +536,4 @@ class WorldBatch:
               self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
               self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise,
               self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,
-              self.termination, x, u, body, np.empty(KF_SCRATCH))
+              self.termination, x, u, body, np.empty(K.SCRATCH_SIZE))
