@@ -9,7 +9,7 @@ imports the installed one, which may be another checkout's: the output's first l
     python -m bench.env_speed --seconds 5 --num-envs 1 64 1024 4096
     python -m bench.env_speed --ids-only           # only the table of every id at 4096 worlds
     python -m bench.env_speed --ids-only --repeats 5
-    python -m bench.env_speed --kernels            # the serial kernel of every id and its parts, ~1 min
+    python -m bench.env_speed --kernels            # the serial kernel of every id, its parts and draws, ~1 min
 
 Every env gets a constant action (the hover command for the UAV envs); episodes that end are
 reset, as in training. The first call (numba compilation, first reset) is excluded. A vector
@@ -252,13 +252,26 @@ def ids_table(rows: list[IdRow], baseline_rates: list[float], num_envs: int = 40
 
 
 KERNEL_PARTS = ("noise", "wind", "camera")
+_STREAM_STEP_INV = pow(0x9E3779B97F4A7C15, -1, 2**64)  # inverse of rng.py's per-draw increment, mod 2**64
+
+
+def stream_draws(w) -> float:
+    """64-bit draws per world-step of the world batch ``w``'s streams in one serial step from its current state
+    (restored after): each draw advances a stream's state by the golden-ratio increment (:mod:`uav_perception_env.rng`),
+    so the count is the state's advance times that increment's inverse, mod 2**64."""
+    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    w._step_shard(0, w.num_blocks)
+    draws = (w.rng - saved[2][1]) * np.uint64(_STREAM_STEP_INV)  # uint64 arithmetic wraps: exact mod 2**64
+    for a, copy in saved:
+        a[:] = copy
+    return float(draws.mean())
 
 
 def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3) -> list[tuple[str, str, dict]]:
     """The serial kernel of every id and sensing [us per world-step] and what its parts cost: the kernel with the
     realism's observation noise, the wind or the camera sensor switched off (their rows of ``sensor`` and
     ``plant`` zeroed, the same compiled code), the part's cost being the difference (:func:`kernel_costs`,
-    after 5 steps from ``reset(seed=0)``)."""
+    after 5 steps from ``reset(seed=0)``); and the stream draws per world-step (:func:`stream_draws`)."""
     from uav_perception_env import kernels
     from uav_perception_env.sensing import S_CAMERA, S_NOISE
 
@@ -274,19 +287,21 @@ def kernel_parts(num_worlds: int = 1024, rounds: int = 10, repeats: int = 3) -> 
             us = kernel_costs(w, {"all": (), "noise": ((w.sensor, S_NOISE),),
                                   "wind": ((w.plant, (slice(None), kernels.P_HAS_WIND)),),
                                   "camera": ((w.sensor, S_CAMERA),)}, rounds, repeats)
+            draws = stream_draws(w)
             env.close()
-            out.append((env_id, sensing, {"all": us["all"], **{p: us["all"] - us[p] for p in KERNEL_PARTS}}))
+            out.append((env_id, sensing, {"all": us["all"], **{p: us["all"] - us[p] for p in KERNEL_PARTS},
+                                          "draws": draws}))
     return out
 
 
 def kernel_parts_table(rows: list[tuple[str, str, dict]]) -> str:
     """:func:`kernel_parts` as a table, the cost of the whole kernel also over the nominal ``ENV_ID``'s."""
     nominal = next(parts["all"] for env_id, sensing, parts in rows if env_id == ENV_ID and sensing == "ideal")
-    lines = ["| id | sensing | kernel us/world-step | x nominal | noise | wind | camera |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+    lines = ["| id | sensing | kernel us/world-step | x nominal | noise | wind | camera | draws/world-step |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
     for env_id, sensing, parts in rows:
         lines.append(f"| {env_id} | {sensing} | {parts['all']:.3f} | {parts['all'] / nominal:.2f} | "
-                     + " | ".join(f"{parts[p]:.3f}" for p in KERNEL_PARTS) + " |")
+                     + " | ".join(f"{parts[p]:.3f}" for p in KERNEL_PARTS) + f" | {parts['draws']:.1f} |")
     return "\n".join(lines)
 
 
