@@ -497,8 +497,8 @@ def observe_range_impl(lo, hi, state, step_index, active, world, path_t, path_p,
     camera point kept in ``scratch`` after the filter's part), the camera sensor (:func:`_sense`) or the ideal
     one's metrics, then the observation noise (:func:`_add_noise`). Each world's operations and its stream's
     draws are in the same order as in one loop (the sensor's draws, then the noise's), so the numbers are the
-    same; apart, each of the sensor's and the noise's loops runs about twice as fast as inside the one loop
-    (results/sensing/env_speed.md, "Speed, 6th round").
+    same; the randomized ids' kernel measured about 3 % faster so (results/sensing/env_speed.md, "Speed, 6th
+    round").
     """
     period = config[C_PERIOD]
     cam_q = (cam[0], cam[1], cam[2], cam[3])
