@@ -51,8 +51,11 @@ BASE_POLICIES = (*NMPC_BASES, "geometric", "hover")
 PARAMS_BASES: dict[str, str] = {"nmpc_offset_free_view": "nmpc_schedule"}
 """The bases of an NMPC-parameter agent (:mod:`training.params`): base NMPC -> the scheduled policy of
 ``NMPC_BASES`` whose schedule is its action 0 (the search's solution on that base)."""
-PARAMS_REWARDS = ("env", "goal")
+PARAMS_REWARDS = ("env", "goal", "paired")
 """What an NMPC-parameter agent maximises (``ParamsConfig.reward``)."""
+PARAMS_ACTIONS = ("all", "offset", "offset_distance")
+"""Which entries of the searched schedule an NMPC-parameter agent moves (``ParamsConfig.action``; the entries
+of each, :data:`training.params.ACTION_ENTRIES`)."""
 CORRECTION_SPACES = ("rotor", "collective")
 
 
@@ -354,7 +357,12 @@ class ParamsConfig:
             the env's reward prices none but obstacle proximity), >= 0; 0 keeps the env's reward.
         reward: what the agent maximises, one of ``PARAMS_REWARDS``: ``"env"``, the env's own reward; ``"goal"``,
             the per-step form of the search's J (:data:`controllers.schedule.SEARCH_PRICES`: distance error, target
-            out of view, violated step, early end), the metrics of issue 13's goal.
+            out of view, violated step, early end), the metrics of issue 13's goal; ``"paired"``, the goal reward
+            minus that of a shadow world flying the base schedule (action 0) on the same scenario in lockstep
+            (:class:`training.params.ParamsVecEnv`): 0 for matching the base, the scenario's own spread removed.
+        action: which of the schedule's entries the agent moves, one of ``PARAMS_ACTIONS``: ``"all"`` (the three
+            log-factors and the offset), ``"offset"`` (the desired-distance offset alone), ``"offset_distance"``
+            (the distance weight's log-factor and the offset); the others stay at the searched schedule.
     """
 
     SECTION: ClassVar[str] = "params"
@@ -369,6 +377,7 @@ class ParamsConfig:
     threads: int | None = None
     violation_penalty: float = 0.0
     reward: str = "env"
+    action: str = "all"
 
     def __post_init__(self) -> None:
         _validate_fields(self)
@@ -590,7 +599,8 @@ def _field_types() -> dict[str, Any]:
 FIELDS: dict[str, Any] = _field_types()
 """Every settable field path (``"total_timesteps"``, ``"sac.batch_size"``, ...) -> its annotation."""
 CHOICES.update({"algo": ALGOS, "residual.base": BASE_POLICIES, "residual.space": CORRECTION_SPACES,
-                "params.base": tuple(PARAMS_BASES), "params.reward": PARAMS_REWARDS})
+                "params.base": tuple(PARAMS_BASES), "params.reward": PARAMS_REWARDS,
+                "params.action": PARAMS_ACTIONS})
 
 
 def _unknown_field(path: str) -> ConfigError:

@@ -1,5 +1,7 @@
 """The NMPC-parameter agent (training.params): action 0 is the searched schedule, the hold, saving and evaluation."""
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,10 +11,19 @@ from training_test_utils import tiny_config
 from controllers.schedule import SEARCH_WEIGHTS, searched_schedule
 from training.agents import make_policy
 from training.cli import main
-from training.config import ParamsConfig, default_config
+from training.config import PARAMS_ACTIONS, ParamsConfig, default_config
 from training.envs import make_env
 from training.monitor import EpisodeMetricsWrapper
-from training.params import TIME_FEATURES, ParamsController, ParamsVecEnv, action_names, goal_reward, shifted_schedule
+from training.params import (
+    ACTION_ENTRIES,
+    PAIRED_SEED_LOW,
+    TIME_FEATURES,
+    ParamsController,
+    ParamsVecEnv,
+    action_names,
+    goal_reward,
+    shifted_schedule,
+)
 from training.residual import make_base_policy
 from training.train import train
 from uav_perception_env.errors import ConfigError
@@ -177,7 +188,7 @@ def test_the_goal_reward_is_minus_the_search_objective_per_step_and_prices_an_ea
     assert done[1] and len(crashed.infos) == 7
     assert second[1] == pytest.approx(-costs[1][5:7].sum() - 10.0 * 533, rel=1e-5)
     assert goal_reward(crashed.infos[0], crashed.d_target, False, 533) == pytest.approx(-costs[1][0])
-    with pytest.raises(ConfigError, match=r"params.reward must be one of \('env', 'goal'\)"):
+    with pytest.raises(ConfigError, match=r"params.reward must be one of \('env', 'goal', 'paired'\)"):
         ParamsConfig(reward="return")
 
 
@@ -266,3 +277,128 @@ def test_cli_nmpc_params_names_the_base_it_needs(capsys):
         main(["train", "--nmpc-params", "--env", ENV_ID, "--out", "/tmp/never"])
     assert exit_info.value.code == 2
     assert "params.base must be one of ('nmpc_offset_free_view',) (got 'nmpc')" in capsys.readouterr().err
+
+
+def test_an_action_over_some_entries_holds_the_others_at_the_searched_schedule():
+    start = searched_schedule()
+    assert tuple(ACTION_ENTRIES) == PARAMS_ACTIONS
+    assert ACTION_ENTRIES["all"] == action_names()
+    offset = ParamsController(make_env(ENV_ID), ParamsConfig(enabled=True, action="offset", offset_bound=0.4))
+    assert offset.space.shape == (1,) and offset.space.high.tolist() == pytest.approx([0.4])
+    offset.set_action(np.array([-0.2], np.float32))
+    assert offset.policy.schedule == shifted_schedule(start, np.array([0, 0, 0, -0.2], np.float32))
+    assert offset.extra == len(TIME_FEATURES) + 1
+    both = ParamsController(make_env(ENV_ID), ParamsConfig(enabled=True, action="offset_distance",
+                                                           log_scale_bound=0.5))
+    assert both.space.high.tolist() == pytest.approx([0.5, 0.5])
+    both.set_action(np.array([0.3, -0.1], np.float32))
+    assert both.policy.schedule == shifted_schedule(start, np.array([0.3, 0, 0, -0.1], np.float32))
+    with pytest.raises(ValueError, match=r"params action must lie in"):
+        both.set_action(np.array([0.6, 0.0]))
+    with pytest.raises(ValueError, match=r"2 finite values \('log_target_distance', 'offset'\)"):
+        both.set_action(np.zeros(4))
+    with pytest.raises(ConfigError, match=r"params.action must be one of \('all', 'offset', 'offset_distance'\)"):
+        ParamsConfig(action="distance")
+
+
+class _ResetInfos(gym.Wrapper):
+    """Keeps every reset's (seed, observation, info) and every step's info of the first episode."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if not hasattr(self, "resets"):
+            self.resets, self.infos, self.d_target = [], [], info["scenario"].d_target
+        self.resets.append((kwargs.get("seed"), obs, info))
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        if len(self.resets) == 1:
+            self.infos.append(out[4])
+        return out
+
+
+class _PerfectDistance(gym.Wrapper):
+    """Reports the desired distance as the flown one (a world with zero distance error)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.d_target = info["scenario"].d_target
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["target_distance"] = self.d_target
+        return obs, reward, terminated, truncated, info
+
+
+def _same(a, b) -> bool:
+    """Equality of nested dataclasses, tuples and arrays (the reset info's plant and scenario)."""
+    if dataclasses.is_dataclass(a):
+        return type(a) is type(b) and all(_same(getattr(a, f.name), getattr(b, f.name))
+                                          for f in dataclasses.fields(a))
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return bool(np.array_equal(a, b))
+
+
+def _paired(worlds, shadows, hold):
+    venv = ParamsVecEnv(worlds, ParamsConfig(enabled=True, hold=hold, reward="paired", action="offset"),
+                        threads=2, shadow_envs=shadows)
+    venv.seed(1000)
+    venv.reset()
+    return venv
+
+
+def test_the_paired_shadow_flies_the_same_scenario_and_action_zero_earns_zero():
+    # Hold 5 over 12-step episodes: the third hold ends both episodes (the time limit) and both worlds reset
+    # together with a new, shared seed.
+    worlds = [_ResetInfos(make_env(ENV_ID, max_episode_steps=12)) for _ in range(2)]
+    shadows = [_ResetInfos(make_env(ENV_ID, max_episode_steps=12)) for _ in range(2)]
+    venv = _paired(worlds, shadows, 5)
+    zero = np.zeros((2, 1), np.float32)
+    results = [venv.step(zero) for _ in range(3)]
+    venv.close()
+    for world, shadow in zip(worlds, shadows, strict=True):
+        assert len(world.resets) == len(shadow.resets) == 2
+        for (seed, obs, info), (shadow_seed, shadow_obs, shadow_info) in zip(world.resets, shadow.resets, strict=True):
+            assert seed == shadow_seed
+            np.testing.assert_array_equal(obs, shadow_obs)
+            assert _same(info["plant"], shadow_info["plant"]) and _same(info["scenario"], shadow_info["scenario"])
+        assert world.resets[1][0] >= PAIRED_SEED_LOW
+    assert worlds[0].resets[1][0] != worlds[1].resets[1][0]
+    for _, reward, _, infos in results:
+        np.testing.assert_array_equal(reward, [0.0, 0.0])
+        assert all(info["base_reward"] < 0 for info in infos)
+    assert results[-1][2].tolist() == [True, True]
+
+
+def test_the_paired_reward_is_the_base_cost_minus_the_agent_cost_with_early_ends():
+    # World 0: zero distance error at every step (positive reward, the shadow's distance cost), the agent
+    # crashing at step 7 (the shadow flown on to its time limit, 20, inside that step). World 1: its shadow
+    # crashes at step 3 (J's early-end price, 10 x 533 steps, paid to the agent), then costs nothing more.
+    limit = 20
+    worlds = [_ResetInfos(_CrashAt(_PerfectDistance(make_env(ENV_ID, max_episode_steps=limit)), 7)),
+              _ResetInfos(make_env(ENV_ID, max_episode_steps=limit))]
+    shadows = [_ResetInfos(make_env(ENV_ID, max_episode_steps=limit)),
+               _ResetInfos(_CrashAt(make_env(ENV_ID, max_episode_steps=limit), 3))]
+    venv = _paired(worlds, shadows, 5)
+    zero = np.zeros((2, 1), np.float32)
+    _, first, done_first, _ = venv.step(zero)
+    _, second, done, infos = venv.step(zero)
+    venv.close()
+    agent = [np.array([_goal_cost(i, w.d_target) for i in w.infos]) for w in worlds]
+    base = [np.array([_goal_cost(i, w.d_target) for i in w.infos]) for w in shadows]
+    assert np.all(agent[0] == 0.0) and base[0].min() > 0  # the better-distance world
+    assert len(worlds[0].infos) == 7 and len(shadows[0].infos) == limit and len(shadows[1].infos) == 3
+    assert first[0] == pytest.approx(base[0][:5].sum(), rel=1e-5) and first[0] > 0
+    assert done[0] and not done_first.any() and not done[1]
+    assert second[0] == pytest.approx(base[0][5:].sum() - 10.0 * 533, rel=1e-5)
+    assert infos[0]["base_reward"] == pytest.approx(-base[0][5:].sum(), rel=1e-5)
+    assert len(worlds[0].resets) == len(shadows[0].resets) == 2  # reset together
+    assert first[1] == pytest.approx(base[1].sum() + 10.0 * 533 - agent[1][:5].sum(), rel=1e-5)
+    assert second[1] == pytest.approx(-agent[1][5:10].sum(), rel=1e-5)
+    with pytest.raises(ValueError, match="shadow_envs must be one env per world"):
+        ParamsVecEnv([make_env(ENV_ID)], ParamsConfig(enabled=True, reward="paired"))
+    with pytest.raises(ValueError, match="shadow_envs must be one env per world"):
+        ParamsVecEnv([make_env(ENV_ID)], ParamsConfig(enabled=True), shadow_envs=[make_env(ENV_ID)])
