@@ -10,6 +10,10 @@ after the approach (t > 1.5 s), the signed follow-phase error (mean d - d*), the
 optimises) and the search's J (``bench/schedule_search.py``).
 
     python bench/params_headroom.py --seeds 100:116 --out results/params/headroom.json
+
+``--reward paired`` flies the rules in the paired training env (``params.reward="paired"``: a shadow world per
+world flying action 0 on the same scenario) and adds each episode's sum of the training env's rewards
+(``reward_sum``; paired: steps x (J_base - J_rule)), the signal a paired-reward agent learns from.
 """
 
 from __future__ import annotations
@@ -102,15 +106,18 @@ def random_rule(low: np.ndarray, high: np.ndarray) -> Rule:
 
 
 def fly(rule: Rule, seeds: list[int], config: ParamsConfig, threads: int) -> list[dict[str, float]]:
-    """Every seed's episode under ``rule``, all worlds at once."""
+    """Every seed's episode under ``rule``, all worlds at once (with their shadows if ``config.reward`` is
+    ``"paired"``); each row also has ``reward_sum``, the episode's sum of the training env's rewards."""
     envs = [StepLog(make_env(ENV)) for _ in seeds]
-    venv = ParamsVecEnv(envs, config, threads=threads)
+    shadows = [make_env(ENV) for _ in seeds] if config.reward == "paired" else None
+    venv = ParamsVecEnv(envs, config, threads=threads, shadow_envs=shadows)
     venv.seed(seeds[0])  # world i: seeds[0] + i
     assert seeds == list(range(seeds[0], seeds[0] + len(seeds)))
     venv.reset()
     rng = np.random.default_rng(0)
     hold_time = config.hold * venv.controllers[0].control_period
     rows: list[dict[str, float] | None] = [None] * len(seeds)
+    sums = np.zeros(len(seeds))
     last = [{"_err": 0.0} for _ in seeds]
     while any(r is None for r in rows):
         actions = []
@@ -118,10 +125,12 @@ def fly(rule: Rule, seeds: list[int], config: ParamsConfig, threads: int) -> lis
             t = c.steps * c.control_period
             a = rule({**last[i], "_hold_time": hold_time}, c.action.copy(), t, rng) if rows[i] is None else c.action
             actions.append(np.clip(a, venv.action_space.low, venv.action_space.high))
-        _, _, dones, infos = venv.step(np.array(actions))
+        _, rewards, dones, infos = venv.step(np.array(actions))
         for i, info in enumerate(infos):
+            if rows[i] is None:
+                sums[i] += float(rewards[i])
             if rows[i] is None and dones[i]:
-                rows[i] = episode_row(info["step_log"], info["ended_early"])
+                rows[i] = {**episode_row(info["step_log"], info["ended_early"]), "reward_sum": float(sums[i])}
             elif rows[i] is None:
                 last[i] = {"_err": float(info["target_distance"] - envs[i].d_target)}
     venv.close()
@@ -129,6 +138,34 @@ def fly(rule: Rule, seeds: list[int], config: ParamsConfig, threads: int) -> lis
 
 
 REPORTED = ("distance_error", "distance_error_late", "signed_error_late", "in_view", "violations", "return", "J")
+
+
+SIGNAL_PRICES = (50.0, 10.0, 5.0, 1.0, 0.0)
+"""The violation prices per violated step at which :func:`paired_signal` reprices the paired J gain."""
+
+
+def paired_signal(rules: dict) -> str:
+    """Markdown: per rule and violation price, the per-episode paired gain J_base - J_rule per step (J with
+    that price; linear in the episodes' metrics, so exact for full episodes), its mean, standard deviation,
+    t = mean / standard error, the episodes with a gain > 0 and the episodes a 2-standard-error detection needs."""
+    ref = rules["schedule (action 0)"]["episodes"]
+    lines = ["| rule | violation price | paired gain per step (mean) | sd | t | gain > 0 | episodes for 2 s.e. |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in rules.items():
+        if name == "schedule (action 0)":
+            continue
+        for price in SIGNAL_PRICES:
+            gain = np.array([b["distance_error"] - e["distance_error"]
+                             + SEARCH_PRICES["view"] * (e["in_view"] - b["in_view"])
+                             + price * (b["violations"] - e["violations"])
+                             + SEARCH_PRICES["early_end"] * (b["ended_early"] - e["ended_early"])
+                             for e, b in zip(r["episodes"], ref, strict=True)])
+            mean, sd = float(gain.mean()), float(gain.std(ddof=1))
+            t = mean / (sd / np.sqrt(len(gain))) if sd > 0 else float("inf")
+            need = (2 * sd / mean) ** 2 if mean != 0 else float("inf")
+            lines.append(f"| {name.replace('|', '/')} | {price:g} | {mean:+.4f} | {sd:.4f} | {t:+.2f} | "
+                         f"{int(np.sum(gain > 0))}/{len(gain)} | {need:.0f} |")
+    return "\n".join(lines)
 
 
 def report(result: dict) -> str:
@@ -141,20 +178,21 @@ def report(result: dict) -> str:
 
     rules = result["rules"]
     ref = rules["schedule (action 0)"]["episodes"]
+    reported = (*REPORTED, "reward_sum") if "reward_sum" in ref[0] else REPORTED
 
     def cell(name: str) -> str:
         return name.replace("|", "\\|")  # a rule name in a table cell
-    lines = ["| rule | " + " | ".join(REPORTED) + " |", "|---" * (len(REPORTED) + 1) + "|"]
+    lines = ["| rule | " + " | ".join(reported) + " |", "|---" * (len(reported) + 1) + "|"]
     for name, r in rules.items():
-        lines.append(f"| {cell(name)} | " + " | ".join(f"{r['mean'][k]:.3f}" for k in REPORTED) + " |")
-    lines += ["", "| rule - action 0 (IQM [95 %]) | " + " | ".join(REPORTED) + " |",
-              "|---" * (len(REPORTED) + 1) + "|"]
+        lines.append(f"| {cell(name)} | " + " | ".join(f"{r['mean'][k]:.3f}" for k in reported) + " |")
+    lines += ["", "| rule - action 0 (IQM [95 %]) | " + " | ".join(reported) + " |",
+              "|---" * (len(reported) + 1) + "|"]
     d_return, d_j = [], []
     for name, r in rules.items():
         if name == "schedule (action 0)":
             continue
         cells = []
-        for k in REPORTED:
+        for k in reported:
             diff = np.array([e[k] - b[k] for e, b in zip(r["episodes"], ref, strict=True)])
             ci = stratified_bootstrap([diff])
             cells.append(f"{ci.point:+.3f} [{ci.low:+.3f}, {ci.high:+.3f}]" + (" *" if ci.excludes_zero() else ""))
@@ -163,6 +201,8 @@ def report(result: dict) -> str:
             if k == "J":
                 d_j += diff.tolist()
         lines.append(f"| {cell(name)} | " + " | ".join(cells) + " |")
+    if "reward_sum" in ref[0]:
+        lines += ["", paired_signal(rules)]
     rho = spearmanr(d_return, d_j).statistic
     wrong = int(np.sum((np.array(d_return) > 0) & (np.array(d_j) > 0)))
     lines.append(f"\nSpearman(return change, J change) over the {len(d_j)} paired episodes: {rho:+.2f} "
@@ -176,6 +216,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--hold", type=int, default=10)
     parser.add_argument("--rules", default="", help="comma-separated subset of the rule names")
+    parser.add_argument("--reward", default="env", help="the training env's reward (params.reward): env, goal, paired")
     parser.add_argument("--out", default="results/params/headroom.json")
     parser.add_argument("--report", action="store_true", help="only write --out's tables (<out>.md) from its JSON")
     args = parser.parse_args(argv)
@@ -185,7 +226,7 @@ def main(argv: list[str] | None = None) -> None:
         print(text)
         return
     seeds = parse_seeds(args.seeds)
-    config = ParamsConfig(enabled=True, hold=args.hold)
+    config = ParamsConfig(enabled=True, hold=args.hold, reward=args.reward)
     space = params_action_space(config.log_scale_bound, config.offset_bound)
     rules: dict[str, Rule] = {
         "schedule (action 0)": constant([0, 0, 0, 0]),
@@ -203,11 +244,12 @@ def main(argv: list[str] | None = None) -> None:
     }
     if args.rules:
         rules = {k: v for k, v in rules.items() if k in args.rules.split(",")}
-    result = {"env": ENV, "seeds": seeds, "hold": args.hold, "action_names": action_names(), "rules": {}}
+    result = {"env": ENV, "seeds": seeds, "hold": args.hold, "reward": args.reward, "action_names": action_names(),
+              "rules": {}}
     out = Path(args.out)
-    if out.exists():  # resume: keep the rules already flown on the same seeds and hold
+    if out.exists():  # resume: keep the rules already flown on the same seeds, hold and reward
         old = json.loads(out.read_text())
-        if old["seeds"] == seeds and old["hold"] == args.hold:
+        if old["seeds"] == seeds and old["hold"] == args.hold and old.get("reward", "env") == args.reward:
             result["rules"] = old["rules"]
     for name, rule in rules.items():
         if name in result["rules"]:

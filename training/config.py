@@ -360,6 +360,10 @@ class ParamsConfig:
             out of view, violated step, early end), the metrics of issue 13's goal; ``"paired"``, the goal reward
             minus that of a shadow world flying the base schedule (action 0) on the same scenario in lockstep
             (:class:`training.params.ParamsVecEnv`): 0 for matching the base, the scenario's own spread removed.
+        violation_price: the ``"goal"`` and ``"paired"`` rewards' price of a control step with an obstacle, speed or
+            body-rate bound violated, >= 0 (``None``: J's, ``SEARCH_PRICES["violation"]`` = 50: one violated step then
+            outweighs a 0.1 m lower distance error over a whole 533-step episode, the noise that drowns the paired
+            signal of a better offset, ``docs/training.md``).
         action: which of the schedule's entries the agent moves, one of ``PARAMS_ACTIONS``: ``"all"`` (the three
             log-factors and the offset), ``"offset"`` (the desired-distance offset alone), ``"offset_distance"``
             (the distance weight's log-factor and the offset); the others stay at the searched schedule.
@@ -377,12 +381,16 @@ class ParamsConfig:
     threads: int | None = None
     violation_penalty: float = 0.0
     reward: str = "env"
+    violation_price: float | None = None
     action: str = "all"
 
     def __post_init__(self) -> None:
         _validate_fields(self)
         if self.violation_penalty < 0:
             raise ConfigError(f"params.violation_penalty must be >= 0 (got {self.violation_penalty!r})")
+        if self.violation_price is not None and not (math.isfinite(self.violation_price) and self.violation_price >= 0):
+            raise ConfigError("params.violation_price must be a finite number >= 0 or null "
+                              f"(got {self.violation_price!r})")
         if self.hold < 1:
             raise ConfigError(f"params.hold must be an integer >= 1 control steps (got {self.hold!r})")
         if not 0 < self.log_scale_bound <= 3:

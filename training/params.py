@@ -54,19 +54,20 @@ TIME_FEATURES = ("time", "approach")
 """The entries between the env observation and the held action in the agent's observation."""
 
 
-def goal_reward(info: dict[str, Any], d_target: float, terminated: bool, episode_steps: int) -> float:
+def goal_reward(info: dict[str, Any], d_target: float, terminated: bool, episode_steps: int,
+                violation_price: float = SEARCH_PRICES["violation"]) -> float:
     """One control step's ``"goal"`` reward, minus the step's share of J (:data:`SEARCH_PRICES`).
 
     ``-(|d - d*| + 5 [target out of view] + 50 [obstacle, speed or body-rate bound violated])``, and on a
     termination ``-10 episode_steps`` (J's early-end price times the full episode's steps, the sum's scale):
     summed over a full episode it is ``-episode_steps J``. An early end also drops the remaining steps'
     costs, each at most ``1 + 5 + 50``, so it pays only if they exceed 10 per step on average, which no
-    flown episode comes near.
+    flown episode comes near. ``violation_price`` replaces J's 50 (``params.violation_price``).
     """
     cv = info["constraint_violations"]
     violated = bool(cv["obstacle"] or cv["speed"] or cv["body_rate"])
     cost = (abs(info["target_distance"] - d_target) + SEARCH_PRICES["view"] * (1.0 - float(info["target_in_fov"]))
-            + SEARCH_PRICES["violation"] * float(violated))
+            + violation_price * float(violated))
     return -cost - (SEARCH_PRICES["early_end"] * episode_steps if terminated else 0.0)
 
 
@@ -229,6 +230,8 @@ class ParamsVecEnv(VecEnv):
         first = self.controllers[0]
         super().__init__(len(envs), first.observation_space(envs[0].observation_space), first.space)
         self.hold = config.hold
+        self.violation_price = (SEARCH_PRICES["violation"] if config.violation_price is None
+                                else float(config.violation_price))
         self.violation_penalty = float(violation_penalty)
         self.num_rotors = envs[0].action_space.shape[0]
         self._obs: list[np.ndarray | None] = [None] * self.num_envs
@@ -287,7 +290,7 @@ class ParamsVecEnv(VecEnv):
         if terminated or truncated:
             self._shadow_live[i] = False
         d_target, episode_steps = self._goal[i]
-        return goal_reward(info, d_target, terminated, episode_steps)
+        return goal_reward(info, d_target, terminated, episode_steps, self.violation_price)
 
     def step_wait(self) -> VecEnvStepReturn:
         n = self.num_envs
@@ -317,7 +320,7 @@ class ParamsVecEnv(VecEnv):
                 commands[i, k] = action
                 if self.config.reward in ("goal", "paired"):
                     d_target, episode_steps = self._goal[i]
-                    reward = goal_reward(info, d_target, terminated, episode_steps)
+                    reward = goal_reward(info, d_target, terminated, episode_steps, self.violation_price)
                 if self.violation_penalty > 0:
                     cv = info["constraint_violations"]
                     reward = float(reward) - self.violation_penalty * sum(bool(cv[v]) for v in PENALISED_VIOLATIONS)

@@ -402,3 +402,21 @@ def test_the_paired_reward_is_the_base_cost_minus_the_agent_cost_with_early_ends
         ParamsVecEnv([make_env(ENV_ID)], ParamsConfig(enabled=True, reward="paired"))
     with pytest.raises(ValueError, match="shadow_envs must be one env per world"):
         ParamsVecEnv([make_env(ENV_ID)], ParamsConfig(enabled=True), shadow_envs=[make_env(ENV_ID)])
+
+
+def test_the_violation_price_replaces_j_s_fifty_in_the_goal_and_paired_rewards():
+    # The agent's world violates the body-rate bound at every step; its shadow does not: the paired reward of a
+    # hold is minus the violated steps at the configured price (the flights are the same, so the rest cancels).
+    config = ParamsConfig(enabled=True, hold=5, reward="paired", action="offset", violation_price=5.0)
+    venv = ParamsVecEnv([_BodyRateViolated(make_env(ENV_ID))], config, threads=1, shadow_envs=[make_env(ENV_ID)])
+    venv.seed(1000)
+    venv.reset()
+    _, reward, _, _ = venv.step(np.zeros((1, 1), np.float32))
+    venv.close()
+    assert reward[0] == pytest.approx(-5.0 * 5, rel=1e-6)
+    info = {"constraint_violations": {"obstacle": False, "speed": True, "body_rate": False},
+            "target_distance": 2.5, "target_in_fov": True}
+    assert goal_reward(info, 2.0, False, 533, violation_price=5.0) == pytest.approx(-5.5)
+    assert goal_reward(info, 2.0, False, 533) == pytest.approx(-50.5)
+    with pytest.raises(ConfigError, match=r"params.violation_price must be a finite number >= 0 or null"):
+        ParamsConfig(violation_price=-1.0)
