@@ -144,6 +144,16 @@ SIGNAL_PRICES = (50.0, 10.0, 5.0, 1.0, 0.0)
 """The violation prices per violated step at which :func:`paired_signal` reprices the paired J gain."""
 
 
+def paired_gains(episodes: list[dict], base: list[dict], violation_price: float) -> np.ndarray:
+    """Per episode, J(base) - J(episode) with ``violation_price`` in place of J's 50 (the other prices J's):
+    the paired reward's sum over a full episode per step (``training.params.ParamsVecEnv``, ``"paired"``)."""
+    return np.array([b["distance_error"] - e["distance_error"]
+                     + SEARCH_PRICES["view"] * (e["in_view"] - b["in_view"])
+                     + violation_price * (b["violations"] - e["violations"])
+                     + SEARCH_PRICES["early_end"] * (b["ended_early"] - e["ended_early"])
+                     for e, b in zip(episodes, base, strict=True)])
+
+
 def paired_signal(rules: dict) -> str:
     """Markdown: per rule and violation price, the per-episode paired gain J_base - J_rule per step (J with
     that price; linear in the episodes' metrics, so exact for full episodes), its mean, standard deviation,
@@ -155,11 +165,7 @@ def paired_signal(rules: dict) -> str:
         if name == "schedule (action 0)":
             continue
         for price in SIGNAL_PRICES:
-            gain = np.array([b["distance_error"] - e["distance_error"]
-                             + SEARCH_PRICES["view"] * (e["in_view"] - b["in_view"])
-                             + price * (b["violations"] - e["violations"])
-                             + SEARCH_PRICES["early_end"] * (b["ended_early"] - e["ended_early"])
-                             for e, b in zip(r["episodes"], ref, strict=True)])
+            gain = paired_gains(r["episodes"], ref, price)
             mean, sd = float(gain.mean()), float(gain.std(ddof=1))
             t = mean / (sd / np.sqrt(len(gain))) if sd > 0 else float("inf")
             need = (2 * sd / mean) ** 2 if mean != 0 else float("inf")

@@ -1,6 +1,8 @@
 """The NMPC-parameter agent (training.params): action 0 is the searched schedule, the hold, saving and evaluation."""
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -420,3 +422,17 @@ def test_the_violation_price_replaces_j_s_fifty_in_the_goal_and_paired_rewards()
     assert goal_reward(info, 2.0, False, 533) == pytest.approx(-50.5)
     with pytest.raises(ConfigError, match=r"params.violation_price must be a finite number >= 0 or null"):
         ParamsConfig(violation_price=-1.0)
+
+
+def test_the_headroom_bench_reprices_the_paired_gain_of_recorded_episodes():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "bench"))
+    from params_headroom import paired_gains, paired_signal
+
+    base = [{"distance_error": 0.8, "in_view": 1.0, "violations": 0.0, "ended_early": 0.0},
+            {"distance_error": 0.6, "in_view": 0.9, "violations": 0.01, "ended_early": 0.0}]
+    rule = [{"distance_error": 0.7, "in_view": 1.0, "violations": 0.002, "ended_early": 0.0},
+            {"distance_error": 0.5, "in_view": 1.0, "violations": 0.0, "ended_early": 1.0}]
+    np.testing.assert_allclose(paired_gains(rule, base, 50.0), [0.0, 0.1 + 0.5 + 0.5 - 10.0], atol=1e-12)
+    np.testing.assert_allclose(paired_gains(rule, base, 5.0), [0.1 - 0.01, 0.1 + 0.5 + 0.05 - 10.0], atol=1e-12)
+    table = paired_signal({"schedule (action 0)": {"episodes": base}, "offset": {"episodes": rule}})
+    assert "| offset | 5 | -4.6300 |" in table
