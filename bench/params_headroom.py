@@ -174,6 +174,35 @@ def paired_signal(rules: dict) -> str:
     return "\n".join(lines)
 
 
+COMPARED = {"distance_error": "distance_error", "in_view": "in_view_fraction",
+            "violations": "constraint_violation_fraction"}
+"""This bench's episode metric -> the benchmark's ``episodes.csv`` column it is compared with."""
+
+
+def compare_to_benchmark(result: dict, csv_path: str, label: str) -> str:
+    """Markdown: per rule, the paired differences rule - ``label`` (a policy of a benchmark's ``episodes.csv`` on
+    the same seeds; IQM, 95 % stratified bootstrap) of the metrics in :data:`COMPARED`."""
+    import csv
+
+    from training.evaluate import stratified_bootstrap
+
+    with open(csv_path) as f:
+        rows = {int(r["seed"]): r for r in csv.DictReader(f) if r["policy"] == label}
+    missing = [s for s in result["seeds"] if s not in rows]
+    if missing:
+        raise ValueError(f"{csv_path} has no {label!r} episodes on seeds {missing}")
+    lines = [f"| rule - {label} (IQM [95 %]) | " + " | ".join(COMPARED) + " |", "|---" * (len(COMPARED) + 1) + "|"]
+    for name, r in result["rules"].items():
+        cells = []
+        for key, column in COMPARED.items():
+            diff = np.array([e[key] - float(rows[s][column])
+                             for e, s in zip(r["episodes"], result["seeds"], strict=True)])
+            ci = stratified_bootstrap([diff])
+            cells.append(f"{ci.point:+.3f} [{ci.low:+.3f}, {ci.high:+.3f}]" + (" *" if ci.excludes_zero() else ""))
+        lines.append(f"| {name.replace('|', '/')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def report(result: dict) -> str:
     """Markdown: per rule the means, the paired differences rule - action 0 (IQM, 95 % bootstrap, the
     benchmark's :func:`training.evaluate.stratified_bootstrap`), and whether the env's return (the reward the
@@ -225,9 +254,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reward", default="env", help="the training env's reward (params.reward): env, goal, paired")
     parser.add_argument("--out", default="results/params/headroom.json")
     parser.add_argument("--report", action="store_true", help="only write --out's tables (<out>.md) from its JSON")
+    parser.add_argument("--compare", default=None, metavar="EPISODES_CSV:LABEL",
+                        help="with --report: also the paired differences to a benchmark policy on the same seeds")
     args = parser.parse_args(argv)
     if args.report:
-        text = report(json.loads(Path(args.out).read_text()))
+        result = json.loads(Path(args.out).read_text())
+        text = report(result)
+        if args.compare:
+            csv_path, _, label = args.compare.rpartition(":")
+            text += "\n\n" + compare_to_benchmark(result, csv_path, label)
         Path(args.out).with_suffix(".md").write_text(text + "\n")
         print(text)
         return

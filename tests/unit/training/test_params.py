@@ -436,3 +436,19 @@ def test_the_headroom_bench_reprices_the_paired_gain_of_recorded_episodes():
     np.testing.assert_allclose(paired_gains(rule, base, 5.0), [0.1 - 0.01, 0.1 + 0.5 + 0.05 - 10.0], atol=1e-12)
     table = paired_signal({"schedule (action 0)": {"episodes": base}, "offset": {"episodes": rule}})
     assert "| offset | 5 | -4.6300 |" in table
+
+
+def test_the_headroom_bench_compares_its_rules_with_a_benchmark_policy_on_the_same_seeds(tmp_path):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "bench"))
+    from params_headroom import compare_to_benchmark
+
+    csv_path = tmp_path / "episodes.csv"
+    csv_path.write_text("policy,seed,distance_error,in_view_fraction,constraint_violation_fraction\n"
+                        "base,7,0.9,1.0,0.0\nbase,8,0.7,0.5,0.01\nother,7,0.0,0.0,0.0\n")
+    result = {"seeds": [7, 8], "rules": {"offset": {"episodes": [
+        {"distance_error": 0.8, "in_view": 1.0, "violations": 0.0},
+        {"distance_error": 0.6, "in_view": 0.5, "violations": 0.01}]}}}
+    table = compare_to_benchmark(result, str(csv_path), "base")
+    assert "| offset | -0.100 [-0.100, -0.100] * | +0.000 [+0.000, +0.000] | +0.000 [+0.000, +0.000] |" in table
+    with pytest.raises(ValueError, match=r"no 'other' episodes on seeds \[8\]"):
+        compare_to_benchmark(result, str(csv_path), "other")
