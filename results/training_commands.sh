@@ -368,3 +368,26 @@ python -m training.cli report --episodes $O/episodes.csv --out $O \
     --pool ppo_single_pooled=ppo_single_s1000,ppo_single_s1001,ppo_single_s1002,ppo_single_s1003 \
     --title "Pure RL (lean PPO, one run from scratch) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 200-249"
 python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_single_s --obstacles --json $O/goals.json
+# ---- issue 13 section 3, third pass: smaller action and paired reward (helper params4, 2026-12-16 18:58-20:55 UTC,
+# shared 2-core machine, load average 11-15 from the other helpers' jobs) ----
+# the paired signal of the best constant change on development seeds 100-115 (each world with its shadow world
+# flying action 0), and its tables (the repricing of the violation price included)
+python bench/params_headroom.py --seeds 100:116 --reward paired --rules "schedule (action 0),offset -0.2" \
+    --out results/params/paired/signal.json
+python bench/params_headroom.py --report --out results/params/paired/signal.json
+# the baselines on fresh development seeds 116-147 (not used by the search, the headroom or the earlier passes)
+python -m training.cli benchmark --policy nmpc_offset_free_view --policy nmpc_schedule --env UAVPerception/FollowRandom-v0 \
+    --seeds 116:148 --reference nmpc_offset_free_view --worlds 8 --threads 1 --out results/params/paired/base_116_147
+# the constant offset -0.2 m on the same fresh seeds, against nmpc_schedule (action 0) and nmpc_offset_free_view
+python bench/params_headroom.py --seeds 116:148 --threads 1 --rules "schedule (action 0),offset -0.2" \
+    --out results/params/paired/fresh_116_147.json
+python bench/params_headroom.py --report --out results/params/paired/fresh_116_147.json \
+    --compare results/params/paired/base_116_147/episodes.csv:nmpc_offset_free_view
+# the paired-reward SAC on the offset alone (started two at a time, niced, one NMPC thread each; see docs/training.md
+# "NMPC parameters on a paired reward" for why these did not finish in the session)
+for s in 0 1; do
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 8000 --seed $s \
+      --set sac.learning_starts=100 --set params.actor_delay=200 --set params.threads=1 --set params.reward=paired \
+      --set params.action=offset --set params.violation_price=5 --no-progress --out runs/paired_s$s &
+done; wait
