@@ -237,18 +237,20 @@ def test_params_needs_sac_without_residual(capsys):
 
 
 @pytest.mark.slow
-def test_a_saved_run_loads_and_evaluates_to_the_training_env_actions(tmp_path):
+@pytest.mark.parametrize("action, reward", [("all", "env"), ("offset", "paired")])
+def test_a_saved_run_loads_and_evaluates_to_the_training_env_actions(tmp_path, action, reward):
     # A short run (some actor updates), then its final model through make_policy against the training env
-    # (one world, the saved statistics) driven by the same model.
+    # (one world, the saved statistics) driven by the same model; also the offset alone on the paired reward.
     cfg = tiny_config("sac", tmp_path / "run", env_id=ENV_ID, base="nmpc_offset_free_view", params=True,
                       total_timesteps=160, eval_freq=0, checkpoint_freq=0, env__n_envs=2, env__max_episode_steps=20,
                       params__hold=5, params__actor_delay=0, sac__learning_starts=4, sac__batch_size=8,
-                      sac__gradient_steps=4)
+                      sac__gradient_steps=4, params__action=action, params__reward=reward)
     result = train(cfg)
     assert result.timesteps == 160
     policy = make_policy(str(result.final_model), make_env(ENV_ID, max_episode_steps=20))
     venv = VecNormalize.load(str(tmp_path / "run" / "vecnormalize.pkl"),
-                             ParamsVecEnv(_envs(1, 20), cfg.params, threads=1))
+                             ParamsVecEnv(_envs(1, 20), cfg.params, threads=1,
+                                          shadow_envs=_envs(1, 20) if reward == "paired" else None))
     venv.training, venv.norm_reward = False, False
     seed = 123
     venv.seed(seed)
