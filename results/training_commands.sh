@@ -377,7 +377,9 @@ python bench/params_headroom.py --seeds 100:116 --reward paired --rules "schedul
 python bench/params_headroom.py --report --out results/params/paired/signal.json
 # the baselines on fresh development seeds 116-147 (not used by the search, the headroom or the earlier passes)
 python -m training.cli benchmark --policy nmpc_offset_free_view --policy nmpc_schedule --env UAVPerception/FollowRandom-v0 \
-    --seeds 116:148 --reference nmpc_offset_free_view --worlds 8 --threads 1 --out results/params/paired/base_116_147
+    --seeds 116:148 --reference nmpc_offset_free_view --worlds 8 --threads 1 --out runs/eval_paired_base_116_147
+mkdir -p results/params/paired/base_116_147
+cp runs/eval_paired_base_116_147/{episodes.csv,summary.md,summary.json,summary.csv} results/params/paired/base_116_147/
 # the constant offset -0.2 m on the same fresh seeds, against nmpc_schedule (action 0) and nmpc_offset_free_view
 python bench/params_headroom.py --seeds 116:148 --threads 1 --rules "schedule (action 0),offset -0.2" \
     --out results/params/paired/fresh_116_147.json
