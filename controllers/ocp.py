@@ -303,8 +303,9 @@ class PerceptionOCP:
         return np.array([getattr(self.weights, n) for n in RUNTIME_WEIGHTS])
 
     def cost_parameters(self, weights: NMPCWeights | np.ndarray) -> np.ndarray:
-        """Cost parameters over the horizon, (N + 1, n_c), from an :class:`NMPCWeights` (every stage the same)
-        or an array of c, (n_c,) or per stage (N + 1, n_c), columns in the order of ``RUNTIME_WEIGHTS``.
+        """Cost parameters over the horizon, (N + 1, n_c), from an :class:`NMPCWeights` (every stage the same,
+        but for the terminal node's w_v where ``NMPCWeights.terminal_velocity`` is set) or an array of c, (n_c,)
+        or per stage (N + 1, n_c), columns in the order of ``RUNTIME_WEIGHTS``.
 
         Raises ``ConfigError`` for a weight that is not finite and >= 0, for a wrong shape, and for an
         :class:`NMPCWeights` whose compiled weights (``COMPILED_WEIGHTS``) differ from the built ones.
@@ -323,6 +324,8 @@ class PerceptionOCP:
                 raise ConfigError(f"cost parameters must be NMPCWeights or an array of shape ({self.nc},) or "
                                   f"({n + 1}, {self.nc}) (columns {RUNTIME_WEIGHTS}; got shape {c.shape})")
         c = np.array(np.broadcast_to(c, (n + 1, self.nc)))
+        if isinstance(weights, NMPCWeights) and weights.terminal_velocity is not None:
+            c[n, RUNTIME_WEIGHTS.index("velocity")] = weights.terminal_velocity  # W_N's w_v
         bad = ~(np.isfinite(c) & (c >= 0))
         if bad.any():
             stage, col = (int(i) for i in np.argwhere(bad)[0])

@@ -129,7 +129,7 @@ class ScheduledNMPCPolicy(NMPCPolicy):
         if not isinstance(schedule, PhaseSchedule):
             raise ConfigError(f"schedule must be a PhaseSchedule (got {schedule!r})")
         ocp = self.ocp
-        self._phase_costs = [ocp.cost_parameters(schedule.approach)[0], ocp.cost_parameters(schedule.follow)[0]]
+        self._phase_costs = [ocp.cost_parameters(schedule.approach), ocp.cost_parameters(schedule.follow)]  # (N + 1, n_c)
         self.schedule = schedule
         self._applied = None
 

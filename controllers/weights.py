@@ -24,6 +24,12 @@ class NMPCWeights:
         kinematic: weight on the speed and body-rate slacks (soft limits, not in the thesis, which keeps
             them hard: see ``OCPOptions.kinematic_constraints``); the slacks are fractions of the limit,
             so 1e5 prices a 1 % excess like a 0.1 m FoV slack.
+        terminal_velocity: w_v of the terminal node N (W_N, eq. 4.28-4.29) where it differs from ``velocity``;
+            ``None``: ``velocity`` (the thesis's W_N, the stage weights without the slack entries). Not in the
+            thesis: the follower's horizon (N dt = 0.75 s) is shorter than its stopping time, and with
+            W_N = W its plans end at d_min from the target still closing at 3.4-3.7 m/s; under mismatch the
+            randomized follow ids then collide with the target (docs/nmpc.md, "Terminal velocity weight").
+            A runtime weight: the velocity entry of c_N (:meth:`~controllers.ocp.PerceptionOCP.cost_parameters`).
         control_regularisation: weight on (gamma_dot / u_scale)^2, not in the thesis; a small value
             keeps the QP strictly convex in the rotor inputs whose effect the outputs do not see
             (e.g. u_{N-1}); at 1e-2 it costs 5e-3 at |gamma_dot| = u_scale, far below the other terms.
@@ -44,20 +50,30 @@ class NMPCWeights:
     obstacle: float
     control_regularisation: float = 1e-2
     kinematic: float = 1e7
+    terminal_velocity: float | None = None
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not (np.isfinite(value) and value >= 0):
+            if name == "terminal_velocity" and value is None:
+                continue
+            if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
                 raise ConfigError(f"NMPCWeights.{name} must be finite and >= 0 (got {value!r})")
 
     def with_changes(self, **changes: float) -> NMPCWeights:
         return replace(self, **changes)
 
 
+FOLLOWER_TERMINAL_VELOCITY = 10.0
+"""w_v of the follower's terminal node (``NMPCWeights.terminal_velocity``), measured in docs/nmpc.md,
+"Terminal velocity weight" (FollowRandom-v0 seeds 252 and 273: 2 and 10 tried)."""
+
+
 def follower() -> NMPCWeights:
-    """Section 5.2: follow the target, no reference (w_p = 0, v~ = a~ = 0)."""
+    """Section 5.2: follow the target, no reference (w_p = 0, v~ = a~ = 0), with w_v = 10 at the terminal node
+    (``terminal_velocity``, not in the thesis: ``follower().with_changes(terminal_velocity=None)`` is its W_N)."""
     return NMPCWeights(position=0.0, velocity=0.1, acceleration=0.1, target_distance=2.0, centering=10.0,
-                       centering_rate=10.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4)
+                       centering_rate=10.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4,
+                       terminal_velocity=FOLLOWER_TERMINAL_VELOCITY)
 
 
 def tracking() -> NMPCWeights:

@@ -71,7 +71,7 @@ def test_per_stage_weights_give_each_stage_the_qp_of_its_weights():
     sets = (follower(), OTHER)
     refs = [_stage_qp(RTISolver(_ocp(w)), xs, ws, ps) for w in sets]
     solver = RTISolver(_ocp())
-    cs = np.array([[getattr(sets[k % 2], n) for n in RUNTIME_WEIGHTS] for k in range(HORIZON + 1)])
+    cs = np.array([_ocp().cost_parameters(sets[k % 2])[k] for k in range(HORIZON + 1)])  # W_N's w_v included
     solver.set_cost_parameters(cs)
     np.testing.assert_array_equal(solver.cost_parameters, cs)
     _stage_qp(solver, xs, ws, ps)
