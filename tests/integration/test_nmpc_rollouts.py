@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 import uav_perception_env  # noqa: F401
-from controllers import NMPCPolicy
+from controllers import NMPCConfig, NMPCPolicy
 from controllers.rollout import run_episode
+from controllers.weights import follower
 
 
 def _episode(env_id, ocp_overrides=None, **env_kwargs):
@@ -62,11 +63,44 @@ def _max_tilt_deg(rec):
 
 @pytest.mark.slow
 def test_tilt_limit_holds_the_follower_below_it():
-    """``OCPOptions.max_tilt``: the thesis follower's rapid turn tilts the quad 38 degrees; a 25-degree
-    soft limit holds it there, and it still follows the target through the episode."""
-    free = _episode("UAVPerception/Follow-v0")
-    limited = _episode("UAVPerception/Follow-v0", ocp_overrides={"max_tilt": float(np.radians(25))})
+    """``OCPOptions.max_tilt``: the thesis follower's rapid turn (its W_N, ``terminal_velocity=None``) tilts the
+    quad 38 degrees; a 25-degree soft limit holds it there, and it still follows the target through the episode."""
+    thesis = follower().with_changes(terminal_velocity=None)
+    free = _episode("UAVPerception/Follow-v0", ocp_overrides={"weights": thesis})
+    limited = _episode("UAVPerception/Follow-v0", ocp_overrides={"weights": thesis, "max_tilt": float(np.radians(25))})
     assert _max_tilt_deg(free) > 35
     assert _max_tilt_deg(limited) < 25.5
     assert not limited.terminated and limited.truncated
     assert limited.metrics()["target_in_view_fraction"] >= 0.9
+
+
+def _closest_approach(env_id, seed, steps, disturbance_observer, weights=None):
+    """Closest distance to the target over the first ``steps`` steps, and the termination reason ('' if none)."""
+    env = gym.make(env_id)
+    kw = {} if weights is None else {"weights": weights}
+    policy = NMPCPolicy.from_env(env, NMPCConfig(disturbance_observer=disturbance_observer), **kw)
+    obs, info = env.reset(seed=seed)
+    policy.reset(info)
+    closest, reason = np.inf, ""
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        closest = min(closest, float(info["target_distance"]))
+        if terminated or truncated:
+            reason = info.get("termination_reason", "")
+            break
+    env.close()
+    return closest, reason
+
+
+@pytest.mark.slow
+def test_terminal_velocity_weight_keeps_the_head_on_target_off():
+    """FollowRandom-v0 seed 273 (docs/nmpc.md, "Terminal velocity weight"): the follower closes on the target at
+    3.3 m/s while the target starts towards it; with the thesis's W_N the plan ends at d_min still closing and the
+    UAV hits the target at step 114; with the follower preset's terminal w_v both NMPCs stay off it."""
+    env_id, seed, steps = "UAVPerception/FollowRandom-v0", 273, 160
+    d_min = 0.5
+    thesis_wn, reason = _closest_approach(env_id, seed, steps, True, follower().with_changes(terminal_velocity=None))
+    assert reason == "collision" and thesis_wn < 0.25
+    for offset_free in (False, True):
+        closest, reason = _closest_approach(env_id, seed, steps, offset_free)
+        assert reason == "" and closest > 0.8 * d_min, (offset_free, closest, reason)
