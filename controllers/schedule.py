@@ -129,7 +129,8 @@ class ScheduledNMPCPolicy(NMPCPolicy):
         if not isinstance(schedule, PhaseSchedule):
             raise ConfigError(f"schedule must be a PhaseSchedule (got {schedule!r})")
         ocp = self.ocp
-        self._phase_costs = [ocp.cost_parameters(schedule.approach), ocp.cost_parameters(schedule.follow)]  # (N + 1, n_c)
+        # (N + 1, n_c) each: the terminal node keeps its own weights (NMPCWeights.terminal_velocity)
+        self._phase_costs = [ocp.cost_parameters(schedule.approach), ocp.cost_parameters(schedule.follow)]
         self.schedule = schedule
         self._applied = None
 

@@ -118,3 +118,25 @@ def test_tilt_limit_row_is_cos_max_tilt_minus_cos_tilt_of_the_next_state():
     h_plain = plain.stage_functions()["h"]
     np.testing.assert_array_equal(np.asarray(h_plain(x, np.zeros(plain.nw), p)).ravel(),
                                   np.asarray(h(x, np.zeros(limited.nw), p)).ravel()[:-1])
+
+
+def test_terminal_velocity_weight_is_the_terminal_nodes_w_v_only():
+    """``NMPCWeights.terminal_velocity`` sets w_v of c_N (W_N, eq. 4.29); ``None`` is the thesis's W_N = W."""
+    from controllers.weights import FOLLOWER_TERMINAL_VELOCITY, RUNTIME_WEIGHTS
+    from uav_perception_env.errors import ConfigError
+
+    ocp = PerceptionOCP(get_platform("quad_x"), Camera(), OCPOptions(horizon=5, num_obstacles=1))
+    j = RUNTIME_WEIGHTS.index("velocity")
+    c = ocp.cost_parameters(follower())
+    assert c[-1, j] == FOLLOWER_TERMINAL_VELOCITY and np.all(c[:-1, j] == follower().velocity)
+    np.testing.assert_array_equal(np.delete(c, j, axis=1), np.delete(c[:1].repeat(6, 0), j, axis=1))
+    thesis = ocp.cost_parameters(follower().with_changes(terminal_velocity=None))
+    assert np.all(thesis[:, j] == follower().velocity)
+    assert tracking().terminal_velocity is None
+    x = ca.DM(hover_state(ocp.platform, np.zeros(3)))
+    x[7] = 2.0  # v_x = 2 m/s, v~ = 0: W_N's velocity term is 1/2 w_v v_x^2 more with the terminal weight
+    p = ca.DM(np.zeros(ocp.np))
+    diff = float(ocp.terminal_cost(x, p, ca.DM(c[-1])) - ocp.terminal_cost(x, p, ca.DM(thesis[-1])))
+    assert diff == pytest.approx(0.5 * (FOLLOWER_TERMINAL_VELOCITY - follower().velocity) * 4.0, rel=1e-12)
+    with pytest.raises(ConfigError, match="terminal_velocity"):
+        follower().with_changes(terminal_velocity=-1.0)
