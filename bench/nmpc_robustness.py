@@ -31,6 +31,7 @@ import gymnasium as gym
 import uav_perception_env  # noqa: F401  (registers the ids)
 from controllers import NMPCConfig, NMPCPolicy, RiccatiSettings, RTIOptions
 from controllers.plan_check import PlanCheck
+from controllers.weights import get_weights
 from training.config import NMPC_BASES
 
 RANDOM_IDS = ("UAVPerception/FollowRandom-v0", "UAVPerception/FollowObstaclesRandom-v0",
@@ -51,10 +52,13 @@ def seed_range(text: str) -> range:
 
 
 def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False,
-                warm_qp: bool = False) -> NMPCPolicy:
+                warm_qp: bool = False, terminal_velocity: float | None = None) -> NMPCPolicy:
     """The NMPC base ``nmpc`` for ``env``; ``plan_check=False`` is the ladder without the envelope checks,
-    ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``, ``warm_qp=True`` its warm start."""
+    ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``, ``warm_qp=True`` its warm start,
+    ``terminal_velocity`` the follower's opt-in terminal w_v (``NMPCWeights.terminal_velocity``; follow ids only)."""
     offset_free, weights = NMPC_BASES[nmpc]
+    if terminal_velocity is not None and env.unwrapped.scenario.task != "track":
+        weights = get_weights(weights or "follower").with_changes(terminal_velocity=terminal_velocity)
     riccati = replace(RiccatiSettings.fast() if fast_qp else RiccatiSettings(), warm_start=warm_qp)
     config = NMPCConfig(disturbance_observer=offset_free, plan_check=replace(PlanCheck(), enabled=plan_check),
                         rti=RTIOptions(riccati=riccati))
@@ -63,10 +67,10 @@ def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False
 
 
 def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fast_qp: bool = False,
-                 warm_qp: bool = False) -> list[dict]:
+                 warm_qp: bool = False, terminal_velocity: float | None = None) -> list[dict]:
     """One episode per seed; a row per episode with the outcome, status and rung counts."""
     env = gym.make(env_id)
-    policy = make_policy(env, nmpc, plan_check, fast_qp, warm_qp)
+    policy = make_policy(env, nmpc, plan_check, fast_qp, warm_qp, terminal_velocity)
     rows = []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
@@ -135,6 +139,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="the QP solver's opt-in start RiccatiSettings.fast() (default: RiccatiSettings())")
     parser.add_argument("--warm-qp", action="store_true",
                         help="the QP solver's warm start from the previous QP (RiccatiSettings.warm_start)")
+    parser.add_argument("--terminal-velocity", type=float, default=None, metavar="W",
+                        help="the follow ids' opt-in terminal w_v (NMPCWeights.terminal_velocity; "
+                             "docs/nmpc.md uses 10, FOLLOWER_TERMINAL_VELOCITY); default: the thesis's W_N")
     parser.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
     parser.add_argument("--out", type=Path, default=OUT, help="output folder (default: results/nmpc_robustness)")
     args = parser.parse_args(argv)
@@ -143,7 +150,7 @@ def main(argv: list[str] | None = None) -> None:
     plan_check = not args.no_plan_check
     seeds = list(args.seeds)
     groups = [[s] for s in seeds] if args.workers > 1 else [seeds]  # one env and policy per job
-    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp, args.warm_qp)
+    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp, args.warm_qp, args.terminal_velocity)
             for env_id in args.ids for nmpc in args.nmpcs for g in groups]
     if args.workers == 1:
         results = [run_episodes(*job) for job in jobs]
@@ -160,7 +167,8 @@ def main(argv: list[str] | None = None) -> None:
         writer.writerows(rows)
     text = table(rows, args.seeds, plan_check).replace(
         ".\n", f", QP start {'RiccatiSettings.fast()' if args.fast_qp else 'RiccatiSettings() (defaults)'}"
-        f"{', warm-started' if args.warm_qp else ''}.\n", 1)
+        f"{', warm-started' if args.warm_qp else ''}"
+        f"{'' if args.terminal_velocity is None else f', terminal w_v {args.terminal_velocity:g} (follow ids)'}.\n", 1)
     (args.out / f"robustness{suffix}.md").write_text(text)
     print(text)
 

@@ -64,16 +64,17 @@ class NMPCWeights:
 
 
 FOLLOWER_TERMINAL_VELOCITY = 10.0
-"""w_v of the follower's terminal node (``NMPCWeights.terminal_velocity``), measured in docs/nmpc.md,
+"""w_v of the follower's terminal node (``NMPCWeights.terminal_velocity``, opt-in), measured in docs/nmpc.md,
 "Terminal velocity weight" (FollowRandom-v0 seeds 252 and 273: 2 and 10 tried)."""
 
 
 def follower() -> NMPCWeights:
-    """Section 5.2: follow the target, no reference (w_p = 0, v~ = a~ = 0), with w_v = 10 at the terminal node
-    (``terminal_velocity``, not in the thesis: ``follower().with_changes(terminal_velocity=None)`` is its W_N)."""
+    """Section 5.2: follow the target, no reference (w_p = 0, v~ = a~ = 0), the thesis's W_N. The opt-in fix for
+    the head-on target of the randomized follow ids is
+    ``follower().with_changes(terminal_velocity=FOLLOWER_TERMINAL_VELOCITY)`` (docs/nmpc.md, "Terminal velocity
+    weight")."""
     return NMPCWeights(position=0.0, velocity=0.1, acceleration=0.1, target_distance=2.0, centering=10.0,
-                       centering_rate=10.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4,
-                       terminal_velocity=FOLLOWER_TERMINAL_VELOCITY)
+                       centering_rate=10.0, fov_horizontal=1e3, fov_vertical=1e3, obstacle=1e4)
 
 
 def tracking() -> NMPCWeights:

@@ -7,7 +7,7 @@ import pytest
 import uav_perception_env  # noqa: F401
 from controllers import NMPCConfig, NMPCPolicy
 from controllers.rollout import run_episode
-from controllers.weights import follower
+from controllers.weights import FOLLOWER_TERMINAL_VELOCITY, follower
 
 
 def _episode(env_id, ocp_overrides=None, **env_kwargs):
@@ -63,11 +63,10 @@ def _max_tilt_deg(rec):
 
 @pytest.mark.slow
 def test_tilt_limit_holds_the_follower_below_it():
-    """``OCPOptions.max_tilt``: the thesis follower's rapid turn (its W_N, ``terminal_velocity=None``) tilts the
-    quad 38 degrees; a 25-degree soft limit holds it there, and it still follows the target through the episode."""
-    thesis = follower().with_changes(terminal_velocity=None)
-    free = _episode("UAVPerception/Follow-v0", ocp_overrides={"weights": thesis})
-    limited = _episode("UAVPerception/Follow-v0", ocp_overrides={"weights": thesis, "max_tilt": float(np.radians(25))})
+    """``OCPOptions.max_tilt``: the thesis follower's rapid turn tilts the quad 38 degrees; a 25-degree
+    soft limit holds it there, and it still follows the target through the episode."""
+    free = _episode("UAVPerception/Follow-v0")
+    limited = _episode("UAVPerception/Follow-v0", ocp_overrides={"max_tilt": float(np.radians(25))})
     assert _max_tilt_deg(free) > 35
     assert _max_tilt_deg(limited) < 25.5
     assert not limited.terminated and limited.truncated
@@ -96,11 +95,12 @@ def _closest_approach(env_id, seed, steps, disturbance_observer, weights=None):
 def test_terminal_velocity_weight_keeps_the_head_on_target_off():
     """FollowRandom-v0 seed 273 (docs/nmpc.md, "Terminal velocity weight"): the follower closes on the target at
     3.3 m/s while the target starts towards it; with the thesis's W_N the plan ends at d_min still closing and the
-    UAV hits the target at step 114; with the follower preset's terminal w_v both NMPCs stay off it."""
+    UAV hits the target at step 114; with the terminal w_v (``FOLLOWER_TERMINAL_VELOCITY``) both NMPCs stay off it."""
     env_id, seed, steps = "UAVPerception/FollowRandom-v0", 273, 160
+    terminal = follower().with_changes(terminal_velocity=FOLLOWER_TERMINAL_VELOCITY)
     d_min = 0.5
-    thesis_wn, reason = _closest_approach(env_id, seed, steps, True, follower().with_changes(terminal_velocity=None))
+    thesis_wn, reason = _closest_approach(env_id, seed, steps, True, follower())
     assert reason == "collision" and thesis_wn < 0.25
     for offset_free in (False, True):
-        closest, reason = _closest_approach(env_id, seed, steps, offset_free)
+        closest, reason = _closest_approach(env_id, seed, steps, offset_free, terminal)
         assert reason == "" and closest > 0.8 * d_min, (offset_free, closest, reason)

@@ -127,12 +127,12 @@ def test_terminal_velocity_weight_is_the_terminal_nodes_w_v_only():
 
     ocp = PerceptionOCP(get_platform("quad_x"), Camera(), OCPOptions(horizon=5, num_obstacles=1))
     j = RUNTIME_WEIGHTS.index("velocity")
-    c = ocp.cost_parameters(follower())
+    c = ocp.cost_parameters(follower().with_changes(terminal_velocity=FOLLOWER_TERMINAL_VELOCITY))
     assert c[-1, j] == FOLLOWER_TERMINAL_VELOCITY and np.all(c[:-1, j] == follower().velocity)
     np.testing.assert_array_equal(np.delete(c, j, axis=1), np.delete(c[:1].repeat(6, 0), j, axis=1))
-    thesis = ocp.cost_parameters(follower().with_changes(terminal_velocity=None))
+    thesis = ocp.cost_parameters(follower())
     assert np.all(thesis[:, j] == follower().velocity)
-    assert tracking().terminal_velocity is None
+    assert follower().terminal_velocity is None and tracking().terminal_velocity is None
     x = ca.DM(hover_state(ocp.platform, np.zeros(3)))
     x[7] = 2.0  # v_x = 2 m/s, v~ = 0: W_N's velocity term is 1/2 w_v v_x^2 more with the terminal weight
     p = ca.DM(np.zeros(ocp.np))
