@@ -25,14 +25,19 @@ median survival factors exp(r_task) of steps 0-52 and 106-158), and the policies
 ~30 % of their first 53 steps (docs/training.md, "Pricing the bounds"). A stage's ``excess_penalties`` entry
 ``c`` therefore prices the amount of the violation outside it:
 
-    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p,     e = sum_bounds max(0, m / m_max - 1),
+    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p - y |omega_z| / omega_bound,
+    e = sum_bounds max(0, m / m_max - 1),
 
 ``m`` the body rate |omega|_inf and the speed |v| of the true state, ``m_max`` the platform's bounds
 (:func:`bound_excess`): a cost that does not fade with the task terms and whose gradient points back inside
 the bound. ``p`` is the env's ``obstacle_proximity`` cost (``-info["reward_terms"]["obstacle_proximity"]``,
 w_obs sum_l max(0, d_min - d_l) / d_min, target included), priced once more outside at ``proximity_price`` k
 for the same reason: the development episodes that end early end in collisions with the (moving) obstacles
-(k per run, or per stage with ``proximity_prices``).
+(k per run, or per stage with ``proximity_prices``). A stage's ``yaw_rate_prices`` entry ``y`` adds
+``y |omega_z| / omega_bound`` (the true yaw rate over the platform's body-rate bound): the yaw mode integrates a
+small rotor-torque bias for hundreds of steps before it costs anything, beyond the discount's horizon, and the
+policies that left the arena on ``FollowObstaclesRandom-v0`` had spun up to 0.4-0.7 rad/s by then
+(docs/training.md, "The yaw spin-up").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
@@ -59,6 +64,7 @@ from uav_perception_env.errors import ConfigError
 from uav_perception_env.platform import Platform
 from uav_perception_env.realism import Realism
 from uav_perception_env.scenarios import Randomization, Scenario
+from uav_perception_env.state import RATE
 from uav_perception_env.wrappers import NextStepAutoreset, violation_count
 
 from .envs import env_spec_kwargs
@@ -84,6 +90,8 @@ class CurriculumConfig:
         proximity_prices: per stage, k >= 0 instead of ``proximity_price`` (which must then be 0); empty: the
             run's ``proximity_price`` in every stage. With ``excess_penalties`` it lets one run from scratch price
             the bounds and the obstacles only in its later stages, once the policy flies.
+        yaw_rate_prices: per stage, the price y >= 0 of the true yaw rate |omega_z| over the body-rate bound,
+            outside the exponential (module docstring); empty: 0 in every stage.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -98,6 +106,7 @@ class CurriculumConfig:
     excess_penalties: tuple[float, ...] = ()
     proximity_price: float = 0.0
     proximity_prices: tuple[float, ...] = ()
+    yaw_rate_prices: tuple[float, ...] = ()
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -113,7 +122,7 @@ class CurriculumConfig:
             raise ConfigError(f"CurriculumConfig.difficulties must lie in [0, 1] (got {self.difficulties})")
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
-        for name in ("excess_penalties", "proximity_prices"):  # optional per-stage prices
+        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices"):  # optional per-stage prices
             prices = getattr(self, name)
             if len(prices) not in (0, k):
                 raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
@@ -149,6 +158,10 @@ class CurriculumConfig:
         """Stage ``stage``'s multiple k of the ``obstacle_proximity`` cost (``proximity_prices[stage]``, else the
         run's ``proximity_price``)."""
         return float(self.proximity_prices[stage]) if self.proximity_prices else float(self.proximity_price)
+
+    def yaw_rate_price(self, stage: int) -> float:
+        """Stage ``stage``'s price y of the relative yaw rate (0 without ``yaw_rate_prices``)."""
+        return float(self.yaw_rate_prices[stage]) if self.yaw_rate_prices else 0.0
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -215,19 +228,26 @@ def bound_excess(metrics: np.ndarray, platform: Platform) -> np.ndarray:
     return rate + speed
 
 
+def relative_yaw_rate(state: np.ndarray, platform: Platform) -> np.ndarray:
+    """Per world, ``|omega_z| / omega_bound`` of the true states ``state`` (B, n_x) and ``platform``'s body-rate
+    bound."""
+    return np.abs(state[:, RATE.stop - 1]) / platform.max_body_rate
+
+
 def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
                     cfg: CurriculumConfig, outside: np.ndarray | float = 0.0) -> np.ndarray:
     """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
     and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w, ``outside``
-    the cost priced outside the exponential (``c e + k p``)."""
+    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound``)."""
     alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale) - outside
     return np.where(terminated, -cfg.termination_penalty, alive)
 
 
 class VectorSurvivalReward(NextStepAutoreset):
     """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
-    env's minus ``w n + c e + k p``); 0 in a world's autoreset step. ``info["env_reward"]`` keeps the env's own reward,
-    ``info["violation_penalty"]`` the ``w n + c e + k p`` of the step.
+    env's minus ``w n + c e + k p + y |omega_z| / omega_bound``); 0 in a world's autoreset step.
+    ``info["env_reward"]`` keeps the env's own reward, ``info["violation_penalty"]`` the priced
+    ``w n + c e + k p + y |omega_z| / omega_bound`` of the step.
 
     Args:
         env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``;
@@ -237,18 +257,19 @@ class VectorSurvivalReward(NextStepAutoreset):
         excess_penalty: this stage's price c >= 0 of the bounds' relative excess (:func:`bound_excess`).
         proximity_price: this stage's multiple k >= 0 of the ``obstacle_proximity`` cost; None: the run's
             ``cfg.proximity_price``.
+        yaw_rate_price: this stage's price y >= 0 of the relative yaw rate (:func:`relative_yaw_rate`).
     """
 
     def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
-                 proximity_price: float | None = None) -> None:
+                 proximity_price: float | None = None, yaw_rate_price: float = 0.0) -> None:
         super().__init__(env)
         proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
         for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
-                            ("proximity_price", proximity_price)):
+                            ("proximity_price", proximity_price), ("yaw_rate_price", yaw_rate_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
-        self.proximity_price = float(proximity_price)
+        self.proximity_price, self.yaw_rate_price = float(proximity_price), float(yaw_rate_price)
         self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -260,7 +281,8 @@ class VectorSurvivalReward(NextStepAutoreset):
         terms = info["reward_terms"]
         n = violation_count(info["constraint_violations"])
         outside = (self.excess_penalty * bound_excess(self._world.metrics, self._platform)
-                   - self.proximity_price * terms["obstacle_proximity"])
+                   - self.proximity_price * terms["obstacle_proximity"]
+                   + self.yaw_rate_price * relative_yaw_rate(self._world.state, self._platform))
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)

@@ -87,13 +87,16 @@ def test_wrapper_reward_from_the_env_terms_across_crashes_and_autoresets():
 def test_excess_price_is_the_relative_excess_of_the_true_state_outside_the_exponential(per_stage):
     """The excess priced outside the exponential equals max(0, |omega|_inf / omega_max - 1) + max(0, |v| / v_max - 1)
     of the worlds' true states, is 0 within the bounds, and is > 0 wherever the benchmark counts a violation; the
-    proximity price k is the run's or the stage's (``proximity_prices``)."""
-    n, c, k = 8, 3.0, 0.7
+    proximity price k is the run's or the stage's (``proximity_prices``); the yaw-rate price y adds
+    y |omega_z| / omega_bound of the true state."""
+    n, c, k, y = 8, 3.0, 0.7, 0.4
     base = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     if per_stage:
-        cur = CurriculumConfig.flat(0.3, excess_penalties=(c,), proximity_prices=(k,))
-        env = VectorSurvivalReward(base, cur, 0.3, cur.excess_penalty(0), cur.proximity_price_at(0))
+        cur = CurriculumConfig.flat(0.3, excess_penalties=(c,), proximity_prices=(k,), yaw_rate_prices=(y,))
+        env = VectorSurvivalReward(base, cur, 0.3, cur.excess_penalty(0), cur.proximity_price_at(0),
+                                   cur.yaw_rate_price(0))
     else:
+        y = 0.0
         cur = CurriculumConfig.flat(0.3, excess_penalties=(c,), proximity_price=k)
         env = VectorSurvivalReward(base, cur, 0.3, cur.excess_penalty(0))
     assert env.proximity_price == k
@@ -112,7 +115,7 @@ def test_excess_price_is_the_relative_excess_of_the_true_state_outside_the_expon
         terms = info["reward_terms"]
         task = info["env_reward"] - terms["alive"] - terms["termination"]
         count = violation_count(info["constraint_violations"])
-        outside = c * excess - k * terms["obstacle_proximity"]
+        outside = c * excess - k * terms["obstacle_proximity"] + y * np.abs(x[:, 12]) / platform.max_body_rate
         np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - outside)[live], rtol=1e-12)
         np.testing.assert_allclose(info["violation_penalty"][live], (0.3 * count + outside)[live], rtol=1e-12)
         counted = info["constraint_violations"]["body_rate"] & live
@@ -165,10 +168,12 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
     assert json.loads((tmp_path / "run" / "curriculum.json").read_text())["stage_steps"] == [0, 64, 96]
 
 
-def test_later_stages_carry_the_excess_and_proximity_prices(tmp_path, monkeypatch):
-    """One run from scratch: the training env of each stage is priced with that stage's excess price c and proximity
-    price k (``proximity_prices``), 0 until the stage that switches them on."""
-    built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price))
+def test_later_stages_carry_the_excess_proximity_and_yaw_rate_prices(tmp_path, monkeypatch):
+    """One run from scratch: the training env of each stage is priced with that stage's excess price c, proximity
+    price k (``proximity_prices``) and yaw-rate price y (``yaw_rate_prices``), 0 until the stage that switches them
+    on."""
+    built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price,
+                                                            env.yaw_rate_price))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=4 * per_update, seed=3, eval_freq=0,
@@ -176,9 +181,9 @@ def test_later_stages_carry_the_excess_and_proximity_prices(tmp_path, monkeypatc
                          lean_ppo__num_minibatches=1, lean_ppo__update_epochs=1, progress_bar=False)
     cur = CurriculumConfig(stage_steps=(0, per_update, 2 * per_update), difficulties=(0.0, 1.0, 1.0),
                            penalties=(0.1, 0.5, 0.5), excess_penalties=(0.0, 2.0, 4.0),
-                           proximity_prices=(0.0, 0.0, 1.0))
+                           proximity_prices=(0.0, 0.0, 1.0), yaw_rate_prices=(0.0, 0.5, 0.5))
     lean_ppo.train_lean_ppo(cfg, curriculum=cur)
-    assert built == [(0, 0.0, 0.0), (1, 2.0, 0.0), (2, 4.0, 1.0)]
+    assert built == [(0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5), (2, 4.0, 1.0, 0.5)]
     assert [cur.proximity_price_at(i) for i in range(3)] == [0.0, 0.0, 1.0]
     assert CurriculumConfig.flat(0.5, proximity_price=0.3).proximity_price_at(0) == 0.3
     assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
@@ -197,6 +202,8 @@ def test_later_stages_carry_the_excess_and_proximity_prices(tmp_path, monkeypatc
     ({"proximity_prices": (0.0, 0.0, float("nan"), 1.0)}, "proximity_prices must be finite"),
     ({"proximity_prices": (0.0, 0.0, -1.0, 1.0)}, "proximity_prices must be finite"),
     ({"proximity_prices": (0.0, 0.0, 1.0, 1.0), "proximity_price": 1.0}, "not both"),
+    ({"yaw_rate_prices": (0.5,)}, "yaw_rate_prices needs one entry per stage"),
+    ({"yaw_rate_prices": (0.0, 0.5, float("inf"), 0.5)}, "yaw_rate_prices must be finite"),
     ({"actor_delay": -1}, "actor_delay"),
     ({"actor_delay": 2.5}, "actor_delay"),
 ])
