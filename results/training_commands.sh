@@ -368,3 +368,29 @@ python -m training.cli report --episodes $O/episodes.csv --out $O \
     --pool ppo_single_pooled=ppo_single_s1000,ppo_single_s1001,ppo_single_s1002,ppo_single_s1003 \
     --title "Pure RL (lean PPO, one run from scratch) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 200-249"
 python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_single_s --obstacles --json $O/goals.json
+# ---- issue 14, the yaw spin-up (docs/training.md "The yaw spin-up"; 2026-12-16 19:00-20:50 UTC, load average 13-15:
+# four trainings niced beside four helpers) ----
+# the trace on development seeds 100-131, the four single-run models
+R=results/pure_rl/run_dirs
+for s in 1000 1001 1002 1003; do python results/pure_rl/yaw_trace.py rates $R/single_obstacles_s$s; done
+for T in 300 450; do
+  python results/pure_rl/yaw_trace.py handover $R/single_obstacles_s1002 $R/single_obstacles_s1001 $T
+  python results/pure_rl/yaw_trace.py handover $R/single_obstacles_s1001 $R/single_obstacles_s1002 $T
+done
+for s in 1000 1001 1002 1003; do for f in 1.0 0.9 0.0; do
+  python results/pure_rl/yaw_trace.py damper $R/single_obstacles_s$s $f
+done; done
+# two fine-tunes of the single-run models under the yaw-rate price, y = 0.5 then y = 2 (all four at once each)
+yaw_finetune() {  # SEED INIT_ZIP OUT Y ACTOR_DELAY MAX_SECONDS
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 3000000 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds $6 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [$4], \"actor_delay\": $5}"
+}
+for s in 1000 1001 1002 1003; do yaw_finetune $s $R/single_obstacles_s$s/final_model.zip runs/fobr_yaw/yaw_s$s 0.5 500000 2700 & done; wait
+for s in 1000 1001 1002 1003; do yaw_finetune $s runs/fobr_yaw/yaw_s$s/final_model.zip runs/fobr_yaw/yaw2_s$s 2.0 200000 2100 & done; wait
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/yaw_s100{0,1,2,3}/final_model.zip --pool yaw_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/yaw2_s100{0,1,2,3}/final_model.zip --pool yaw2_pooled \
+    --json results/pure_rl/dev_eval.jsonl
