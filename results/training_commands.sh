@@ -394,3 +394,22 @@ python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/yaw_s100{0,1,2,
     --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/yaw2_s100{0,1,2,3}/final_model.zip --pool yaw2_pooled \
     --json results/pure_rl/dev_eval.jsonl
+# the ablation at equal steps (training seed 1001 only): the same two fine-tunes with y = 0
+for pair in "$R/single_obstacles_s1001/final_model.zip runs/fobr_yaw/noyaw_s1001 500000 2700" \
+            "runs/fobr_yaw/noyaw_s1001/final_model.zip runs/fobr_yaw/noyaw2_s1001 200000 2100"; do
+  set -- $pair; yaw_finetune 1001 $1 $2 0.0 $3 $4
+done
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/noyaw2_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+# the development seeds met three goals, so the held-out seeds 250-299 of this id (200-249 were seen), once (20:30-20:43 UTC)
+python -m training.cli benchmark --policy ppo_yaw_s1000=$R/fobr_yaw2_s1000/final_model.zip \
+    --policy ppo_yaw_s1001=$R/fobr_yaw2_s1001/final_model.zip --policy ppo_yaw_s1002=$R/fobr_yaw2_s1002/final_model.zip \
+    --policy ppo_yaw_s1003=$R/fobr_yaw2_s1003/final_model.zip --env UAVPerception/FollowObstaclesRandom-v0 \
+    --seeds 250:300 --out runs/heldout_obstacles_250/ppo
+python -m training.cli benchmark --policy nmpc --env UAVPerception/FollowObstaclesRandom-v0 --seeds 250:300 --worlds 8 \
+    --threads 1 --out runs/heldout_obstacles_250/nmpc
+O=results/pure_rl/heldout_obstacles_250
+{ cat runs/heldout_obstacles_250/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_250/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --pool ppo_yaw_pooled=ppo_yaw_s1000,ppo_yaw_s1001,ppo_yaw_s1002,ppo_yaw_s1003 \
+    --title "Pure RL (lean PPO, single run + yaw-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 250-299"
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_yaw_s --obstacles --json $O/goals.json
