@@ -425,6 +425,7 @@ for pair in "$R/single_obstacles_s1001/final_model.zip runs/fobr_yaw/noyaw_s1001
   set -- $pair; yaw_finetune 1001 $1 $2 0.0 $3 $4
 done
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_yaw/noyaw2_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+# (run directories copied small to results/pure_rl/run_dirs/fobr_{yaw,yaw2,noyaw,noyaw2}_s100*)
 # the development seeds met three goals, so the held-out seeds 250-299 of this id (200-249 were seen), once (20:30-20:43 UTC)
 python -m training.cli benchmark --policy ppo_yaw_s1000=$R/fobr_yaw2_s1000/final_model.zip \
     --policy ppo_yaw_s1001=$R/fobr_yaw2_s1001/final_model.zip --policy ppo_yaw_s1002=$R/fobr_yaw2_s1002/final_model.zip \
