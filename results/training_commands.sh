@@ -362,12 +362,14 @@ python -m training.cli benchmark --policy ppo_single_s1000=$R/single_obstacles_s
     --policy ppo_single_s1002=$R/single_obstacles_s1002/final_model.zip \
     --policy ppo_single_s1003=$R/single_obstacles_s1003/final_model.zip \
     --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 --out runs/heldout_obstacles/ppo
-O=results/pure_rl/heldout_obstacles
-{ cat runs/heldout_obstacles/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles/ppo/episodes.csv; } > $O/episodes.csv
-python -m training.cli report --episodes $O/episodes.csv --out $O \
-    --pool ppo_single_pooled=ppo_single_s1000,ppo_single_s1001,ppo_single_s1002,ppo_single_s1003 \
-    --title "Pure RL (lean PPO, one run from scratch) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 200-249"
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_single_s --obstacles --json $O/goals.json
+heldout_report() {  # OUT RUNS PREFIX TITLE: RUNS/{nmpc,ppo}/episodes.csv concatenated into OUT, the report, the goals
+  { cat $2/nmpc/episodes.csv; tail -n +2 $2/ppo/episodes.csv; } > $1/episodes.csv
+  python -m training.cli report --episodes $1/episodes.csv --out $1 --title "$4" \
+      --pool ${3}pooled=${3}s1000,${3}s1001,${3}s1002,${3}s1003
+  python results/pure_rl/heldout_goals.py $1/episodes.csv --prefix ${3}s --obstacles --json $1/goals.json
+}
+heldout_report results/pure_rl/heldout_obstacles runs/heldout_obstacles ppo_single_ \
+    "Pure RL (lean PPO, one run from scratch) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 200-249"
 # ---- issue 13 section 3, third pass: smaller action and paired reward (helper params4, 2026-12-16 18:58-20:55 UTC,
 # shared 2-core machine, load average 11-15 from the other helpers' jobs) ----
 # the paired signal of the best constant change on development seeds 100-115 (each world with its shadow world
@@ -433,9 +435,5 @@ python -m training.cli benchmark --policy ppo_yaw_s1000=$R/fobr_yaw2_s1000/final
     --seeds 250:300 --out runs/heldout_obstacles_250/ppo
 python -m training.cli benchmark --policy nmpc --env UAVPerception/FollowObstaclesRandom-v0 --seeds 250:300 --worlds 8 \
     --threads 1 --out runs/heldout_obstacles_250/nmpc
-O=results/pure_rl/heldout_obstacles_250
-{ cat runs/heldout_obstacles_250/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_250/ppo/episodes.csv; } > $O/episodes.csv
-python -m training.cli report --episodes $O/episodes.csv --out $O \
-    --pool ppo_yaw_pooled=ppo_yaw_s1000,ppo_yaw_s1001,ppo_yaw_s1002,ppo_yaw_s1003 \
-    --title "Pure RL (lean PPO, single run + yaw-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 250-299"
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_yaw_s --obstacles --json $O/goals.json
+heldout_report results/pure_rl/heldout_obstacles_250 runs/heldout_obstacles_250 ppo_yaw_ \
+    "Pure RL (lean PPO, single run + yaw-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 250-299"
