@@ -31,7 +31,7 @@ import gymnasium as gym
 import uav_perception_env  # noqa: F401  (registers the ids)
 from controllers import NMPCConfig, NMPCPolicy, RiccatiSettings, RTIOptions
 from controllers.plan_check import PlanCheck
-from controllers.weights import get_weights
+from controllers.weights import get_weights, task_preset
 from training.config import NMPC_BASES
 
 RANDOM_IDS = ("UAVPerception/FollowRandom-v0", "UAVPerception/FollowObstaclesRandom-v0",
@@ -57,8 +57,9 @@ def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False
     ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``, ``warm_qp=True`` its warm start,
     ``terminal_velocity`` the follower's opt-in terminal w_v (``NMPCWeights.terminal_velocity``; follow ids only)."""
     offset_free, weights = NMPC_BASES[nmpc]
-    if terminal_velocity is not None and env.unwrapped.scenario.task != "track":
-        weights = get_weights(weights or "follower").with_changes(terminal_velocity=terminal_velocity)
+    task = env.unwrapped.scenario.task
+    if terminal_velocity is not None and task != "track":
+        weights = get_weights(weights or task_preset(task)).with_changes(terminal_velocity=terminal_velocity)
     riccati = replace(RiccatiSettings.fast() if fast_qp else RiccatiSettings(), warm_start=warm_qp)
     config = NMPCConfig(disturbance_observer=offset_free, plan_check=replace(PlanCheck(), enabled=plan_check),
                         rti=RTIOptions(riccati=riccati))

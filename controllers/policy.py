@@ -46,7 +46,7 @@ from .plan_check import PlanCheck
 from .prediction import PREDICTIONS, horizon_parameters, unpack
 from .qp import QPStatus
 from .rti import RTIOptions, RTISolver, StepInfo
-from .weights import NMPCWeights
+from .weights import NMPCWeights, task_preset
 
 
 class FallbackRung(enum.Enum):
@@ -168,7 +168,7 @@ class NMPCPolicy:
                               "'known': it would read the target's true path instead of the observed estimate)")
         ocp_kw = {"num_obstacles": max(layout.max_obstacles, 0), "dt": sim.control_period}
         if "weights" not in ocp_overrides:
-            ocp_kw["weights"] = "tracking" if scenario.task == "track" else "follower"
+            ocp_kw["weights"] = task_preset(scenario.task)
         ocp_kw.update(ocp_overrides)
         ocp = replace(config.ocp, **ocp_kw)
         config = replace(config, ocp=ocp, action_mode=sim.action_mode, control_period=sim.control_period)

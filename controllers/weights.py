@@ -104,6 +104,11 @@ COMPILED_WEIGHTS = ("position", "acceleration", "kinematic", "control_regularisa
 WEIGHT_PRESETS = {"follower": follower, "follower_view": follower_view, "tracking": tracking}
 
 
+def task_preset(task: str) -> str:
+    """The thesis preset of a scenario task: ``"tracking"`` for ``"track"``, else ``"follower"``."""
+    return "tracking" if task == "track" else "follower"
+
+
 def get_weights(weights: str | NMPCWeights) -> NMPCWeights:
     """A preset by name (``"follower"``, ``"follower_view"``, ``"tracking"``) or the given weights."""
     return resolve_named(weights, NMPCWeights, "weights", WEIGHT_PRESETS)
