@@ -13,6 +13,19 @@ guarded as ssh guards ``~/.ssh``:
 - each library is compiled in a temporary directory and moved into the cache with one
   ``os.replace``, so a reader never sees a partly written file (concurrent processes may
   compile the same library).
+
+Other processes (other checkouts, other code versions) share the cache while a process runs, so
+(docs/nmpc.md, "The compile cache under concurrent writers"):
+
+- a library's name is ``<name>_<key>.so`` with ``key`` a digest of everything its code is made from
+  (the C source text the caller holds, flags, defines, CPU identity; :data:`KEY_SCHEME` keeps these
+  names apart from those of earlier versions of this module);
+- each library carries its own name as a stamp (the symbol ``uavpe_library_stamp``), checked on every
+  load: a file under a name it was not built for (by another code version, a copy, a truncated
+  write) is not used but compiled again and loaded from a path of its own, since ``dlopen`` hands
+  back the object already loaded under a path, whatever the file there is now;
+- :func:`shared_library` loads each library once per process and hands the same handle to every
+  later caller, so a policy built in a running process never reads the cache again.
 """
 
 from __future__ import annotations
@@ -24,12 +37,15 @@ import shutil
 import stat
 import subprocess
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 CACHE_ENV = "UAVPE_CACHE_DIR"
 COMPILER = "gcc"
+KEY_SCHEME = "stamped-1"  # part of every key: libraries named by an earlier scheme (without a stamp) are not read
+STAMP_SYMBOL = "uavpe_library_stamp"
 NO_COMPILER_MESSAGE = (
     "gcc was not found on PATH: the NMPC falls back to the PIQP QP solver and CasADi's virtual machine, "
     "about 50-75 ms per control step, above the 15 ms control period (the Riccati solver with the compiled "
@@ -39,6 +55,10 @@ _warned_no_compiler = False
 
 class CacheSecurityError(RuntimeError):
     """The compiled-code cache (or a library in it) could be written by someone else."""
+
+
+class StaleLibraryError(RuntimeError):
+    """A cached library's stamp is not the name it was loaded under (built from other code)."""
 
 
 class CompileError(subprocess.CalledProcessError):
@@ -135,9 +155,9 @@ def checked_library(path: Path) -> Path:
 
 
 def cache_key(*parts: str) -> str:
-    """A 20-hex-digit digest of the parts (source, flags, dimensions, CPU identity)."""
+    """A 20-hex-digit digest of :data:`KEY_SCHEME` and the parts (source, flags, dimensions, CPU identity)."""
     h = hashlib.sha256()
-    for p in parts:
+    for p in (KEY_SCHEME, *parts):
         h.update(p.encode())
         h.update(b"\0")
     return h.hexdigest()[:20]
@@ -162,39 +182,97 @@ def cpu_identity() -> str:
     return platform.machine() + "|" + "|".join(fields)
 
 
-def compile_shared(name: str, key: str, write_source: Callable[[Path], Path], flags: Sequence[str]) -> Path:
-    """Path of the cached library ``<name>_<key>.so``, compiled with gcc on a miss.
+def _write_stamp(tmp: Path, stamp: str) -> Path:
+    path = tmp / f"{STAMP_SYMBOL}.c"
+    path.write_text(f'const char {STAMP_SYMBOL}[] = "{stamp}";\n')
+    return path
 
-    ``write_source(tmpdir)`` writes the C source into ``tmpdir`` and returns its path. A failed
-    compile raises :class:`CompileError` with gcc's stderr; an unsafe cache raises
-    :class:`CacheSecurityError`.
-    """
-    folder = private_cache_dir()
-    lib = folder / f"{name}_{key}.so"
-    if os.path.lexists(lib):
-        return checked_library(lib)
+
+def _compile_staged(folder: Path, lib: Path, write_source: Callable[[Path], Path], flags: Sequence[str]) -> Path:
+    """Compile into a temporary directory; the library (stamped ``lib.stem``) copied to a new private file in
+    ``folder`` whose path is returned (not yet in place)."""
     with tempfile.TemporaryDirectory() as tmp:
         src = write_source(Path(tmp))
         out = Path(tmp) / lib.name
-        cmd = [COMPILER, "-shared", "-fPIC", *flags, "-o", str(out), str(src), "-lm"]
+        cmd = [COMPILER, "-shared", "-fPIC", *flags, "-o", str(out), str(src), str(_write_stamp(Path(tmp), lib.stem)),
+               "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise CompileError(cmd, proc.returncode, proc.stderr)
-        fd, staged = tempfile.mkstemp(prefix=f".{lib.name}.", dir=folder)
+        fd, staged = tempfile.mkstemp(prefix=f".{lib.stem}.", suffix=".so", dir=folder)
         try:
             with os.fdopen(fd, "wb") as dst, open(out, "rb") as srcf:
                 shutil.copyfileobj(srcf, dst)
                 dst.flush()
                 os.fsync(dst.fileno())
             os.chmod(staged, 0o700)
-            os.replace(staged, lib)
         except BaseException:
-            if os.path.exists(staged):
-                os.unlink(staged)
+            os.unlink(staged)
             raise
+    return Path(staged)
+
+
+def compile_shared(name: str, key: str, write_source: Callable[[Path], Path], flags: Sequence[str]) -> Path:
+    """Path of the cached library ``<name>_<key>.so``, compiled with gcc on a miss.
+
+    ``write_source(tmpdir)`` writes the C source into ``tmpdir`` and returns its path; ``key`` must
+    cover everything that source is made from (:func:`cache_key`). The library is stamped with its
+    name (:func:`library_stamp`). A failed compile raises :class:`CompileError` with gcc's stderr;
+    an unsafe cache raises :class:`CacheSecurityError`.
+    """
+    folder = private_cache_dir()
+    lib = folder / f"{name}_{key}.so"
+    if os.path.lexists(lib):
+        return checked_library(lib)
+    staged = _compile_staged(folder, lib, write_source, flags)
+    os.replace(staged, lib)
     return checked_library(lib)
 
 
-def load_library(path: Path) -> ctypes.CDLL:
-    """``ctypes.CDLL`` of a library in the cache, after :func:`checked_library`."""
-    return ctypes.CDLL(str(checked_library(path)))
+def library_stamp(lib: ctypes.CDLL) -> str | None:
+    """The name a library was built under (its ``uavpe_library_stamp``), or ``None`` when it has none."""
+    try:
+        first = ctypes.c_char.in_dll(lib, STAMP_SYMBOL)  # a char array: its address is the string's
+    except ValueError:
+        return None
+    return ctypes.string_at(ctypes.addressof(first)).decode(errors="replace")
+
+
+def load_library(path: Path, stamp: str | None = None) -> ctypes.CDLL:
+    """``ctypes.CDLL`` of a library in the cache, after :func:`checked_library`; :class:`StaleLibraryError` unless
+    its stamp is ``stamp`` (default: the file's name without ``.so``, as :func:`compile_shared` names it)."""
+    lib = ctypes.CDLL(str(checked_library(path)))
+    want = Path(path).stem if stamp is None else stamp
+    got = library_stamp(lib)
+    if got != want:
+        raise StaleLibraryError(f"the library {path} was built as {got!r}, not as {want!r} (another code version "
+                                f"wrote it, or it is a copy); it is compiled again")
+    return lib
+
+
+_loaded: dict[str, ctypes.CDLL] = {}
+_loading = threading.Lock()
+
+
+def shared_library(name: str, key: str, write_source: Callable[[Path], Path], flags: Sequence[str]) -> ctypes.CDLL:
+    """The library ``<name>_<key>.so`` loaded (compiled on a miss, see :func:`compile_shared`), once per process.
+
+    Every later call with the same name and key returns the same handle without reading the cache, so
+    what other processes write there later cannot reach a running process. A cached file whose stamp
+    does not match is compiled again and loaded from a fresh path (then moved into place for others).
+    """
+    stem = f"{name}_{key}"
+    with _loading:
+        lib = _loaded.get(stem)
+        if lib is not None:
+            return lib
+        path = compile_shared(name, key, write_source, flags)
+        try:
+            lib = load_library(path)
+        except StaleLibraryError as exc:
+            warnings.warn(str(exc), RuntimeWarning, stacklevel=2)
+            staged = _compile_staged(path.parent, path, write_source, flags)
+            lib = load_library(staged, stamp=stem)  # a path no library of this process was loaded from
+            os.replace(staged, path)
+        _loaded[stem] = lib
+        return lib

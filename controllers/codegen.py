@@ -1,8 +1,9 @@
 """Compile CasADi functions to C once (gcc), cache the library, call it through ctypes.
 
-The cache key is a hash of the function's serialised expression graph, so a changed problem
-(platform, camera, options, CasADi version) gets its own library. The library's entry point
-is called directly with preallocated numpy buffers (no per-call conversion). Without a C
+The cache key is a hash of the function's serialised expression graph, the CasADi version and the
+code generator's options, so a changed problem (platform, camera, options, CasADi version) gets its
+own library; each library is loaded once per process (:func:`~controllers.build.shared_library`).
+The library's entry point is called directly with preallocated numpy buffers (no per-call conversion). Without a C
 compiler the caller falls back to CasADi's virtual machine (same numbers, about 10x slower),
 with a warning. Compiling, caching and loading: :mod:`.build`.
 """
@@ -16,34 +17,41 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .build import CACHE_ENV, cache_dir, cache_key, compile_shared, compiler_available, load_library, warn_no_compiler
+from .build import CACHE_ENV, cache_dir, cache_key, compile_shared, compiler_available, shared_library, warn_no_compiler
 
 __all__ = ["CACHE_ENV", "NativeFunction", "cache_dir", "check_dense", "compile_native", "compiled_library",
            "compiler_available"]
 
-CODEGEN_VERSION = "1:casadi_int=long long"
+CODEGEN_OPTIONS = {"with_header": False, "casadi_int": "long long int"}
+FLAGS = ("-O2",)
 _int = ctypes.c_longlong  # casadi_int
 
 
-def compiled_library(fun: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Path:
-    """Path of the shared library of ``fun`` (generated and compiled on a cache miss, see :mod:`.build`)."""
+def _library_args(fun: ca.Function, flags: tuple[str, ...]) -> tuple:
+    """(name, key, write_source, flags) of ``fun``'s library for :mod:`.build`."""
     name = fun.name()
 
     def write_source(tmp: Path) -> Path:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
+        cg = ca.CodeGenerator(f"{name}.c", CODEGEN_OPTIONS)
         cg.add(fun)
         cg.generate(str(tmp) + os.sep)
         return tmp / f"{name}.c"
 
-    return compile_shared(name, cache_key(fun.serialize(), repr(flags), CODEGEN_VERSION), write_source, flags)
+    key = cache_key(fun.serialize(), repr(flags), ca.__version__, repr(sorted(CODEGEN_OPTIONS.items())))
+    return name, key, write_source, flags
+
+
+def compiled_library(fun: ca.Function, flags: tuple[str, ...] = FLAGS) -> Path:
+    """Path of the shared library of ``fun`` (generated and compiled on a cache miss, see :mod:`.build`)."""
+    return compile_shared(*_library_args(fun, flags))
 
 
 class NativeFunction:
     """A compiled CasADi function called with fixed numpy input and output buffers."""
 
-    def __init__(self, fun: ca.Function, lib: Path) -> None:
+    def __init__(self, fun: ca.Function, lib: ctypes.CDLL) -> None:
         self.name = fun.name()
-        self._lib = load_library(lib)
+        self._lib = lib
         self._fun = getattr(self._lib, self.name)
         self._fun.restype = ctypes.c_int
         self._fun.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
@@ -111,4 +119,4 @@ def compile_native(fun: ca.Function) -> NativeFunction | None:
     if not compiler_available():
         warn_no_compiler()
         return None
-    return NativeFunction(fun, compiled_library(fun))
+    return NativeFunction(fun, shared_library(*_library_args(fun, FLAGS)))

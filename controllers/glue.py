@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +34,7 @@ from uav_perception_env.platform import Platform
 from uav_perception_env.simulator import ACTION_MODES
 from uav_perception_env.state import GAMMA_START, QUAT, RATE, VEL
 
-from .build import cache_key, compile_shared, cpu_identity, load_library
+from .build import cache_key, cpu_identity, shared_library
 from .codegen import NativeFunction
 from .model import MODEL_ERROR_SIZE
 from .ocp import ParameterLayout
@@ -43,6 +42,7 @@ from .prediction import PARKED_DISTANCE
 from .qp_structure import StageQP
 
 SOURCE = Path(__file__).with_name("rti_glue.c")
+SOURCE_TEXT = SOURCE.read_text()  # the source the bindings below were written for (see controllers.riccati)
 # -ffp-contract=off: a*b + c is two roundings, as numpy computes it (the bit-identity with the numpy code)
 FLAGS = ("-O2", "-march=native", "-ffp-contract=off", "-fno-math-errno")
 STATE_FIELDS = ("position", "quaternion", "velocity", "body_rates", "rotor_rates")
@@ -56,13 +56,14 @@ if (QUAT.start, VEL.start, RATE.start, GAMMA_START) != (3, 7, 10, 13):  # the C 
 
 @functools.cache
 def glue_library() -> ctypes.CDLL:
-    """The glue compiled with gcc (cached; the key is the source, flags and CPU identity) and loaded."""
+    """The glue compiled with gcc (cached; the key is the source as imported, flags and CPU identity) and loaded."""
 
     def write_source(tmp: Path) -> Path:
-        return Path(shutil.copy(SOURCE, tmp / SOURCE.name))
+        path = tmp / SOURCE.name
+        path.write_text(SOURCE_TEXT)
+        return path
 
-    lib = load_library(compile_shared("rti_glue", cache_key(SOURCE.read_text(), repr(FLAGS), cpu_identity()),
-                                      write_source, FLAGS))
+    lib = shared_library("rti_glue", cache_key(SOURCE_TEXT, repr(FLAGS), cpu_identity()), write_source, FLAGS)
     for name in ("glue_apply", "glue_shift", "glue_peaks", "glue_action"):  # glue_observe returns nothing
         getattr(lib, name).restype = ctypes.c_int
     return lib

@@ -18,7 +18,6 @@ from __future__ import annotations
 import ctypes
 import enum
 import functools
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,11 +27,14 @@ import numpy as np
 
 from uav_perception_env.errors import ConfigError
 
-from .build import cache_key, compile_shared, compiler_available, cpu_identity, load_library
+from .build import cache_key, compile_shared, compiler_available, cpu_identity, shared_library
 from .qp import QPResult, QPStatus
 from .qp_structure import StageQP
 
 SOURCE = Path(__file__).with_name("riccati_ipm.c")
+# the source this module's bindings (_Args, RiccatiStatus) were written for, read once at import: a checkout
+# changed on disk later (a merge, an edit) must not give a running process a library of another layout
+SOURCE_TEXT = SOURCE.read_text()
 FLAGS = ("-O3", "-march=native", "-fno-math-errno")
 # a build for tests: every out-of-bounds access or undefined operation aborts with a report
 SANITIZE_FLAGS = ("-O0", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
@@ -131,16 +133,21 @@ _ARG_ORDER = ("A", "B", "b", "Q", "q", "R", "r", "Z", "z", "C", "D", "sidx", "d"
               "ubx", "x0", "x", "u", "s", "lam", "t", "work", "info")
 
 
-def riccati_library(dims: RiccatiDims, flags: tuple[str, ...] = FLAGS) -> Path:
-    """The solver compiled for ``dims`` (cached; the key is the source, flags, dims and CPU identity)."""
-    source = SOURCE.read_text()
+def _library_args(dims: RiccatiDims, flags: tuple[str, ...]) -> tuple:
     defines = [f"-D{k.upper()}={getattr(dims, k)}" for k in ("nx", "nu", "ns", "ng", "nbx")]
 
     def write_source(tmp: Path) -> Path:
-        return Path(shutil.copy(SOURCE, tmp / SOURCE.name))
+        path = tmp / SOURCE.name
+        path.write_text(SOURCE_TEXT)
+        return path
 
-    key = cache_key(source, repr(defines), repr(flags), cpu_identity())
-    return compile_shared("riccati_ipm", key, write_source, [*flags, *defines])
+    key = cache_key(SOURCE_TEXT, repr(defines), repr(flags), cpu_identity())
+    return "riccati_ipm", key, write_source, [*flags, *defines]
+
+
+def riccati_library(dims: RiccatiDims, flags: tuple[str, ...] = FLAGS) -> Path:
+    """The solver compiled for ``dims`` (cached; the key is the source as imported, flags, dims and CPU identity)."""
+    return compile_shared(*_library_args(dims, flags))
 
 
 class RiccatiLibrary:
@@ -148,7 +155,7 @@ class RiccatiLibrary:
 
     def __init__(self, dims: RiccatiDims, flags: tuple[str, ...] = FLAGS) -> None:
         self.dims = dims
-        self._lib = load_library(riccati_library(dims, flags))
+        self._lib = shared_library(*_library_args(dims, flags))
         self._lib.riccati_ipm_work_size.restype = ctypes.c_longlong
         self._lib.riccati_ipm_work_size.argtypes = [ctypes.c_int]
         self._fun = self._lib.riccati_ipm

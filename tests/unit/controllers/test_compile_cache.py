@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
+import shutil
 import stat
 import subprocess
+import tempfile
 import threading
 import warnings
 from pathlib import Path
@@ -186,3 +189,96 @@ def test_the_cpu_identity_is_stable_and_has_no_clock():
     assert ident == build.cpu_identity()
     if Path("/proc/cpuinfo").exists() and "flags" in Path("/proc/cpuinfo").read_text():
         assert "flags=" in ident and "model name=" in ident
+
+
+# -- other processes writing the cache while this one runs (docs/nmpc.md, "The compile cache under concurrent writers")
+
+@pytest.fixture
+def fresh_process(cache, monkeypatch) -> Path:
+    """A private cache and an empty per-process table of loaded libraries (as in a new process)."""
+    monkeypatch.setattr(build, "_loaded", {}, raising=False)
+    return cache
+
+
+def _twice(lib: ctypes.CDLL, x: float) -> float:
+    fun = lib.twice
+    fun.restype, fun.argtypes = ctypes.c_double, [ctypes.c_double]
+    return fun(x)
+
+
+def _planted(cache: Path, name: str, text: str, stamped: bool) -> None:
+    """What another code version leaves under ``name``: a library of other source (stamped as built, or not at all)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        src = _source(Path(tmp), text)
+        if stamped:
+            lib = compile_shared("twice", "another_version", lambda t: Path(shutil.copy(src, t / src.name)), ["-O1"])
+        else:
+            lib = Path(tmp) / "plain.so"
+            subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+        staged = cache / f".planted.{name}"
+        shutil.copy(lib, staged)
+        os.chmod(staged, 0o700)
+        os.replace(staged, cache / name)
+
+
+@needs_gcc
+@pytest.mark.parametrize("stamped", [True, False], ids=["other-key", "no-stamp"])
+def test_a_library_written_under_our_name_by_other_code_is_compiled_again(fresh_process, stamped):
+    cache = fresh_process
+    private_cache_dir()
+    _planted(cache, "twice_k8.so", "double twice(double x) { return 3.0 * x; }\n", stamped)
+    with pytest.warns(RuntimeWarning, match=r"twice_k8\.so was built as .*not as 'twice_k8'"):
+        lib = build.shared_library("twice", "k8", _source, ["-O1"])
+    assert _twice(lib, 2.0) == 4.0  # our source, not the planted one
+    assert build.library_stamp(lib) == "twice_k8"
+    on_disk = cache.parent / "copy.so"  # a new path: dlopen of the cache's path would return the planted handle
+    shutil.copy(cache / "twice_k8.so", on_disk)
+    assert build.library_stamp(ctypes.CDLL(str(on_disk))) == "twice_k8"  # the good build moved into place
+    assert sorted(p.name for p in cache.iterdir()) == ["twice_another_version.so", "twice_k8.so"][int(not stamped):]
+    if stamped:
+        with pytest.raises(build.StaleLibraryError, match="'twice_another_version', not as 'twice_k8'"):
+            build.load_library(cache / "twice_another_version.so", stamp="twice_k8")
+
+
+@needs_gcc
+def test_a_running_process_keeps_its_library_when_another_process_rewrites_the_cache(fresh_process):
+    cache = fresh_process
+    lib = build.shared_library("twice", "k9", _source, ["-O1"])
+    assert _twice(lib, 1.5) == 3.0
+    _planted(cache, "twice_k9.so", "double twice(double x) { return -x; }\n", stamped=False)  # replaced
+    again = build.shared_library("twice", "k9", lambda tmp: pytest.fail("read the cache again"), ["-O1"])
+    assert again is lib and _twice(again, 1.5) == 3.0
+    (cache / "twice_k9.so").unlink()  # or removed
+    assert build.shared_library("twice", "k9", lambda tmp: pytest.fail("read the cache again"), ["-O1"]) is lib
+
+
+@needs_gcc
+def test_a_new_solver_in_a_running_process_is_built_from_the_source_its_bindings_were_imported_with(
+        fresh_process, tmp_path, monkeypatch):
+    """The incident of issue 12 section 3: a merge rewrote the checkout's riccati_ipm.c (its argument struct grown)
+    during a run; each policy built after it compiled the new file, which read the old struct wrongly, so every QP
+    of it was ``invalid_args`` (status ``error``)."""
+    from controllers import riccati
+
+    grown = "    int N, max_iter;\n    double added_by_a_merge;\n"
+    imported = riccati.SOURCE.read_text()
+    merged = imported.replace("    int N, max_iter;\n", grown, 1)
+    assert merged != imported
+    changed = tmp_path / "riccati_ipm.c"
+    changed.write_text(merged)
+    monkeypatch.setattr(riccati, "SOURCE", changed)  # the checkout's file, now another version
+    dims, N = riccati.RiccatiDims(nx=2, nu=1, ns=0, ng=0, nbx=0), 5
+    sizes = dims.buffer_sizes(N)
+    bufs = {k: np.zeros(n) for k, n in sizes.items()}
+    bufs["A"][:] = np.tile(np.eye(2).ravel(), N)
+    bufs["B"][:] = np.tile([0.0, 1.0], N)
+    bufs["Q"][:] = np.tile(np.eye(2).ravel(), N + 1)
+    bufs["R"][:] = 1.0
+    bufs["lbu"][:], bufs["ubu"][:] = -10.0, 10.0
+    bufs["x0"][:] = [1.0, -0.5]
+    lib = riccati.RiccatiLibrary(dims)
+    bufs.update(sidx=np.zeros(0, np.int32), idxbx=np.zeros(0, np.int32), work=np.zeros(lib.work_size(N)))
+    code = lib.bind(N, riccati.RiccatiSettings(), bufs)()
+    assert riccati.RiccatiStatus(code) is riccati.RiccatiStatus.SOLVED
+    np.testing.assert_allclose(bufs["x"][:2], [1.0, -0.5])
+    assert abs(bufs["u"][0]) > 0.1  # it steers x toward 0
