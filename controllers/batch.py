@@ -7,6 +7,11 @@ their ``predict`` from a thread pool. The per-world work is compiled C called th
 which releases the GIL, so worlds run in parallel on as many cores as there are threads; what
 holds the GIL is the Python between those calls. World ``i``'s actions are those of an
 ``NMPCPolicy`` fed world ``i``'s observations alone (same code, same buffers: equal to the bit).
+
+Scheduling (docs/nmpc.md, "Batch speed, eighth round"): the calling thread works too, beside
+``threads - 1`` helper threads that get one task each per ``predict``; all of them take the worlds one
+at a time from one shared queue. (One task per world woke a thread and blocked on a future per world:
+2.5-4x the context switches per ``predict``.)
 """
 
 from __future__ import annotations
@@ -75,7 +80,8 @@ class BatchNMPCPolicy:
         self.threads = threads
         self.obs_dim = dims.pop()
         self.num_actions = self.policies[0].platform.num_rotors
-        self._pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="nmpc") if threads > 1 else None
+        # the calling thread is one of the ``threads``
+        self._pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="nmpc") if threads > 1 else None
 
     @classmethod
     def from_config(cls, num_worlds: int, platform: Platform, camera: Camera, layout: ObservationLayout,
@@ -139,15 +145,23 @@ class BatchNMPCPolicy:
                 raise ValueError(f"episode_start must have shape ({self.num_worlds},) (got {e.shape})")
             starts = list(e)
         actions = np.empty((self.num_worlds, self.num_actions), dtype=np.float32)
+        policies = self.policies
+        queue = iter(range(self.num_worlds))  # one queue for all threads: an iterator hands each world out once
 
-        def act(i: int) -> None:
-            actions[i] = self.policies[i].predict(obs[i], episode_start=starts[i])[0]
+        def drain() -> None:
+            for i in queue:
+                actions[i] = policies[i].predict(obs[i], episode_start=starts[i])[0]
 
         if self._pool is None:
-            for i in range(self.num_worlds):
-                act(i)
+            drain()
         else:
-            for future in [self._pool.submit(act, i) for i in range(self.num_worlds)]:
+            helpers = [self._pool.submit(drain) for _ in range(self.threads - 1)]
+            try:
+                drain()
+            finally:  # the helpers write into ``actions``: wait for them before returning or raising
+                for future in helpers:
+                    future.exception()
+            for future in helpers:
                 future.result()
         return actions, None
 

@@ -104,3 +104,26 @@ def test_stable_baselines3_evaluate_policy_runs_both_policies():
     rewards, lengths = evaluate_policy(batch, vec, n_eval_episodes=2, return_episode_rewards=True, warn=False)
     assert lengths == [4, 4] and np.all(np.isfinite(rewards))
     vec.close()
+
+
+def test_a_world_that_raises_stops_the_step_after_every_thread_finished():
+    vec = _vec(4)
+    batch = BatchNMPCPolicy.from_env(vec, threads=3, horizon=10)
+    obs, infos = vec.reset(seed=1)
+    batch.reset(infos)
+    stepped = []
+
+    def broken(*args, **kwargs):
+        raise FloatingPointError("world 1")
+
+    for i, p in enumerate(batch.policies):
+        def counted(*args, _p=p, _i=i, **kwargs):
+            out = _p.__class__.predict(_p, *args, **kwargs)
+            stepped.append(_i)
+            return out
+        p.predict = broken if i == 1 else counted
+    with pytest.raises(FloatingPointError, match="world 1"):
+        batch.predict(obs)
+    assert sorted(stepped) == [0, 2, 3]  # every other world was stepped, none after predict returned
+    batch.close()
+    vec.close()
