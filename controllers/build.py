@@ -254,6 +254,14 @@ _loaded: dict[str, ctypes.CDLL] = {}
 _loading = threading.Lock()
 
 
+def _reset_lock_in_child() -> None:
+    global _loading
+    _loading = threading.Lock()  # a fork while another thread compiled must not leave the child's lock held
+
+
+os.register_at_fork(after_in_child=_reset_lock_in_child)
+
+
 def shared_library(name: str, key: str, write_source: Callable[[Path], Path], flags: Sequence[str]) -> ctypes.CDLL:
     """The library ``<name>_<key>.so`` loaded (compiled on a miss, see :func:`compile_shared`), once per process.
 

@@ -282,3 +282,13 @@ def test_a_new_solver_in_a_running_process_is_built_from_the_source_its_bindings
     assert riccati.RiccatiStatus(code) is riccati.RiccatiStatus.SOLVED
     np.testing.assert_allclose(bufs["x"][:2], [1.0, -0.5])
     assert abs(bufs["u"][0]) > 0.1  # it steers x toward 0
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_a_process_forked_while_a_library_loads_can_load_libraries():
+    with build._loading:  # another thread compiling at the moment of the fork
+        pid = os.fork()
+        if pid == 0:  # the child: its lock must be free
+            os._exit(0 if build._loading.acquire(timeout=5) else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
