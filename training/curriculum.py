@@ -38,6 +38,17 @@ for the same reason: the development episodes that end early end in collisions w
 small rotor-torque bias for hundreds of steps before it costs anything, beyond the discount's horizon, and the
 policies that left the arena on ``FollowObstaclesRandom-v0`` had spun up to 0.4-0.7 rad/s by then
 (docs/training.md, "The yaw spin-up").
+
+A stage's ``clearance_prices`` entry ``q`` adds ``q s``, the clearance shortfall priced by its amount from a margin
+above d_min on (:func:`clearance_shortfall`):
+
+    s = sum_bodies max(0, (1 + m) d_min - d_l) / (m d_min),        m = ``clearance_margin``,
+
+over the target and the obstacles (the bodies the benchmark's obstacle violation counts): 0 beyond (1 + m) d_min,
+1 per body at d_min, growing by 1 / m per d_min of depth inside. Unlike ``p`` (0 down to d_min) its gradient exists
+before the violation, and a step inside costs at least q: the lean PPO policies on ``FollowObstaclesRandom-v0``
+entered d_min by 14 % of it at the median, for 0.7 s, with the obstacle on the way to the target (docs/training.md,
+"Pure RL: the clearance priced from a margin").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
@@ -92,6 +103,9 @@ class CurriculumConfig:
             the bounds and the obstacles only in its later stages, once the policy flies.
         yaw_rate_prices: per stage, the price y >= 0 of the true yaw rate |omega_z| over the body-rate bound,
             outside the exponential (module docstring); empty: 0 in every stage.
+        clearance_prices: per stage, the price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`),
+            outside the exponential (module docstring); empty: 0 in every stage.
+        clearance_margin: the margin m > 0 above d_min, as a fraction of it, from which the shortfall grows.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -107,6 +121,8 @@ class CurriculumConfig:
     proximity_price: float = 0.0
     proximity_prices: tuple[float, ...] = ()
     yaw_rate_prices: tuple[float, ...] = ()
+    clearance_prices: tuple[float, ...] = ()
+    clearance_margin: float = 0.25
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -122,7 +138,8 @@ class CurriculumConfig:
             raise ConfigError(f"CurriculumConfig.difficulties must lie in [0, 1] (got {self.difficulties})")
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
-        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices"):  # optional per-stage prices
+        # the optional per-stage prices
+        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices"):
             prices = getattr(self, name)
             if len(prices) not in (0, k):
                 raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
@@ -134,7 +151,7 @@ class CurriculumConfig:
                               f"or proximity_prices (per stage), not both")
         if isinstance(self.actor_delay, bool) or not isinstance(self.actor_delay, int) or self.actor_delay < 0:
             raise ConfigError(f"CurriculumConfig.actor_delay must be an int >= 0 (got {self.actor_delay!r})")
-        for name in ("alive_bonus", "scale"):
+        for name in ("alive_bonus", "scale", "clearance_margin"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"CurriculumConfig.{name} must be finite and > 0 (got {value!r})")
@@ -162,6 +179,10 @@ class CurriculumConfig:
     def yaw_rate_price(self, stage: int) -> float:
         """Stage ``stage``'s price y of the relative yaw rate (0 without ``yaw_rate_prices``)."""
         return float(self.yaw_rate_prices[stage]) if self.yaw_rate_prices else 0.0
+
+    def clearance_price(self, stage: int) -> float:
+        """Stage ``stage``'s price q of the clearance shortfall (0 without ``clearance_prices``)."""
+        return float(self.clearance_prices[stage]) if self.clearance_prices else 0.0
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -234,20 +255,31 @@ def relative_yaw_rate(state: np.ndarray, platform: Platform) -> np.ndarray:
     return np.abs(state[:, RATE.stop - 1]) / platform.max_body_rate
 
 
+def clearance_shortfall(target_distance: np.ndarray, obstacle_distances: np.ndarray, d_min: np.ndarray,
+                        margin: float) -> np.ndarray:
+    """Per world, ``sum_bodies max(0, (1 + margin) d_min - d) / (margin d_min)`` over the target distance
+    ``target_distance`` (B,) and the obstacle distances ``obstacle_distances`` (B, L; an empty slot is inf), with
+    the worlds' safety distances ``d_min`` (B,) (eq. 4.8's d_min): 0 beyond (1 + margin) d_min, 1 per body at
+    d_min, linear in the depth inside."""
+    d = np.column_stack([target_distance, obstacle_distances])
+    edge = ((1.0 + margin) * d_min)[:, None]
+    return (np.maximum(edge - d, 0.0) / (margin * d_min)[:, None]).sum(axis=1)
+
+
 def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
                     cfg: CurriculumConfig, outside: np.ndarray | float = 0.0) -> np.ndarray:
     """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
     and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w, ``outside``
-    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound``)."""
+    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound + q s``)."""
     alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale) - outside
     return np.where(terminated, -cfg.termination_penalty, alive)
 
 
 class VectorSurvivalReward(NextStepAutoreset):
     """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
-    env's minus ``w n + c e + k p + y |omega_z| / omega_bound``); 0 in a world's autoreset step.
+    env's minus ``w n + c e + k p + y |omega_z| / omega_bound + q s``); 0 in a world's autoreset step.
     ``info["env_reward"]`` keeps the env's own reward, ``info["violation_penalty"]`` the priced
-    ``w n + c e + k p + y |omega_z| / omega_bound`` of the step.
+    ``w n + c e + k p + y |omega_z| / omega_bound + q s`` of the step.
 
     Args:
         env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``;
@@ -258,18 +290,23 @@ class VectorSurvivalReward(NextStepAutoreset):
         proximity_price: this stage's multiple k >= 0 of the ``obstacle_proximity`` cost; None: the run's
             ``cfg.proximity_price``.
         yaw_rate_price: this stage's price y >= 0 of the relative yaw rate (:func:`relative_yaw_rate`).
+        clearance_price: this stage's price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`, with
+            ``cfg.clearance_margin``).
     """
 
     def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
-                 proximity_price: float | None = None, yaw_rate_price: float = 0.0) -> None:
+                 proximity_price: float | None = None, yaw_rate_price: float = 0.0,
+                 clearance_price: float = 0.0) -> None:
         super().__init__(env)
         proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
         for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
-                            ("proximity_price", proximity_price), ("yaw_rate_price", yaw_rate_price)):
+                            ("proximity_price", proximity_price), ("yaw_rate_price", yaw_rate_price),
+                            ("clearance_price", clearance_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
         self.proximity_price, self.yaw_rate_price = float(proximity_price), float(yaw_rate_price)
+        self.clearance_price = float(clearance_price)
         self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -283,6 +320,10 @@ class VectorSurvivalReward(NextStepAutoreset):
         outside = (self.excess_penalty * bound_excess(self._world.metrics, self._platform)
                    - self.proximity_price * terms["obstacle_proximity"]
                    + self.yaw_rate_price * relative_yaw_rate(self._world.state, self._platform))
+        if self.clearance_price > 0:
+            outside = outside + self.clearance_price * clearance_shortfall(
+                info["target_distance"], info["obstacle_distances"], self._world.world[:, K.W_D_MIN],
+                self.cfg.clearance_margin)
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)

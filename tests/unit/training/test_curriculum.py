@@ -18,6 +18,7 @@ from training.curriculum import (
     CurriculumConfig,
     VectorSurvivalReward,
     bound_excess,
+    clearance_shortfall,
     scaled_env_kwargs,
     survival_reward,
 )
@@ -129,6 +130,52 @@ def test_excess_price_is_the_relative_excess_of_the_true_state_outside_the_expon
     np.testing.assert_allclose(bound_excess(metrics, platform), [0.0, 2.0 / platform.max_body_rate - 1 + 0.5])
 
 
+def test_clearance_shortfall_values_on_constructed_distances():
+    """0 beyond (1 + m) d_min, 1 per body at d_min, +1 per m d_min of depth; summed over the target and the
+    obstacles; an empty slot (inf) costs nothing; each world its own d_min."""
+    d_min = np.array([1.0, 1.0, 1.0, 0.5, 1.0])
+    target = np.array([1.5, 1.0, 2.0, 0.5, 0.9])
+    obstacles = np.array([[np.inf, 1.25], [1.3, 0.95], [0.75, np.inf], [0.6, 0.4], [1.125, np.inf]])
+    s = clearance_shortfall(target, obstacles, d_min, 0.25)
+    # world 0: target and obstacle at or beyond 1.25 d_min; world 1: target at d_min (1), obstacle 0.05 inside
+    # (1 + 0.05 / 0.25 = 1.2); world 2: obstacle 0.25 inside (2); world 3 (d_min 0.5, edge 0.625): target at
+    # d_min (1), 0.025 short of the edge (0.2), 0.1 inside (1.8); world 4: 0.1 inside (1.4), half the margin (0.5)
+    np.testing.assert_allclose(s, [0.0, 2.2, 2.0, 3.0, 1.9])
+    np.testing.assert_allclose(clearance_shortfall(target[:1], obstacles[:1, :1], d_min[:1], 0.5), [0.0])
+    np.testing.assert_allclose(clearance_shortfall(np.array([1.25]), np.zeros((1, 0)), np.ones(1), 0.5), [0.5])
+
+
+def test_clearance_price_enters_outside_the_exponential(monkeypatch):
+    """In the wrapper the clearance price q adds q clearance_shortfall(info distances, the worlds' d_min, m) to the
+    cost outside the exponential, on FollowObstaclesRandom-v0 worlds whose vehicles start 0.8-1.5 d_min from the
+    target (moved there in their true states after the reset)."""
+    env_id, n, q, margin = "UAVPerception/FollowObstaclesRandom-v0", 8, 1.5, 0.5
+    base = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    cur = CurriculumConfig.flat(0.3, clearance_prices=(q,), clearance_margin=margin)
+    assert cur.clearance_price(0) == q and CurriculumConfig.flat(0.3).clearance_price(0) == 0.0
+    env = VectorSurvivalReward(base, cur, 0.3, clearance_price=cur.clearance_price(0))
+    env.reset(seed=7)
+    world = base._world
+    rel = world.layout.unpack(world.obs)["target_rel_position"].astype(np.float64)
+    wanted = np.linspace(0.8, 1.5, n) * world.world[:, K.W_D_MIN]
+    world.state[:, 0:3] += rel * (1 - wanted / np.linalg.norm(rel, axis=1))[:, None]
+    previous_done = np.zeros(n, dtype=bool)
+    priced_steps = 0
+    for _ in range(40):
+        _, r, terminated, truncated, info = env.step(np.zeros((n, 4), dtype=np.float32))
+        d_min = world.world[:, K.W_D_MIN]
+        d = np.column_stack([info["target_distance"], info["obstacle_distances"]])
+        shortfall = np.sum(np.maximum((1 + margin) * d_min[:, None] - d, 0) / (margin * d_min[:, None]), axis=1)
+        terms = info["reward_terms"]
+        task = info["env_reward"] - terms["alive"] - terms["termination"]
+        count = violation_count(info["constraint_violations"])
+        live = ~previous_done & ~terminated
+        np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - q * shortfall)[live], rtol=1e-12)
+        priced_steps += int((shortfall[live] > 0).sum())
+        previous_done = terminated | truncated
+    assert priced_steps > 0
+
+
 def test_without_survival_the_reward_is_the_env_minus_the_penalty():
     base = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
     env = VectorSurvivalReward(base, CurriculumConfig.flat(0.4, survival=False), 0.4)
@@ -204,6 +251,10 @@ def test_later_stages_carry_the_excess_proximity_and_yaw_rate_prices(tmp_path, m
     ({"proximity_prices": (0.0, 0.0, 1.0, 1.0), "proximity_price": 1.0}, "not both"),
     ({"yaw_rate_prices": (0.5,)}, "yaw_rate_prices needs one entry per stage"),
     ({"yaw_rate_prices": (0.0, 0.5, float("inf"), 0.5)}, "yaw_rate_prices must be finite"),
+    ({"clearance_prices": (1.0,)}, "clearance_prices needs one entry per stage"),
+    ({"clearance_prices": (0.0, 0.0, -2.0, 1.0)}, "clearance_prices must be finite"),
+    ({"clearance_margin": 0.0}, "clearance_margin"),
+    ({"clearance_margin": float("nan")}, "clearance_margin"),
     ({"actor_delay": -1}, "actor_delay"),
     ({"actor_delay": 2.5}, "actor_delay"),
 ])
