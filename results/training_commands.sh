@@ -437,3 +437,37 @@ python -m training.cli benchmark --policy nmpc --env UAVPerception/FollowObstacl
     --threads 1 --out runs/heldout_obstacles_250/nmpc
 heldout_report results/pure_rl/heldout_obstacles_250 runs/heldout_obstacles_250 ppo_yaw_ \
     "Pure RL (lean PPO, single run + yaw-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 250-299"
+# ---- issue 14, the clearance priced from a margin (docs/training.md "Pure RL: the clearance priced from a margin";
+# helper purerl5, 2026-12-16 22:00- UTC, shared 2-core machine beside the lead's NMPC trainings) ----
+# where the yaw-priced models enter d_min (development seeds 100-131; one summary line per model)
+R=results/pure_rl/run_dirs
+(cd results/pure_rl && for s in 1000 1001 1002 1003; do
+  python clearance_trace.py run_dirs/fobr_yaw2_s$s --json clearance_trace.jsonl; done)
+# the NMPC row of the fresh held-out seeds 300-349 (run first: it does not depend on the fine-tunes), niced, one thread
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark --policy nmpc \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 300:350 --worlds 8 --threads 1 --out runs/heldout_obstacles_300/nmpc
+# one fine-tune of each yaw-priced model with the clearance price q (clearance_prices) from the margin m d_min above
+# d_min (clearance_margin) on top of the last recipe's prices (w 0.5, c 4, k 1, y 2); one at a time, one thread, niced
+clearance_finetune() {  # SEED OUT Q
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 3000000 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 \
+      --init-model $R/fobr_yaw2_s$1/final_model.zip --out $2 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [$3],
+                     \"clearance_margin\": 0.5, \"actor_delay\": 200000}"
+}
+clearance_finetune2() {  # SEED INIT_ZIP OUT Q: the second fine-tune, 2M env steps, actor delay 100k
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 2000000 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [$4],
+                     \"clearance_margin\": 0.5, \"actor_delay\": 100000}"
+}
+# q = 2 (3M steps), then q = 4 (2M steps); the ablation (training seed 1001): the same two fine-tunes with q = 0
+for s in 1000 1001 1002 1003; do clearance_finetune $s runs/fobr_clear/clear_s$s 2.0; done
+clearance_finetune 1001 runs/fobr_clear/noclear_s1001 0.0
+for s in 1000 1001 1002 1003; do
+  clearance_finetune2 $s runs/fobr_clear/clear_s$s/final_model.zip runs/fobr_clear/clear2_s$s 4.0; done
+clearance_finetune2 1001 runs/fobr_clear/noclear_s1001/final_model.zip runs/fobr_clear/noclear2_s1001 0.0
