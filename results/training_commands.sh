@@ -471,3 +471,32 @@ clearance_finetune 1001 runs/fobr_clear/noclear_s1001 0.0
 for s in 1000 1001 1002 1003; do
   clearance_finetune2 $s runs/fobr_clear/clear_s$s/final_model.zip runs/fobr_clear/clear2_s$s 4.0; done
 clearance_finetune2 1001 runs/fobr_clear/noclear_s1001/final_model.zip runs/fobr_clear/noclear2_s1001 0.0
+# development seeds 100-199 (appended to results/pure_rl/dev_eval.jsonl) and the traces of the q = 2 models
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/clear_s100{0,1,2,3}/final_model.zip --pool clear_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/noclear_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/clear2_s100{0,1,2,3}/final_model.zip --pool clear2_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/noclear2_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+(cd results/pure_rl && for s in 1000 1001 1002 1003; do
+  python clearance_trace.py run_dirs/fobr_clear_s$s --json clearance_trace.jsonl; done)
+# (run directories copied small to results/pure_rl/run_dirs/fobr_{clear,clear2,noclear,noclear2}_s100*)
+python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_clearance.png \
+    q2_s1000=$R/fobr_clear_s1000 q2_s1001=$R/fobr_clear_s1001 q2_s1002=$R/fobr_clear_s1002 q2_s1003=$R/fobr_clear_s1003 \
+    q0_s1001=$R/fobr_noclear_s1001 q4_s1000=$R/fobr_clear2_s1000 q4_s1001=$R/fobr_clear2_s1001 \
+    q4_s1002=$R/fobr_clear2_s1002 q4_s1003=$R/fobr_clear2_s1003 q0b_s1001=$R/fobr_noclear2_s1001
+# the fresh held-out seeds 300-349 (200-299 of this id were seen by the earlier recipes), once, 23:11-23:18 UTC: the
+# final models (q = 4, ppo_clear2_*; the report row) and the q = 2 ones (ppo_clear_*) in one benchmark, the NMPC row
+# above (21:59-22:17 UTC), the same code; their episodes.csv concatenated, one report, the goals of each recipe
+P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_clear2_s$s=$R/fobr_clear2_s$s/final_model.zip"; done
+for s in 1000 1001 1002 1003; do P="$P --policy ppo_clear_s$s=$R/fobr_clear_s$s/final_model.zip"; done
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 300:350 --out runs/heldout_obstacles_300/ppo
+O=results/pure_rl/heldout_obstacles_300
+{ cat runs/heldout_obstacles_300/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_300/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --title "Pure RL (lean PPO, yaw- and clearance-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 300-349" \
+    --pool ppo_clear2_pooled=ppo_clear2_s1000,ppo_clear2_s1001,ppo_clear2_s1002,ppo_clear2_s1003 \
+    --pool ppo_clear_pooled=ppo_clear_s1000,ppo_clear_s1001,ppo_clear_s1002,ppo_clear_s1003
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear2_s --obstacles --json $O/goals.json
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear_s --obstacles --json $O/goals_q2.json
