@@ -47,7 +47,7 @@ above d_min on (:func:`clearance_shortfall`):
 over the target and the obstacles (the bodies the benchmark's obstacle violation counts): 0 beyond (1 + m) d_min,
 1 per body at d_min, growing by 1 / m per d_min of depth inside. Unlike ``p`` (0 down to d_min) its gradient exists
 before the violation, and a step inside costs at least q: the lean PPO policies on ``FollowObstaclesRandom-v0``
-entered d_min by 14 % of it at the median, for 0.7 s, with the obstacle on the way to the target (docs/training.md,
+entered d_min by 15 % of it at the median, for 0.8 s, with the obstacle on the way to the target (docs/training.md,
 "Pure RL: the clearance priced from a margin").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
