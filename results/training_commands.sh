@@ -478,8 +478,8 @@ python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/noclear_s1001
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/clear2_s100{0,1,2,3}/final_model.zip --pool clear2_pooled \
     --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_clear/noclear2_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
-(cd results/pure_rl && for s in 1000 1001 1002 1003; do
-  python clearance_trace.py run_dirs/fobr_clear_s$s --json clearance_trace.jsonl; done)
+(cd results/pure_rl && for r in clear clear2; do for s in 1000 1001 1002 1003; do
+  python clearance_trace.py run_dirs/fobr_${r}_s$s --json clearance_trace.jsonl; done; done)
 # (run directories copied small to results/pure_rl/run_dirs/fobr_{clear,clear2,noclear,noclear2}_s100*)
 python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_clearance.png \
     q2_s1000=$R/fobr_clear_s1000 q2_s1001=$R/fobr_clear_s1001 q2_s1002=$R/fobr_clear_s1002 q2_s1003=$R/fobr_clear_s1003 \
