@@ -14,6 +14,7 @@ Usage::
     python bench/nmpc_robustness.py --seeds 200:250 --workers 8   # episodes in 8 processes
     python bench/nmpc_robustness.py --seeds 250:275 --fast-qp     # RiccatiSettings.fast() (opt-in QP start)
     python bench/nmpc_robustness.py --seeds 100:125 --warm-qp     # RiccatiSettings(warm_start=True)
+    python bench/nmpc_robustness.py --seeds 300:350 --terminal-velocity 10 --arena-check 2  # "Arena exits"
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import uav_perception_env  # noqa: F401  (registers the ids)
 from controllers import NMPCConfig, NMPCPolicy, RiccatiSettings, RTIOptions
-from controllers.plan_check import PlanCheck
+from controllers.plan_check import ArenaCheck, PlanCheck
 from controllers.weights import get_weights, task_preset
 from training.config import NMPC_BASES
 
@@ -52,26 +54,32 @@ def seed_range(text: str) -> range:
 
 
 def make_policy(env: gym.Env, nmpc: str, plan_check: bool, fast_qp: bool = False,
-                warm_qp: bool = False, terminal_velocity: float | None = None) -> NMPCPolicy:
+                warm_qp: bool = False, terminal_velocity: float | None = None,
+                arena_deceleration: float | None = None) -> NMPCPolicy:
     """The NMPC base ``nmpc`` for ``env``; ``plan_check=False`` is the ladder without the envelope checks,
     ``fast_qp=True`` the QP solver's opt-in start ``RiccatiSettings.fast()``, ``warm_qp=True`` its warm start,
-    ``terminal_velocity`` the follower's opt-in terminal w_v (``NMPCWeights.terminal_velocity``; follow ids only)."""
+    ``terminal_velocity`` the follower's opt-in terminal w_v (``NMPCWeights.terminal_velocity``; follow ids only),
+    ``arena_deceleration`` the opt-in arena check's a_b (``PlanCheck.arena``, ``ArenaCheck(deceleration=...)``)."""
     offset_free, weights = NMPC_BASES[nmpc]
     task = env.unwrapped.scenario.task
     if terminal_velocity is not None and task != "track":
         weights = get_weights(weights or task_preset(task)).with_changes(terminal_velocity=terminal_velocity)
     riccati = replace(RiccatiSettings.fast() if fast_qp else RiccatiSettings(), warm_start=warm_qp)
-    config = NMPCConfig(disturbance_observer=offset_free, plan_check=replace(PlanCheck(), enabled=plan_check),
+    arena = None if arena_deceleration is None else ArenaCheck(deceleration=arena_deceleration)
+    config = NMPCConfig(disturbance_observer=offset_free,
+                        plan_check=replace(PlanCheck(), enabled=plan_check, arena=arena),
                         rti=RTIOptions(riccati=riccati))
     kw = {} if weights is None else {"weights": weights}
     return NMPCPolicy.from_env(env, config, **kw)
 
 
 def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fast_qp: bool = False,
-                 warm_qp: bool = False, terminal_velocity: float | None = None) -> list[dict]:
-    """One episode per seed; a row per episode with the outcome, status and rung counts."""
+                 warm_qp: bool = False, terminal_velocity: float | None = None,
+                 arena_deceleration: float | None = None) -> list[dict]:
+    """One episode per seed; a row per episode with the outcome, status and rung counts, the steps whose plan or
+    state the arena check refused, and the closest the UAV came to the arena's walls [m]."""
     env = gym.make(env_id)
-    policy = make_policy(env, nmpc, plan_check, fast_qp, warm_qp, terminal_velocity)
+    policy = make_policy(env, nmpc, plan_check, fast_qp, warm_qp, terminal_velocity, arena_deceleration)
     rows = []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
@@ -80,10 +88,15 @@ def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fas
         rungs: collections.Counter = collections.Counter()
         t0 = time.perf_counter()
         steps, terminated, reason = 0, False, ""
+        lo, hi = np.asarray(info["scenario"].arena_low), np.asarray(info["scenario"].arena_high)
+        arena_steps, min_wall = 0, np.inf
         while True:
             action, _ = policy.predict(obs)
             statuses[policy.last_info["status"]] += 1
             rungs[policy.last_info["fallback"]] += 1
+            arena_steps += "stopping point" in policy.last_info["plan_check"]
+            p = np.asarray(obs[:3], dtype=float)
+            min_wall = min(min_wall, float(np.min(np.r_[p - lo, hi - p])))
             obs, _, terminated, truncated, info = env.step(action)
             steps += 1
             if terminated or truncated:
@@ -92,7 +105,8 @@ def run_episodes(env_id: str, nmpc: str, seeds: list[int], plan_check: bool, fas
         rows.append({"env_id": env_id, "nmpc": nmpc, "seed": seed, "steps": steps, "early_end": int(terminated),
                      "reason": reason, "seconds": round(time.perf_counter() - t0, 2),
                      "statuses": ";".join(f"{k}={v}" for k, v in sorted(statuses.items())),
-                     "fallbacks": ";".join(f"{k}={v}" for k, v in sorted(rungs.items()) if k != "none")})
+                     "fallbacks": ";".join(f"{k}={v}" for k, v in sorted(rungs.items()) if k != "none"),
+                     "arena_steps": arena_steps, "min_wall": round(min_wall, 2)})
         print(" ".join(str(v) for v in rows[-1].values()), flush=True)
     env.close()
     return rows
@@ -143,6 +157,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--terminal-velocity", type=float, default=None, metavar="W",
                         help="the follow ids' opt-in terminal w_v (NMPCWeights.terminal_velocity; "
                              "docs/nmpc.md uses 10, FOLLOWER_TERMINAL_VELOCITY); default: the thesis's W_N")
+    parser.add_argument("--arena-check", type=float, default=None, metavar="A_B",
+                        help="the opt-in arena check (PlanCheck.arena) with this deceleration [m/s^2] "
+                             "(docs/nmpc.md uses 2); default: none")
     parser.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
     parser.add_argument("--out", type=Path, default=OUT, help="output folder (default: results/nmpc_robustness)")
     args = parser.parse_args(argv)
@@ -151,7 +168,9 @@ def main(argv: list[str] | None = None) -> None:
     plan_check = not args.no_plan_check
     seeds = list(args.seeds)
     groups = [[s] for s in seeds] if args.workers > 1 else [seeds]  # one env and policy per job
-    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp, args.warm_qp, args.terminal_velocity)
+    if args.arena_check is not None and not args.arena_check > 0:
+        parser.error(f"--arena-check must be > 0 m/s^2 (got {args.arena_check})")
+    jobs = [(env_id, nmpc, g, plan_check, args.fast_qp, args.warm_qp, args.terminal_velocity, args.arena_check)
             for env_id in args.ids for nmpc in args.nmpcs for g in groups]
     if args.workers == 1:
         results = [run_episodes(*job) for job in jobs]
@@ -169,7 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     text = table(rows, args.seeds, plan_check).replace(
         ".\n", f", QP start {'RiccatiSettings.fast()' if args.fast_qp else 'RiccatiSettings() (defaults)'}"
         f"{', warm-started' if args.warm_qp else ''}"
-        f"{'' if args.terminal_velocity is None else f', terminal w_v {args.terminal_velocity:g} (follow ids)'}.\n", 1)
+        f"{'' if args.terminal_velocity is None else f', terminal w_v {args.terminal_velocity:g} (follow ids)'}"
+        f"{'' if args.arena_check is None else f', arena check a_b {args.arena_check:g} m/s^2'}.\n", 1)
     (args.out / f"robustness{suffix}.md").write_text(text)
     print(text)
 

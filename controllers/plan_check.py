@@ -99,6 +99,47 @@ class Envelope:
 
 
 @dataclass(frozen=True)
+class ArenaCheck:
+    """The arena box, which the OCP does not know (eq. 3.13-3.17 have no position limit), as a check on states.
+
+    A state (p, v) is inside when its stopping point p_j + v_j |v_j| / (2 a_b) lies, on every axis j, at least
+    ``margin`` inside the arena (``Scenario.arena_low`` .. ``arena_high``): braking at ``deceleration`` from it
+    ends in the arena. Measured in docs/nmpc.md ("Arena exits"): the follower's plan, chasing the target back
+    into view, ran at 4-5 m/s towards the wall with every QP ``solved`` and left the arena in its own
+    prediction 56 steps before the UAV did.
+
+    Attributes:
+        deceleration: a_b [m/s^2], > 0: what the ``recover`` rung's braking reaches (``GeometricBaseline.brake``
+            commands at most 4 m/s^2 horizontally; the attitude change comes first, hence less).
+        margin: [m], >= 0.
+    """
+
+    deceleration: float = 2.0
+    margin: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.deceleration, int | float) and math.isfinite(self.deceleration)
+                and self.deceleration > 0):
+            raise ConfigError(f"ArenaCheck.deceleration must be finite and > 0 m/s^2 (got {self.deceleration!r})")
+        if not (isinstance(self.margin, int | float) and math.isfinite(self.margin) and self.margin >= 0):
+            raise ConfigError(f"ArenaCheck.margin must be finite and >= 0 m (got {self.margin!r})")
+
+    def violation(self, low: np.ndarray, high: np.ndarray, x: np.ndarray) -> str:
+        """'' if the stopping point of every state of x (n_x,) or (M, n_x) is inside the arena ``low`` ..
+        ``high`` (3,) less the margin, else the first one outside."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        v = x[:, VEL]
+        stop = x[:, :3] + v * np.abs(v) / (2.0 * self.deceleration)
+        if not np.isfinite(stop).all():
+            return "non-finite state"
+        outside = (stop < np.asarray(low) + self.margin) | (stop > np.asarray(high) - self.margin)
+        if not outside.any():
+            return ""
+        node, axis = (int(i) for i in np.argwhere(outside)[0])
+        return f"stopping point {'xyz'[axis]} = {stop[node, axis]:.2f} m outside the arena (node {node})"
+
+
+@dataclass(frozen=True)
 class PlanCheck:
     """Where the ladder acts on a solved QP (thresholds measured in docs/nmpc.md, "Robustness").
 
@@ -114,18 +155,24 @@ class PlanCheck:
             policy flies the recovery rung (level and brake) ...
         recovered: ... until the measured state is back inside this (tighter) envelope and a plan
             passes the check.
-        enabled: ``False`` turns all three checks off (the ladder of the thesis's NMPC policy).
+        arena: an :class:`ArenaCheck` on the same plan nodes and on x_0 (a plan or a measured state that cannot
+            stop inside the arena sends the ladder to ``recover`` too); ``None`` (default): no arena check,
+            the ladder of the committed tables.
+        enabled: ``False`` turns all the checks off (the ladder of the thesis's NMPC policy).
     """
 
     plan: Envelope = Envelope(speed_factor=1.2, body_rate_factor=1.5, max_tilt=np.radians(50.0))
     state: Envelope = Envelope(speed_factor=1.2, body_rate_factor=3.0, max_tilt=np.radians(60.0))
     recovered: Envelope = Envelope(speed_factor=0.3, body_rate_factor=1.0, max_tilt=np.radians(15.0))
     plan_from: float = 0.5
+    arena: ArenaCheck | None = None
     enabled: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.plan_from, int | float) and 0 <= self.plan_from < 1):
             raise ConfigError(f"PlanCheck.plan_from must be in [0, 1) (got {self.plan_from!r})")
+        if not (self.arena is None or isinstance(self.arena, ArenaCheck)):
+            raise ConfigError(f"PlanCheck.arena must be None or an ArenaCheck (got {self.arena!r})")
 
     def first_node(self, horizon: int) -> int:
         """k = max(1, ceil(N * plan_from)): the first checked node of x_0..x_N."""

@@ -268,6 +268,12 @@ class NMPCPolicy:
                 accepted = not plan_check
             peaks0 = None if glue is None else glue.state_peaks()
             state_check = check.state.violation(pf, x0) if glue is None else check.state.verdict(pf, peaks0)
+            if check.arena is not None:
+                lo, hi = scenario.arena_low, scenario.arena_high
+                if accepted:
+                    plan_check = check.arena.violation(lo, hi, solver.xs[check.first_node(self.ocp.options.horizon):])
+                    accepted = not plan_check
+                state_check = state_check or check.arena.violation(lo, hi, x0)
             if state_check or plan_check:
                 self._recovering = True
             elif self._recovering and accepted and not (check.recovered.violation(pf, x0) if glue is None
