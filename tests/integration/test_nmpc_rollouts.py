@@ -1,11 +1,14 @@
 """Closed-loop outcomes of the NMPC on the thesis scenarios (issue 3, chapter 5)."""
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import uav_perception_env  # noqa: F401
 from controllers import NMPCConfig, NMPCPolicy
+from controllers.plan_check import ArenaCheck, PlanCheck
 from controllers.rollout import run_episode
 from controllers.weights import FOLLOWER_TERMINAL_VELOCITY, follower
 
@@ -104,3 +107,22 @@ def test_terminal_velocity_weight_keeps_the_head_on_target_off():
     for offset_free in (False, True):
         closest, reason = _closest_approach(env_id, seed, steps, offset_free, terminal)
         assert reason == "" and closest > 0.8 * d_min, (offset_free, closest, reason)
+
+
+@pytest.mark.slow
+def test_arena_check_keeps_the_runaway_plan_in_the_arena():
+    """FollowObstaclesRandom-v0 seed 269, thesis NMPC and W_N (docs/nmpc.md, "Arena exits"): the plan, regaining the
+    target at the body-rate limit, runs at 4-5 m/s away from it and leaves the arena in its own prediction from
+    step 710, the UAV at step 766, every QP ``solved``; with the arena check (``PlanCheck.arena``) the ladder brakes
+    before the wall and the episode runs to its end."""
+    env = gym.make("UAVPerception/FollowObstaclesRandom-v0")
+    outcomes = {}
+    for arena in (None, ArenaCheck()):
+        policy = NMPCPolicy.from_env(env, NMPCConfig(plan_check=replace(PlanCheck(), arena=arena)))
+        rec = run_episode(env, policy, seed=269)
+        p, lo, hi = np.array(rec.positions), np.array(rec.scenario.arena_low), np.array(rec.scenario.arena_high)
+        inside = float(np.min(np.r_[p - lo, hi - p]))  # the closest the UAV came to a wall [m]
+        outcomes[arena is None] = (rec.termination_reason, len(rec.positions), inside)
+    env.close()
+    assert outcomes[True][:2] == ("out_of_arena", 766), outcomes
+    assert outcomes[False][0] == "" and outcomes[False][1] == 800 and outcomes[False][2] > 3.0, outcomes
