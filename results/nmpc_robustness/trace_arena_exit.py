@@ -111,9 +111,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--terminal-velocity", type=float, default=None)
     parser.add_argument("--every", type=int, default=25, help="print every this many steps (default 25)")
     parser.add_argument("--tail", type=int, default=40, help="print each of the last this many steps (default 40)")
+    parser.add_argument("--arena-check", type=float, default=None, metavar="A_B",
+                        help="the opt-in arena check (PlanCheck.arena) with this deceleration [m/s^2]")
     parser.add_argument("--no-plan-check", action="store_true")
     args = parser.parse_args(argv)
-    trace(args.id, args.nmpc, args.seed, args.terminal_velocity, args.every, args.tail, not args.no_plan_check)
+    trace(args.id, args.nmpc, args.seed, args.terminal_velocity, args.every, args.tail, not args.no_plan_check,
+          arena_deceleration=args.arena_check)
 
 
 if __name__ == "__main__":
