@@ -1,6 +1,7 @@
 """Per-step trace of one NMPC episode on a randomized id: the plan, the slacks and the plant before an early end.
 
-Prints one line every ``--every`` steps (and every step of the last ``--tail`` before the end): position, speed,
+Prints one line every ``--every`` steps (and every step of the last ``--tail`` before the end, and every step the
+arena check refused): position, speed,
 body rates, tilt, the true distances to the target and the nearest obstacle, the predicted plan's end (x_N: its
 distance from the arena's walls, from the target, its speed and tilt), the largest slack of each soft constraint over
 the horizon, the QP status, iterations, the fallback rung and the plan check, and the disturbance estimate (theta, the
@@ -86,7 +87,7 @@ def trace(env_id: str, nmpc: str, seed: int, terminal_velocity: float | None, ev
             break
     n = len(rows)
     for row in rows:
-        if row["step"] % every == 0 or row["step"] >= n - tail:
+        if row["step"] % every == 0 or row["step"] >= n - tail or row["check"].startswith("stopping point"):
             slk = " ".join(f"{k}={v:.2f}" for k, v in row["slacks"].items())
             th = "" if row["theta"] is None else f" theta={row['theta']:+.3f}"
             print(f"{row['step']:4d} x={row['x']} |v|={row['speed']:5.2f} |w|={row['rate']:4.2f}"
