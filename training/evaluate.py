@@ -26,6 +26,8 @@ import gymnasium as gym
 import numpy as np
 from scipy import stats
 
+from controllers.schedule import APPROACH_TIME
+
 from .config import NMPC_BASES
 from .envs import make_env
 from .residual import BasePolicy, PrecomputedBase, make_base_policy
@@ -42,6 +44,8 @@ METRICS: dict[str, tuple[str, bool, str]] = {
     "min_obstacle_distance": ("iqm", True, "closest approach to any obstacle or the target [m]"),
     "tracking_error": ("iqm", False, "mean |p - p_ref| (track tasks) [m]"),
     "distance_error": ("iqm", False, "mean |d_target - d*| (follow tasks) [m]"),
+    "distance_error_late": ("iqm", False, f"mean |d_target - d*| after the approach (t > {APPROACH_TIME:g} s; follow "
+                            "tasks) [m]"),
     "control_effort": ("iqm", False, "mean (Omega_dot / Omega_dot_max)^2"),
     "constraint_violation_fraction": ("iqm", False, "fraction of steps violating obstacle, speed or body rate"),
     "return": ("iqm", True, "undiscounted episode return"),
@@ -76,6 +80,8 @@ class EpisodeMetrics:
 
     # "return" is a keyword: stored as episode_return, reported as "return".
     episode_return: float = 0.0
+    # NaN in rows written before it was measured (their episodes.csv has no such column)
+    distance_error_late: float = math.nan
 
     def as_row(self) -> dict[str, Any]:
         row = asdict(self)
@@ -95,6 +101,7 @@ class EpisodeSums:
         self.scenario = scenario
         self.total, self.steps = 0.0, 0
         self.in_view = self.dist_err = self.effort = 0.0
+        self.dist_err_late, self.late_steps = 0.0, 0
         self.track: list[float] = []
         self.min_dist = math.inf
         self.viol = {"fov": 0, "obstacle": 0, "speed": 0, "body_rate": 0}
@@ -107,7 +114,11 @@ class EpisodeSums:
         self.total += float(reward)
         self.steps += 1
         self.in_view += float(info["target_in_fov"])
-        self.dist_err += abs(info["target_distance"] - self.scenario.d_target)
+        err = abs(info["target_distance"] - self.scenario.d_target)
+        self.dist_err += err
+        if info["time"] > APPROACH_TIME:  # the step ends after the approach phase (issue 13, section 5)
+            self.dist_err_late += err
+            self.late_steps += 1
         self.effort += info["control_effort"]
         if "tracking_error" in info:
             self.track.append(info["tracking_error"])
@@ -135,7 +146,8 @@ class EpisodeSums:
             obstacle_violation_steps=viol["obstacle"], speed_violation_steps=viol["speed"],
             body_rate_violation_steps=viol["body_rate"], saturated_steps=self.saturated,
             compute_ms=1e3 * float(np.median(self.times)), compute_ms_max=1e3 * float(np.max(self.times)),
-            episode_return=self.total)
+            episode_return=self.total,
+            distance_error_late=self.dist_err_late / self.late_steps if follow and self.late_steps else math.nan)
 
 
 def _env_id(env: gym.Env) -> str:

@@ -23,7 +23,8 @@ import numpy as np
 from .evaluate import METRICS, EpisodeMetrics, Interval
 
 TABLE_METRICS = ("success", "terminated", "collision", "in_view_fraction", "min_obstacle_distance", "tracking_error",
-                 "distance_error", "control_effort", "constraint_violation_fraction", "return", "compute_ms")
+                 "distance_error", "distance_error_late", "control_effort", "constraint_violation_fraction", "return",
+                 "compute_ms")
 
 
 def write_episodes_csv(episodes: Sequence[EpisodeMetrics], path: str | Path) -> Path:

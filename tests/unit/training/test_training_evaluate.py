@@ -111,10 +111,12 @@ def test_run_episode_reduces_the_step_infos():
     env2 = gym.make("UAVPerception/Follow-v0")
     obs, info = env2.reset(seed=0)
     action = HoverPolicy.from_env(env2).predict(obs)[0]
-    in_view, total = [], 0.0
+    in_view, total, errors = [], 0.0, []
+    d_target = info["scenario"].d_target
     while True:
         obs, r, term, trunc, info = env2.step(action)
         in_view.append(info["target_in_fov"])
+        errors.append(abs(info["target_distance"] - d_target))
         total += r
         if term or trunc:
             break
@@ -124,7 +126,11 @@ def test_run_episode_reduces_the_step_infos():
     assert m.episode_return == pytest.approx(total)
     # It survives without violating a constraint but loses the target: not a success.
     assert m.in_view_fraction < 0.5 and m.success == 0.0 and m.collision == 0.0 and m.termination_reason == ""
-    assert math.isnan(m.tracking_error) and m.distance_error > 0
+    assert math.isnan(m.tracking_error) and m.distance_error == pytest.approx(np.mean(errors))
+    # after the approach: the steps that end after 1.5 s, step 101 (t = 1.515 s) on
+    period = env.unwrapped.sim_config.control_period
+    assert m.distance_error_late == pytest.approx(np.mean(errors[100:]))
+    assert round(1.5 / period) == 100 and m.distance_error_late != pytest.approx(m.distance_error)
 
 
 def test_evaluate_write_and_read_back(tmp_path):
