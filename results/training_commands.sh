@@ -437,3 +437,35 @@ python -m training.cli benchmark --policy nmpc --env UAVPerception/FollowObstacl
     --threads 1 --out runs/heldout_obstacles_250/nmpc
 heldout_report results/pure_rl/heldout_obstacles_250 runs/heldout_obstacles_250 ppo_yaw_ \
     "Pure RL (lean PPO, single run + yaw-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, held-out seeds 250-299"
+# ---- issue 13 section 3, fourth pass: the paired-reward runs trained and the final table (lead, 2026-12-16
+# 21:58-23:45 UTC, shared 2-core machine, load average 4-8 from three helpers' jobs) ----
+# four training seeds of the offset alone on the paired reward, violation price 10 (between 5 and J's 50: see
+# docs/training.md "Fourth pass"), 24k env steps each (2,400 agent decisions over 8 worlds), two at a time;
+# the runs are kept as results/params/paired_s0 ... paired_s3
+paired_run() {  # SEED
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 24000 --seed $1 \
+      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
+      --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress --out runs/fr_s$1
+}
+paired_run 0 & paired_run 1 & wait
+paired_run 2 & paired_run 3 & wait
+# the final table on the held-out seeds 200-299 (untouched by issue 13 until this run): the base and the searched
+# schedule, the four runs two per process, then one report per reference pooling the four training seeds per scenario
+final_eval() {  # OUT POLICY...
+  local out=$1; shift
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $(printf -- "--policy %s " "$@") \
+      --env UAVPerception/FollowRandom-v0 --seeds 200:300 --worlds 8 --threads 1 --out runs/$out
+}
+final_eval final_fr_base nmpc_offset_free_view nmpc_schedule &
+final_eval final_fr_params01 params_paired_s0=runs/fr_s0 params_paired_s1=runs/fr_s1 &
+final_eval final_fr_params23 params_paired_s2=runs/fr_s2 params_paired_s3=runs/fr_s3 & wait
+mkdir -p results/params/final_200_299
+{ cat runs/final_fr_base/episodes.csv; for r in params01 params23; do tail -n +2 runs/final_fr_$r/episodes.csv; done; } \
+    > results/params/final_200_299/episodes.csv
+for ref in nmpc_offset_free_view nmpc_schedule; do
+  python -m training.cli report --episodes results/params/final_200_299/episodes.csv --reference $ref \
+      --pool params_paired=params_paired_s0,params_paired_s1,params_paired_s2,params_paired_s3 \
+      --out results/params/final_200_299/vs_$ref \
+      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299"
+done
