@@ -501,10 +501,13 @@ python -m training.cli report --episodes $O/episodes.csv --out $O \
 python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear2_s --obstacles --json $O/goals.json
 python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear_s --obstacles --json $O/goals_q2.json
 # ---- issue 13 section 3, fourth pass: the paired-reward runs trained and the final table (lead, 2026-12-16
-# 21:58-23:45 UTC, shared 2-core machine, load average 4-8 from three helpers' jobs) ----
+# 21:58-00:00 UTC, shared 2-core machine, load average 4-8 from three helpers' jobs) ----
+# (the six benchmarks below were run once more after distance_error_late was added; the rows of the first run equal
+# them on every column both have)
 # four training seeds of the offset alone on the paired reward, violation price 10 (between 5 and J's 50: see
 # docs/training.md "Fourth pass"), 24k env steps each (2,400 agent decisions over 8 worlds), two at a time;
 # the runs are kept as results/params/paired_s0 ... paired_s3
+# the offsets one run chooses over a development episode: python results/params/action_trace.py results/params/paired_s0 150
 paired_run() {  # SEED
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
       --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 24000 --seed $1 \
@@ -520,12 +523,11 @@ final_eval() {  # OUT POLICY...
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $(printf -- "--policy %s " "$@") \
       --env UAVPerception/FollowRandom-v0 --seeds 200:300 --worlds 8 --threads 1 --out runs/$out
 }
-final_eval final_fr_base nmpc_offset_free_view nmpc_schedule &
-final_eval final_fr_params01 params_paired_s0=runs/fr_s0 params_paired_s1=runs/fr_s1 &
-final_eval final_fr_params23 params_paired_s2=runs/fr_s2 params_paired_s3=runs/fr_s3 & wait
+final_eval final_fr_ofv nmpc_offset_free_view & final_eval final_fr_sched nmpc_schedule &
+for s in 0 1 2 3; do final_eval final_fr_s$s params_paired_s$s=runs/fr_s$s & done; wait
 mkdir -p results/params/final_200_299
-{ cat runs/final_fr_base/episodes.csv; for r in params01 params23; do tail -n +2 runs/final_fr_$r/episodes.csv; done; } \
-    > results/params/final_200_299/episodes.csv
+{ cat runs/final_fr_ofv/episodes.csv; tail -n +2 runs/final_fr_sched/episodes.csv
+  for s in 0 1 2 3; do tail -n +2 runs/final_fr_s$s/episodes.csv; done; } > results/params/final_200_299/episodes.csv
 for ref in nmpc_offset_free_view nmpc_schedule; do
   python -m training.cli report --episodes results/params/final_200_299/episodes.csv --reference $ref \
       --pool params_paired=params_paired_s0,params_paired_s1,params_paired_s2,params_paired_s3 \
