@@ -262,8 +262,9 @@ class NMPCPolicy:
         check = cfg.plan_check
         if check.enabled:
             pf = self.platform
+            checked_nodes = solver.xs[check.first_node(self.ocp.options.horizon):]  # x_k..x_N, a view
             if accepted:
-                plan_check = (check.plan.violation(pf, solver.xs[check.first_node(self.ocp.options.horizon):])
+                plan_check = (check.plan.violation(pf, checked_nodes)
                               if glue is None else check.plan.verdict(pf, glue.plan_peaks()))
                 accepted = not plan_check
             peaks0 = None if glue is None else glue.state_peaks()
@@ -271,7 +272,7 @@ class NMPCPolicy:
             if check.arena is not None:
                 lo, hi = scenario.arena_low, scenario.arena_high
                 if accepted:
-                    plan_check = check.arena.violation(lo, hi, solver.xs[check.first_node(self.ocp.options.horizon):])
+                    plan_check = check.arena.violation(lo, hi, checked_nodes)
                     accepted = not plan_check
                 state_check = state_check or check.arena.violation(lo, hi, x0)
             if state_check or plan_check:
