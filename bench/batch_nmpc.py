@@ -47,16 +47,23 @@ def _switches() -> int:
 
 
 class ReleasedTime:
-    """Thread CPU time inside a policy's GIL-releasing C calls (compiled linearisation, Riccati QP), wrapped."""
+    """Thread CPU time inside a policy's long GIL-releasing C calls, wrapped: the fused step (``StepGlue.step``:
+    linearisation, QP and the step on the guess in one call), or in a tree without it the compiled linearisation
+    and the Riccati QP (wrapping those two where the fused step exists would switch it off)."""
 
     def __init__(self, policy: NMPCPolicy) -> None:
         self.seconds = 0.0
         solver = policy.solver
+        glue = getattr(solver, "glue", None)
         native = getattr(solver.stage, "_native", None)
-        self.wrapped = native is not None and hasattr(solver.backend, "_solve_c")
-        if self.wrapped:
-            native._fun = self._timed(native._fun)
-            solver.backend._solve_c = self._timed(solver.backend._solve_c)
+        if glue is not None and getattr(glue, "has_step", False):
+            self.wrapped = True
+            glue._step = self._timed(glue._step)
+        else:
+            self.wrapped = native is not None and hasattr(solver.backend, "_solve_c")
+            if self.wrapped:
+                native._fun = self._timed(native._fun)
+                solver.backend._solve_c = self._timed(solver.backend._solve_c)
 
     def _timed(self, fun):
         def call(*args):

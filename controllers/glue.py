@@ -15,6 +15,9 @@ one of the numpy code to the bit (``tests/unit/controllers/test_glue.py``):
 - :meth:`StepGlue.apply`: the QP solution's finiteness, max |z| and the full step on the guess
   (:meth:`StageQP.deltas`);
 - :meth:`StepGlue.shift`: the guess shifted with x_N from the compiled model step (:meth:`RTISolver.shift`);
+- :meth:`StepGlue.step`: a whole RTI step's compiled part (the linearisation, the finiteness checks, x_0's row, the
+  Riccati QP, the acceptance and :meth:`StepGlue.apply`) in one call, the GIL released throughout
+  (:meth:`RTISolver.step <controllers.rti.RTISolver.step>`; docs/nmpc.md, "Batch speed, ninth round");
 - :class:`ActionGlue`: u_0 to the env's normalised action (:meth:`NMPCPolicy._action <controllers.policy.NMPCPolicy>`).
 
 The numpy code stays: it is the path without a C compiler and for the cases the C does not cover
@@ -64,15 +67,41 @@ def glue_library() -> ctypes.CDLL:
         return path
 
     lib = shared_library("rti_glue", cache_key(SOURCE_TEXT, repr(FLAGS), cpu_identity()), write_source, FLAGS)
-    for name in ("glue_apply", "glue_shift", "glue_peaks", "glue_action"):  # glue_observe returns nothing
+    for name in ("glue_apply", "glue_shift", "glue_peaks", "glue_action", "glue_step"):  # glue_observe: void
         getattr(lib, name).restype = ctypes.c_int
+    lib.glue_np_sum.restype = ctypes.c_double
+    lib.glue_np_sum.argtypes = [_d, ctypes.c_longlong]
     return lib
+
+
+def numpy_sum(a: np.ndarray) -> float:
+    """The glue's ``np.add.reduce`` of a C-contiguous float64 array (its finiteness checks; equal to numpy's to the
+    bit, ``tests/unit/controllers/test_glue.py``)."""
+    if a.size < 1:
+        raise ValueError("numpy_sum needs at least one entry")
+    return float(glue_library().glue_np_sum(_ptr(a), a.size))
 
 
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
     if a.dtype != np.float64 or not a.flags.c_contiguous:
         raise ValueError("glue buffers must be C-contiguous float64")
     return a.ctypes.data_as(_d)
+
+
+def _table(*arrays: np.ndarray | None) -> ctypes.Array:
+    """The data pointers of ``arrays`` (float64 checked by :func:`_ptr`, int64 as they are; ``None``: NULL) in a C array
+    of ``void *``: a glue function's pointer table."""
+    vp = ctypes.c_void_p
+    address = [None if a is None else a.ctypes.data if a.dtype == np.int64 else ctypes.cast(_ptr(a), vp).value
+               for a in arrays]
+    return (vp * len(address))(*address)
+
+
+def _bound(fun: ctypes._CFuncPtr, table: ctypes.Array, sizes: np.ndarray, *rest: object) -> functools.partial:
+    """``fun(table, sizes, *rest)`` bound once (the tables kept alive by the call object)."""
+    call = functools.partial(fun, table, ctypes.c_void_p(sizes.ctypes.data), *rest)
+    call.keep = (table, sizes)  # type: ignore[attr-defined]
+    return call
 
 
 def _offsets(layout: ObservationLayout, names: tuple[str, ...]) -> np.ndarray:
@@ -106,28 +135,32 @@ class ObservationGlue:
                             params.model_error.start], dtype=np.int64)
         state_offsets, obs_offsets = _offsets(layout, STATE_FIELDS), _offsets(layout, PARAMETER_FIELDS)
         self._keep = (ps, xs, columns, state_offsets, obs_offsets)
-        vp = ctypes.c_void_p
-        head = (_ptr(self.obs), vp(state_offsets.ctypes.data), ctypes.c_int(layout.num_rotors), _ptr(self.x0))
-        layout_args = (vp(obs_offsets.ctypes.data), ctypes.c_int(layout.max_obstacles), vp(columns.ctypes.data),
-                       ctypes.c_int(params.num_obstacles), ctypes.c_int(MODEL_ERROR_SIZE), ctypes.c_int(params.size),
-                       ctypes.c_int(horizon), _ptr(self._scalars))
-        tail = (_ptr(self._scratch), _ptr(self._scratch[params.size:]), _ptr(ps))
-        fun = lib.glue_observe
-        # (with the parameters, with a model error) -> the bound call
-        self._observe = {(False, False): functools.partial(fun, *head, 0, *layout_args, None, *tail),
-                         (True, False): functools.partial(fun, *head, 1, *layout_args, None, *tail),
-                         (True, True): functools.partial(fun, *head, 1, *layout_args, _ptr(self.model_error), *tail)}
+        scratch = self._scratch[params.size:]
+        # one pointer table and one size table per variant (glue_observe's p and n)
+        self._observe = {}
+        for parameters, model_error in ((False, False), (True, False), (True, True)):  # -> the bound call
+            table = _table(self.obs, state_offsets, self.x0, obs_offsets, columns, self._scalars,
+                           self.model_error if model_error else None, self._scratch, scratch, ps)
+            sizes = np.array([layout.num_rotors, int(parameters), layout.max_obstacles, params.num_obstacles,
+                              MODEL_ERROR_SIZE, params.size, horizon], dtype=np.int64)
+            self._observe[parameters, model_error] = _bound(lib.glue_observe, table, sizes)
+        self._load = functools.partial(lib.glue_load, _ptr(self.obs), ctypes.c_longlong(layout.size),
+                                       ctypes.c_longlong(self._has_reference))
+        self.finite = False  # whether the loaded observation is finite (np.add.reduce's verdict)
         nx = xs.shape[1]
         self._peaks_plan = functools.partial(lib.glue_peaks, horizon + 1 - plan_from, nx, _ptr(xs[plan_from:]),
                                              _ptr(self._peaks))
         self._peaks_state = functools.partial(lib.glue_peaks, 1, nx, _ptr(self.x0), _ptr(self._peaks))
 
     def load(self, observation: np.ndarray) -> bool:
-        """Take one observation (obs_dim,); whether it carries a reference preview (the numpy parameters then)."""
+        """Take one observation (obs_dim,); whether it carries a reference preview (the numpy parameters then).
+        :attr:`finite`: whether it is finite, ``np.isfinite(np.add.reduce(observation, dtype=np.float64))``."""
         if observation.shape != self.obs.shape:
             raise ValueError(f"observation must have shape {self.obs.shape} (got {observation.shape})")
         np.copyto(self.obs, observation)
-        return self.obs[self._has_reference] > 0.5
+        flags = self._load()
+        self.finite = bool(flags & 1)
+        return flags > 1
 
     def observe(self, parameters: bool, d_target: float = 0.0, d_min: float = 0.0,
                 model_error: np.ndarray | None = None) -> np.ndarray:
@@ -171,17 +204,98 @@ class StepGlue:
                                  *(_ptr(s) for s in self._scales), _ptr(xs), _ptr(ws), _ptr(self._norm))
         self._apply = functools.partial(call, 1)
         self._check = functools.partial(call, 0)
-        fun = ctypes.cast(model._fun, ctypes.c_void_p)
+        vp = ctypes.c_void_p
         arg, res, iw, w, _ = model._call
-        self._shift = functools.partial(lib.glue_shift, n, nx, nu + ns, ps.shape[1], _ptr(xs), _ptr(ws), _ptr(ps),
-                                        fun, arg, res, iw, w, *(_ptr(a) for a in model_in), _ptr(model_out))
+        table = _table(xs, ws, ps, None, None, None, None, None, *model_in, model_out)
+        table[3:8] = [ctypes.cast(model._fun, vp).value, ctypes.addressof(arg), ctypes.addressof(res),
+                      ctypes.cast(iw, vp).value, ctypes.cast(w, vp).value]
+        self._shift = _bound(lib.glue_shift, table, np.array([n, nx, nu + ns, ps.shape[1]], dtype=np.int64))
+        self._step: functools.partial | None = None
+        self._action: ActionGlue | None = None
+        # glue_step's out: the accept threshold, then status, finite, accepted, 5 times, the policy's outputs (9-17)
+        self.step_out = np.zeros(18)
+
+    def bind_step(self, linearization: NativeFunction, check: np.ndarray, qp_entry: tuple, solved: np.ndarray,
+                  usable: np.ndarray, accept: float) -> None:
+        """Bind :meth:`step`: ``linearization`` the compiled stage QP (bound to ``qp``'s arrays and the guess),
+        ``check`` its checksum outputs (N + 1), ``qp_entry`` the Riccati solver's bound call
+        (:attr:`~controllers.riccati.RiccatiBackend.c_entry`, writing the solution into ``parts``), ``solved`` and
+        ``usable`` (one flag per return code) its statuses that count as solved and as usable, and ``accept`` the
+        largest primal residual of a usable solution that is applied (``RTIOptions.accept_primal_residual``)."""
+        qp, parts, xs, ws = self._keep[:4]
+        vp = ctypes.c_void_p
+        func, settings, pointers, info = qp_entry
+        if len(pointers) != 26 or info.shape != (8,) or len(solved) != len(usable) or check.ndim != 1:
+            raise ValueError("StepGlue.bind_step: the QP call must bind 26 buffers and an info of 8, one solved and "
+                             "one usable flag per code, and a 1-D check")
+        self.x0 = np.zeros(qp.nx)
+        flags = np.array([solved, usable], dtype=np.int32)
+        sizes = np.array([qp.N, qp.nx, qp.nu, qp.ns, flags.shape[1], check.size, -1, 0, 0], dtype=np.int64)
+        qp_args = (vp * 27)(ctypes.addressof(settings), *(ctypes.cast(a, vp).value for a in pointers))
+        arg, res, iw, w, _ = linearization._call
+        address = [ctypes.cast(linearization._fun, vp).value, ctypes.addressof(arg), ctypes.addressof(res),
+                   ctypes.cast(iw, vp).value, ctypes.cast(w, vp).value]
+        address += [ctypes.cast(_ptr(a), vp).value for a in (check, self.x0, xs, qp.scale_x, qp.x0)]
+        address += [ctypes.cast(func, vp).value, ctypes.addressof(qp_args), ctypes.cast(_ptr(info), vp).value,
+                    flags[0].ctypes.data, flags[1].ctypes.data]
+        address += [ctypes.cast(_ptr(a), vp).value for a in (*parts, *self._scales[1:], ws, self._norm)]
+        table = (vp * (len(address) + 2))(*address)  # + the action's constants and output (bind_outputs)
+        self.step_out[0] = accept
+        self._step_keep = (linearization, check, qp_entry, flags, qp_args)
+        self._step = _bound(glue_library().glue_step, table, sizes, _ptr(self.step_out))
+
+    def bind_outputs(self, plan_from: int, action: ActionGlue | None = None) -> None:
+        """Have :meth:`step` also compute the policy's reads of the step: the envelope peaks of ``xs[plan_from:]``
+        and of x_0 (:meth:`ObservationGlue.plan_peaks`, :meth:`~ObservationGlue.state_peaks`: :meth:`step_peaks`)
+        and, with ``action``, its action for u_0 = ws[0, :K] at x_0 (:meth:`step_action`)."""
+        if self._step is None:
+            raise RuntimeError("StepGlue.bind_outputs needs bind_step first")
+        n = self._keep[0].N
+        if not 0 <= plan_from <= n:
+            raise ValueError(f"StepGlue.bind_outputs: plan_from must be in [0, {n}] (got {plan_from})")
+        table, sizes = self._step.keep
+        sizes[6] = plan_from
+        if action is not None:
+            if action.num_rotors > self._keep[0].nu:
+                raise ValueError("StepGlue.bind_outputs: the action has more rotors than u has entries")
+            sizes[7], sizes[8] = action.num_rotors, int(action.acceleration)
+            table[len(table) - 2] = ctypes.cast(_ptr(action.constants), ctypes.c_void_p).value
+            table[len(table) - 1] = action.out.ctypes.data
+            self._action = action
+
+    @property
+    def norm(self) -> float:
+        """max |z| of the last :meth:`apply` or :meth:`step` whose solution was finite."""
+        return float(self._norm[0])
+
+    @property
+    def has_step(self) -> bool:
+        """Whether :meth:`bind_step` bound :meth:`step`."""
+        return self._step is not None
+
+    def step_peaks(self) -> tuple[tuple[float, float, float] | None, tuple[float, float, float] | None]:
+        """The peaks of the plan and of x_0 (``None``: not finite) that the last :meth:`step` computed."""
+        o = self.step_out[9:17].tolist()
+        return (tuple(o[0:3]) if o[3] else None), (tuple(o[4:7]) if o[7] else None)
+
+    def step_action(self) -> np.ndarray | None:
+        """The action (K,) float32 the last :meth:`step` computed, as :class:`ActionGlue` maps it; ``None`` where
+        u_0 is not finite."""
+        return self._action.out.copy() if self.step_out[17] else None
+
+    def step(self, x0: np.ndarray) -> int:
+        """glue_step on x_0 (n_x,): the linearisation's flag; :attr:`step_out` holds the status (-1: that flag
+        was not 0, -2: the linearisation or x_0 is not finite and nothing was solved, else the QP's code), whether
+        the solution is finite, whether it was accepted (and applied), and the times of the phases' boundaries."""
+        np.copyto(self.x0, x0)
+        return int(self._step())
 
     def apply(self, step: bool = True) -> float | None:
         """The full step of the QP solution in ``parts`` (x, u, s) on the guess (``step=False``: only the check);
         max |z|, or ``None`` (guess untouched) if an entry is not finite."""
         if not (self._apply() if step else self._check()):
             return None
-        return float(self._norm[0])
+        return self.norm
 
     def shift(self) -> int:
         """:meth:`RTISolver.shift` of the guess (u_{N-1} repeated, x_N propagated); the model step's flag."""
@@ -206,7 +320,9 @@ class ActionGlue:
         self._c = np.array([control_period, platform.omega_min**2, platform.omega_max**2, platform.omega_min,
                             platform.omega_max - platform.omega_min, platform.omega_dot_max, platform.omega_dot_min],
                            dtype=np.float64)
-        self._call = functools.partial(glue_library().glue_action, k, int(action_mode == "acceleration"),
+        self.num_rotors, self.acceleration = k, action_mode == "acceleration"
+        self.constants, self.out = self._c, self._out
+        self._call = functools.partial(glue_library().glue_action, k, int(self.acceleration),
                                        _ptr(self.u), _ptr(self.gamma), _ptr(self._c),
                                        self._out.ctypes.data_as(ctypes.POINTER(ctypes.c_float)))
 

@@ -139,6 +139,11 @@ class NMPCPolicy:
                       if self.solver.glue is not None else None)
         self._action_glue = (ActionGlue(platform, self.config.action_mode, self.config.control_period)
                              if self._glue is not None else None)
+        # the plan check's nodes x_k..x_N: a view of the guess buffer (written in place, never replaced)
+        self._plan_from = self.config.plan_check.first_node(horizon)
+        self._checked_nodes = self.solver.xs[self._plan_from:]
+        if self._glue is not None and self.solver.glue.has_step:  # the step's peaks and action from its C call
+            self.solver.glue.bind_outputs(self._plan_from, self._action_glue)
         self.scenario = scenario
         self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
                                             self.config.disturbance_time_constant)
@@ -215,16 +220,19 @@ class NMPCPolicy:
                 raise ValueError(f"NMPCPolicy.predict takes one observation, (obs_dim,) or (1, obs_dim) "
                                  f"(got {obs.shape}); one NMPCPolicy per world")
             obs = obs[0]
-        if episode_start is not None and bool(np.any(episode_start)):
+        if episode_start is not None and (bool(episode_start) if isinstance(episode_start, bool | np.bool_)
+                                          else bool(np.any(episode_start))):
             self.reset({"scenario": self.scenario})
-        # a sum in float64 is finite exactly when every entry is (a float32 observation cannot overflow it)
-        if np.isfinite(np.add.reduce(obs, axis=None, dtype=np.float64)):
-            action = self._predict(obs)
-        else:
-            action = self._fault_action(obs)
+        glue, reference = self._glue, False
+        if glue is not None:  # the observation into the glue's buffer, its finiteness checked there (in C)
+            reference, finite = glue.load(obs), glue.finite
+        else:  # a sum in float64 is finite exactly when every entry is (a float32 observation cannot overflow it)
+            finite = np.isfinite(np.add.reduce(obs, axis=None, dtype=np.float64))
+        action = self._predict(obs, reference) if finite else self._fault_action(obs)
         return (action[None, :] if batched else action), None
 
-    def _predict(self, observation: np.ndarray) -> np.ndarray:
+    def _predict(self, observation: np.ndarray, reference: bool) -> np.ndarray:
+        """The NMPC step on a finite observation (``reference``: it carries a reference preview; the glue loaded it)."""
         t_start = time.perf_counter()
         cfg = self.config
         solver, glue = self.solver, self._glue
@@ -233,7 +241,7 @@ class NMPCPolicy:
             model_error = self.observer.update(observation) if self._started else self.observer.reset(observation)
         scenario = self.scenario
         if glue is not None:  # x_0 and (where affine) the parameters straight into the solver's buffer
-            affine = not glue.load(observation) and cfg.prediction == "constant_velocity" and scenario.reference is None
+            affine = not reference and cfg.prediction == "constant_velocity" and scenario.reference is None
             x0 = glue.observe(affine, scenario.d_target, scenario.d_min, model_error)
         else:
             x0, affine = self.layout.own_state(observation), False
@@ -252,22 +260,24 @@ class NMPCPolicy:
             self._started = True
         else:
             iterations = cfg.sqp_iterations
-        times: dict[str, float] = {}
         if iterations == 1:
             step = solver.step(x0)
         else:
             step = solver.solve(x0, max_iterations=iterations, tolerance=1e-8)
-        times.update(step.times)
+        times = step.times  # the step's own dict (a new one per step), "total" added below
         accepted, plan_check = step.accepted, ""
         check = cfg.plan_check
+        fused = glue is not None and solver.fused  # the step's C call computed the peaks and the action
         if check.enabled:
             pf = self.platform
-            checked_nodes = solver.xs[check.first_node(self.ocp.options.horizon):]  # x_k..x_N, a view
+            checked_nodes = self._checked_nodes
+            plan_peaks, peaks0 = solver.glue.step_peaks() if fused else (None, None)
             if accepted:
-                plan_check = (check.plan.violation(pf, checked_nodes)
-                              if glue is None else check.plan.verdict(pf, glue.plan_peaks()))
+                plan_check = (check.plan.violation(pf, checked_nodes) if glue is None
+                              else check.plan.verdict(pf, plan_peaks if fused else glue.plan_peaks()))
                 accepted = not plan_check
-            peaks0 = None if glue is None else glue.state_peaks()
+            if glue is not None and not fused:
+                peaks0 = glue.state_peaks()
             state_check = check.state.violation(pf, x0) if glue is None else check.state.verdict(pf, peaks0)
             if check.arena is not None:
                 lo, hi = scenario.arena_low, scenario.arena_high
@@ -313,7 +323,13 @@ class NMPCPolicy:
                 reinitialised = True
         predicted = solver.xs.copy()
         slacks = solver.ws[:, self.ocp.nu:].copy()
-        action = self._action(u0, x0) if recover_action is None else recover_action
+        if recover_action is not None:
+            action = recover_action
+        elif fused and (rung is FallbackRung.NONE or rung is FallbackRung.SHIFTED):  # u_0 = ws[0, :nu]: from C
+            action = solver.glue.step_action()
+            action = self._action(u0, x0) if action is None else action
+        else:
+            action = self._action(u0, x0)
         if not reinitialised:
             solver.shift()
         times["total"] = time.perf_counter() - t_start

@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -316,10 +317,30 @@ class RiccatiBackend:
         self._warm = WarmStart.COLD
 
     def _call(self) -> int:
+        self.arm()
+        return self.settle(int(self._solve_c()))
+
+    def arm(self) -> None:
+        """Before a call of the bound solver (here or from C, :attr:`c_entry`): the warm start it uses."""
         self._args.warm = self._warm
-        code = int(self._solve_c())
+
+    def settle(self, code: int) -> int:
+        """After a call that returned ``code``: the next call's warm start. Returns ``code``."""
         self._warm = WarmStart.SAME if code == 0 and self.settings.warm_start else WarmStart.COLD
         return code
+
+    @property
+    def c_entry(self) -> tuple[Any, Any, tuple, np.ndarray]:
+        """The bound call for a caller in C (:meth:`controllers.glue.StepGlue.bind_step`): the solver's ctypes
+        function, its settings structure, its 26 buffer pointers and the ``info`` buffer (what :meth:`report` reads)."""
+        call = self._solve_c
+        return call.func, call.ipm_args, call.args[1:], self._info
+
+    def report(self, code: int) -> tuple[QPStatus, int, float, str]:
+        """(status, iterations, inequality residual, message) of the call that returned ``code``."""
+        _, iterations, mu, residual = self._info[:4].tolist()
+        status, name = _STATUS_NAMES[code]
+        return status, int(iterations), residual, f"riccati {name}, mu {mu:.2e}"
 
     @property
     def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -330,10 +351,7 @@ class RiccatiBackend:
         """Solve the bound QP and leave the solution in :attr:`solution_parts`: (status, iterations, inequality
         residual, message) as :meth:`solve` reports them, less its check that the solution is finite (the
         caller's, e.g. :meth:`controllers.glue.StepGlue.apply`), without stacking z."""
-        code = self._call()
-        info = self._info
-        status, name = _STATUS_NAMES[code]
-        return status, int(info[1]), float(info[3]), f"riccati {name}, mu {info[2]:.2e}"
+        return self.report(self._call())
 
     def solve(self) -> QPResult:
         """Solve the bound QP; ``z`` is (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) stacked, scaled."""

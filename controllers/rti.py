@@ -27,11 +27,12 @@ from .linearization import Linearizer, StageLinearizer
 from .ocp import PerceptionOCP
 from .qp import HPIPMSettings, OSQPSettings, PIQPSettings, QPResult, QPStatus, make_backend
 from .qp_structure import SparseQP
-from .riccati import RiccatiSettings
+from .riccati import QP_STATUS, RiccatiSettings
 from .weights import NMPCWeights
 
 _SOLVED = frozenset((QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE))
 _USABLE = frozenset(s for s in QPStatus if s.usable)
+_QP_CODES = {int(code): status for code, status in QP_STATUS.items()}  # the Riccati solver's return codes
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,14 @@ class RTISolver:
                 and self._F_native is not None and self.stage.compiled):
             self.glue = StepGlue(self.stage.qp, parts, self.xs, self.ws, self.ps, self._F_native, self._F_in,
                                  self._F_out[0])
+            entry = getattr(self.backend, "c_entry", None)
+            if entry is not None:  # the whole step in one C call (RTISolver.step)
+                codes = range(max(_QP_CODES) + 1)
+                self.glue.bind_step(self.stage._native, self.stage._check, entry,
+                                    [_QP_CODES.get(c) in _SOLVED for c in codes],
+                                    [_QP_CODES.get(c) in _USABLE for c in codes], self.options.accept_primal_residual)
+                self._bound_calls = (self.backend._solve_c, self.stage._native._fun)
+        self.fused = False  # whether the last step was StepGlue.step's one call (its outputs are this step's)
         self._is_setup = False
         self._prepared = False
         self._finite = False
@@ -284,25 +293,63 @@ class RTISolver:
         t_qp = time.perf_counter()
         status, iterations, residual, message = self.backend.solve_in_place()
         t_solved = time.perf_counter()
-        usable = status in _USABLE
-        accepted = status in _SOLVED or (usable and residual <= self.options.accept_primal_residual)
-        norm = self.glue.apply(accepted)
+        accepted = status in _SOLVED or (status in _USABLE and residual <= self.options.accept_primal_residual)
+        return self._outcome(status, accepted, self.glue.apply(accepted), iterations, residual, message,
+                             {"feedback": time.perf_counter() - t0, "qp": t_solved - t_qp})
+
+    def _outcome(self, status: QPStatus, accepted: bool, norm: float | None, iterations: int, residual: float,
+                 message: str, times: dict) -> StepInfo:
+        """The step of a Riccati solve after :meth:`StepGlue.apply`'s ``norm`` (``None``: a non-finite solution, the
+        guess untouched: a usable status becomes ``NON_FINITE``); the step norm is NaN where not accepted."""
         if norm is None:
-            if usable:
+            if status in _USABLE:
                 status = QPStatus.NON_FINITE
             accepted, norm = False, float("nan")
         elif not accepted:
             norm = float("nan")
         self._y = None
-        return StepInfo(status, accepted, iterations, 1, residual, norm,
-                        {"feedback": time.perf_counter() - t0, "qp": t_solved - t_qp}, message)
+        return StepInfo(status, accepted, iterations, 1, residual, norm, times, message)
 
     def step(self, x0: np.ndarray) -> StepInfo:
-        """One RTI step: prepare then feedback (the caller shifts afterwards)."""
+        """One RTI step: prepare then feedback (the caller shifts afterwards).
+
+        With the glue and the Riccati backend, both phases are one C call (:meth:`StepGlue.step
+        <controllers.glue.StepGlue.step>`: the same operations, the GIL released throughout), unless something
+        interposes on the solver's or the linearisation's call (a bench's timer, a test's fake: they see every call
+        on the path through :meth:`prepare` and :meth:`feedback`).
+        """
+        glue = self.glue
+        self.fused = glue is not None and glue.has_step and self._calls_bound()
+        if self.fused:
+            return self._step_glue(x0)
         times = self.prepare()
         info = self.feedback(x0)
         info.times.update(times)
         return info
+
+    def _calls_bound(self) -> bool:
+        """Whether the backend's and the linearisation's calls are the ones :meth:`StepGlue.bind_step` bound."""
+        backend = self.backend
+        return ("_call" not in backend.__dict__ and backend._solve_c is self._bound_calls[0]
+                and self.stage._native._fun is self._bound_calls[1])
+
+    def _step_glue(self, x0: np.ndarray) -> StepInfo:
+        """:meth:`prepare` and :meth:`_feedback_glue` in one C call, with their statuses, decisions and times."""
+        glue, backend = self.glue, self.backend
+        self._prepared = False
+        backend.arm()
+        flag = glue.step(x0)
+        _, code, finite, accepted, t0, t1, t_qp, t_solved, t_end = glue.step_out[:9].tolist()
+        prepare = {"linearization": t1 - t0, "qp_update": 0.0, "preparation": t1 - t0}
+        if code == -1.0:
+            raise RuntimeError(f"{self.stage._native.name}: compiled evaluation returned {flag}")
+        self._finite = code != -2.0
+        if not self._finite:
+            return StepInfo(QPStatus.NON_FINITE, False, times={"feedback": t_end - t1, "qp": 0.0, **prepare},
+                            message="non-finite linearisation or state")
+        status, iterations, residual, message = backend.report(backend.settle(int(code)))
+        return self._outcome(status, bool(accepted), glue.norm if finite else None, iterations, residual, message,
+                             {"feedback": t_end - t1, "qp": t_solved - t_qp, **prepare})
 
     def solve(self, x0: np.ndarray, max_iterations: int = 50, tolerance: float = 1e-6) -> StepInfo:
         """SQP: Gauss-Newton iterations with full steps until the scaled step is below ``tolerance``."""

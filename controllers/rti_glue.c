@@ -10,17 +10,49 @@
  *   glue_shift       the guess moved one interval, x_N propagated by the compiled model step (RTISolver.shift)
  *   glue_peaks       the largest |v_j|, |omega_j| and the smallest cos(tilt) of a run of states (Envelope)
  *   glue_action      u_0 = gamma_dot to the env's normalised action (policy.NMPCPolicy._action)
+ *   glue_step        one RTI step's compiled part in one call: the linearisation, its finiteness and x0's, the x0
+ *                    row, the QP, the acceptance and glue_apply (rti.RTISolver.prepare and feedback)
  *
  * No allocation, no global state: safe to call from several threads on different buffers.
  */
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 /* x = (p, q, v, omega, gamma): the offsets of controllers/state.py */
 #define QUAT0 3
 #define VEL0 7
 #define RATE0 10
 #define GAMMA0 13
+
+/* np.add.reduce of a contiguous float64 array of n >= 1 entries, its pairwise summation in its order (numpy's
+ * pairwise_sum: below 8 entries one by one from 0, up to 128 in 8 accumulators, above that halves rounded down to a
+ * multiple of 8), so that "the sum is finite" is numpy's verdict to the bit (an overflow included). */
+static double np_sum(const double *a, long long n)
+{
+    if (n < 8) {
+        double res = 0.0;
+        for (long long i = 0; i < n; i++)
+            res += a[i];
+        return res;
+    }
+    if (n <= 128) {
+        double r[8];
+        long long i;
+        for (int j = 0; j < 8; j++)
+            r[j] = a[j];
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (int j = 0; j < 8; j++)
+                r[j] += a[i + j];
+        double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++)
+            res += a[i];
+        return res;
+    }
+    long long n2 = n / 2;
+    n2 -= n2 % 8;
+    return np_sum(a, n2) + np_sum(a + n2, n - n2);
+}
 
 /* o: offsets of the observation's fields position, quaternion, velocity, body_rates, rotor_rates. */
 static void glue_state(const double *obs, const long long *o, int num_rotors, double *x)
@@ -91,15 +123,20 @@ static void parameters(const double *obs, const long long *o, int L, const long 
     }
 }
 
-/* glue_state, then (where with_parameters) the parameters: one call per control step. */
-void glue_observe(const double *obs, const long long *o_state, int num_rotors, double *x, int with_parameters,
-                  const long long *o, int L, const long long *lay, int J, int nme, int np_, int N, const double *scal,
-                  const double *model_error, double *base, double *rate, double *ps)
+/* glue_state, then (where n[1], with_parameters) the parameters: one call per control step.
+ * p: obs, o_state, x, o, lay, scal, model_error (or NULL), base, rate, ps; n: num_rotors, with_parameters, L, J, nme,
+ * np, N (one table per variant, bound once: a call converts three arguments, not seventeen). */
+void glue_observe(void *const *p, const long long *n)
 {
-    glue_state(obs, o_state, num_rotors, x);
-    if (with_parameters)
-        parameters(obs, o, L, lay, J, nme, np_, N, scal, model_error, base, rate, ps);
+    glue_state(p[0], p[1], (int)n[0], p[2]);
+    if (n[1])
+        parameters(p[0], p[3], (int)n[2], p[4], (int)n[3], (int)n[4], (int)n[5], (int)n[6], p[5], p[6], p[7], p[8],
+                   p[9]);
 }
+
+/* The observation (n entries, float64) is finite by np.add.reduce's verdict (bit 0) and carries a reference preview
+ * (its entry r > 0.5, bit 1). */
+int glue_load(const double *obs, long long n, long long r) { return isfinite(np_sum(obs, n)) | (obs[r] > 0.5) << 1; }
 
 /* The QP solution in the Riccati solver's buffers x (N+1, nx), u (N, nu), s (N, ns): returns 0 and leaves xs, ws
  * untouched if an entry is not finite; else *norm = max(|x|, |u|, |s|), and where apply, xs += x * scale_x,
@@ -145,9 +182,9 @@ typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double
 
 /* xs[:-1] = xs[1:], ws[:-1] = ws[1:], xs[N] = F(xs[N-1], ws[N-1], ps[N-1]) where that is finite, else xs[N-1].
  * fin: F's three bound input buffers (nx, nw, np), fout its output (nx). Returns F's flag. */
-int glue_shift(int N, int nx, int nw, int np_, double *xs, double *ws, const double *ps, casadi_fn F,
-               const double **arg, double **res, long long *iw, double *w, double *fx, double *fw, double *fp,
-               const double *fout)
+static int shift(int N, int nx, int nw, int np_, double *xs, double *ws, const double *ps, casadi_fn F,
+                 const double **arg, double **res, long long *iw, double *w, double *fx, double *fw, double *fp,
+                 const double *fout)
 {
     memmove(xs, xs + nx, sizeof(double) * (size_t)N * nx);
     memmove(ws, ws + nw, sizeof(double) * (size_t)(N - 1) * nw);
@@ -160,6 +197,13 @@ int glue_shift(int N, int nx, int nw, int np_, double *xs, double *ws, const dou
         finite = isfinite(fout[i]);
     memcpy(xs + (size_t)N * nx, finite ? fout : xs + (size_t)(N - 1) * nx, sizeof(double) * nx);
     return flag;
+}
+
+/* shift() from a table bound once. p: xs, ws, ps, F, arg, res, iw, w, fx, fw, fp, fout; n: N, nx, nw, np. */
+int glue_shift(void *const *p, const long long *n)
+{
+    return shift((int)n[0], (int)n[1], (int)n[2], (int)n[3], p[0], p[1], p[2], (casadi_fn)p[3], p[4], p[5], p[6], p[7],
+                 p[8], p[9], p[10], p[11]);
 }
 
 /* Over the states x (M, nx), row-major: out[0] = max |v_j|, out[1] = max |omega_j|, out[2] = min cos(tilt)
@@ -218,4 +262,93 @@ int glue_action(int K, int acceleration, const double *u, const double *g, const
         out[i] = (float)np_min(np_max(a, -1.0), 1.0);
     }
     return 1;
+}
+
+/* For the tests (controllers/glue.py's numpy_sum): np_sum itself. */
+double glue_np_sum(const double *a, long long n) { return np_sum(a, n); }
+
+/* The Riccati solver's entry point (controllers/riccati_ipm.c: its settings, then 26 buffers). */
+typedef int (*qp_fn)(const void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *,
+                     void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *,
+                     void *, void *, void *, void *);
+
+static double seconds(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t); /* Python's time.perf_counter on Linux */
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* The policy's reads of a step (StepGlue.bind_outputs), where n[6] (the plan's first node) >= 0: out[9..11] the peaks of
+ * the plan xs[n[6]:] and out[12] whether it is finite (glue_peaks), out[13..16] the same for x0, and where n[7] (K) > 0,
+ * the action of u_0 = ws[0, :K] at x0 into p[23] (float32) with out[17] its flag (glue_action; constants p[22]). */
+static void outputs(void *const *p, const long long *n, const double *x0, const double *xs, const double *ws,
+                    double *out)
+{
+    int N = (int)n[0], nx = (int)n[1], from = (int)n[6], K = (int)n[7];
+    if (from < 0)
+        return;
+    out[12] = (double)glue_peaks(N + 1 - from, nx, xs + (long long)from * nx, out + 9);
+    out[16] = (double)glue_peaks(1, nx, x0, out + 13);
+    if (K > 0)
+        out[17] = (double)glue_action(K, (int)n[8], ws, x0 + GAMMA0, p[22], p[23]);
+}
+
+/* One RTI step's compiled part (RTISolver.prepare, then feedback on the Riccati solver's buffers), the same
+ * operations in the same order:
+ *   1. L(larg, lres, liw, lw): the stage QP along the guess; its flag != 0 ends the call (status -1, the caller raises);
+ *   2. finite = np_sum(check) is finite, and np_sum(x0) too; otherwise status -2 (NON_FINITE, nothing solved);
+ *   3. qx0 = (x0 - xs_0) / scale_x (StageQP.set_initial_state); Q(qa...) the QP: its code;
+ *   4. accepted = solved[code] or (usable[code] and info[3] <= accept) (rti._SOLVED, QPStatus.usable), then
+ *      glue_apply(accepted): finite solution -> max |z| and, where accepted, the step on the guess;
+ *   5. after 2 or 4, outputs(): the policy's envelope peaks and action candidate.
+ * p: pointers L, larg, lres, liw, lw, check, x0, xs, scale_x, qx0, Q, qa (27 pointers), info, solved (int, one per
+ *    code), usable (int), zx, zu, zs, scale_u, scale_s, ws, norm, the action's constants, the action (float32).
+ * n: N, nx, nu, ns, number of QP codes, the check's length, the plan's first node (-1: no outputs), K, acceleration.
+ * out: accept threshold (in); then the status (-1, -2 or the QP code), finite (glue_apply's result), accepted, the
+ *    times t_start, t_linearised, t_qp, t_solved, t_end (seconds, CLOCK_MONOTONIC), outputs() (9-17). Returns L's
+ *    flag. */
+int glue_step(void *const *p, const long long *n, double *out)
+{
+    casadi_fn L = (casadi_fn)p[0];
+    const double *check = p[5], *x0 = p[6], *scale_x = p[8];
+    double *xs = p[7], *qx0 = p[9], *ws = p[20];
+    void *const *qa = p[11];
+    const double *info = p[12];
+    const int *solved = p[13], *usable = p[14];
+    int N = (int)n[0], nx = (int)n[1], nu = (int)n[2], ns = (int)n[3], codes = (int)n[4];
+    double accept = out[0];
+    out[4] = seconds();
+    int flag = L((const double **)p[1], (double **)p[2], (long long *)p[3], (double *)p[4], 0);
+    out[5] = seconds();
+    out[2] = 0.0;
+    out[3] = 0.0;
+    out[6] = out[7] = out[8] = out[5];
+    if (flag != 0) {
+        out[1] = -1.0;
+        return flag;
+    }
+    if (!(isfinite(np_sum(check, n[5])) && isfinite(np_sum(x0, nx)))) {
+        out[1] = -2.0;
+        outputs(p, n, x0, xs, ws, out);
+        out[8] = seconds();
+        return 0;
+    }
+    for (int i = 0; i < nx; i++) {
+        qx0[i] = x0[i] - xs[i];
+        qx0[i] /= scale_x[i];
+    }
+    out[6] = seconds();
+    int code = ((qp_fn)p[10])(qa[0], qa[1], qa[2], qa[3], qa[4], qa[5], qa[6], qa[7], qa[8], qa[9], qa[10], qa[11],
+                              qa[12], qa[13], qa[14], qa[15], qa[16], qa[17], qa[18], qa[19], qa[20], qa[21], qa[22],
+                              qa[23], qa[24], qa[25], qa[26]);
+    out[7] = seconds();
+    int known = code >= 0 && code < codes;
+    int accepted = known && (solved[code] || (usable[code] && info[3] <= accept));
+    out[1] = (double)code;
+    out[3] = (double)accepted;
+    out[2] = (double)glue_apply(N, nx, nu, ns, p[15], p[16], p[17], scale_x, p[18], p[19], xs, ws, p[21], accepted);
+    outputs(p, n, x0, xs, ws, out);
+    out[8] = seconds();
+    return 0;
 }
