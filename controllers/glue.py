@@ -71,6 +71,7 @@ def glue_library() -> ctypes.CDLL:
         getattr(lib, name).restype = ctypes.c_int
     lib.glue_np_sum.restype = ctypes.c_double
     lib.glue_np_sum.argtypes = [_d, ctypes.c_longlong]
+    lib.glue_format_e2.restype = None
     return lib
 
 
@@ -80,6 +81,14 @@ def numpy_sum(a: np.ndarray) -> float:
     if a.size < 1:
         raise ValueError("numpy_sum needs at least one entry")
     return float(glue_library().glue_np_sum(_ptr(a), a.size))
+
+
+def format_e2(value: float) -> str:
+    """The glue's ``f"{value:.2e}"`` (C's printf, "nan" for any NaN): equal to Python's, ``tests/unit/controllers/
+    test_glue.py``."""
+    text = ctypes.create_string_buffer(32)
+    glue_library().glue_format_e2(ctypes.c_double(value), text)
+    return text.value.decode()
 
 
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
@@ -214,6 +223,7 @@ class StepGlue:
         self._action: ActionGlue | None = None
         # glue_step's out: the accept threshold, then status, finite, accepted, 5 times, the policy's outputs (9-17)
         self.step_out = np.zeros(18)
+        self.step_values: list[float] = self.step_out.tolist()  # step_out as Python floats, after each step
 
     def bind_step(self, linearization: NativeFunction, check: np.ndarray, qp_entry: tuple, solved: np.ndarray,
                   usable: np.ndarray, accept: float) -> None:
@@ -239,7 +249,9 @@ class StepGlue:
         address += [ctypes.cast(func, vp).value, ctypes.addressof(qp_args), ctypes.cast(_ptr(info), vp).value,
                     flags[0].ctypes.data, flags[1].ctypes.data]
         address += [ctypes.cast(_ptr(a), vp).value for a in (*parts, *self._scales[1:], ws, self._norm)]
-        table = (vp * (len(address) + 2))(*address)  # + the action's constants and output (bind_outputs)
+        self._mu_text = ctypes.create_string_buffer(32)
+        table = (vp * (len(address) + 3))(*address)  # + the action's constants and output (bind_outputs), mu's text
+        table[len(address) + 2] = ctypes.addressof(self._mu_text)
         self.step_out[0] = accept
         self._step_keep = (linearization, check, qp_entry, flags, qp_args)
         self._step = _bound(glue_library().glue_step, table, sizes, _ptr(self.step_out))
@@ -259,8 +271,8 @@ class StepGlue:
             if action.num_rotors > self._keep[0].nu:
                 raise ValueError("StepGlue.bind_outputs: the action has more rotors than u has entries")
             sizes[7], sizes[8] = action.num_rotors, int(action.acceleration)
-            table[len(table) - 2] = ctypes.cast(_ptr(action.constants), ctypes.c_void_p).value
-            table[len(table) - 1] = action.out.ctypes.data
+            table[len(table) - 3] = ctypes.cast(_ptr(action.constants), ctypes.c_void_p).value
+            table[len(table) - 2] = action.out.ctypes.data
             self._action = action
 
     @property
@@ -275,20 +287,27 @@ class StepGlue:
 
     def step_peaks(self) -> tuple[tuple[float, float, float] | None, tuple[float, float, float] | None]:
         """The peaks of the plan and of x_0 (``None``: not finite) that the last :meth:`step` computed."""
-        o = self.step_out[9:17].tolist()
-        return (tuple(o[0:3]) if o[3] else None), (tuple(o[4:7]) if o[7] else None)
+        o = self.step_values
+        return (tuple(o[9:12]) if o[12] else None), (tuple(o[13:16]) if o[16] else None)
 
     def step_action(self) -> np.ndarray | None:
         """The action (K,) float32 the last :meth:`step` computed, as :class:`ActionGlue` maps it; ``None`` where
         u_0 is not finite."""
-        return self._action.out.copy() if self.step_out[17] else None
+        return self._action.out.copy() if self.step_values[17] else None
+
+    def mu_text(self) -> str:
+        """The last :meth:`step`'s final QP mu as ``f"{mu:.2e}"`` writes it (formatted in C: :func:`format_e2`)."""
+        return self._mu_text.value.decode()
 
     def step(self, x0: np.ndarray) -> int:
-        """glue_step on x_0 (n_x,): the linearisation's flag; :attr:`step_out` holds the status (-1: that flag
-        was not 0, -2: the linearisation or x_0 is not finite and nothing was solved, else the QP's code), whether
-        the solution is finite, whether it was accepted (and applied), and the times of the phases' boundaries."""
+        """glue_step on x_0 (n_x,): the linearisation's flag; :attr:`step_out` (as floats: :attr:`step_values`) holds
+        the status (-1: that flag was not 0, -2: the linearisation or x_0 is not finite and nothing was solved, else
+        the QP's code), whether the solution is finite, whether it was accepted (and applied), the times of the
+        phases' boundaries and the outputs of :meth:`bind_outputs`."""
         np.copyto(self.x0, x0)
-        return int(self._step())
+        flag = self._step()
+        self.step_values = self.step_out.tolist()
+        return flag
 
     def apply(self, step: bool = True) -> float | None:
         """The full step of the QP solution in ``parts`` (x, u, s) on the guess (``step=False``: only the check);

@@ -365,20 +365,16 @@ class NMPCPolicy:
                      plan_check="", fault="non-finite observation: " + ", ".join(bad))
         return action
 
-    def _record(self, step: StepInfo, accepted: bool, rung: FallbackRung, times: dict, **extra: Any) -> None:
-        self.last_info = {
-            "status": step.status.value,
-            "qp_status": step.status,
-            "accepted": accepted,
-            "fallback": rung.value,
-            "fallback_rung": rung,
-            "qp_iterations": step.qp_iterations,
-            "sqp_iterations": step.sqp_iterations,
-            "primal_residual": step.primal_residual,
-            "message": step.message,
-            "times": times,
-            "predicted_states": extra.pop("predicted"),
-            **extra,
+    def _record(self, step: StepInfo, accepted: bool, rung: FallbackRung, times: dict, predicted: np.ndarray,
+                slacks: np.ndarray, control: np.ndarray, parameters: np.ndarray | None, model_error: np.ndarray | None,
+                plan_check: str, fault: str) -> None:
+        status = step.status
+        self.last_info = {  # (an Enum's ``value`` is a Python-level property: its ``_value_`` is the same string)
+            "status": status._value_, "qp_status": status, "accepted": accepted, "fallback": rung._value_,
+            "fallback_rung": rung, "qp_iterations": step.qp_iterations, "sqp_iterations": step.sqp_iterations,
+            "primal_residual": step.primal_residual, "message": step.message, "times": times,
+            "predicted_states": predicted, "slacks": slacks, "control": control, "parameters": parameters,
+            "model_error": model_error, "plan_check": plan_check, "fault": fault,
         }
 
     # -- helpers -------------------------------------------------------------------------

@@ -87,6 +87,11 @@ class WarmStart(enum.IntEnum):
     SHIFTED = 2
 
 
+# the members as module constants: the per-step transitions read these (an Enum member's class attribute lookup is
+# ~7x a global's, docs/nmpc.md "Batch speed, ninth round")
+_COLD, _SAME, _SHIFTED = WarmStart.COLD, WarmStart.SAME, WarmStart.SHIFTED
+
+
 @dataclass(frozen=True)
 class RiccatiDims:
     """Stage dimensions of the solver: states, controls, slacks, general rows, state bounds."""
@@ -310,7 +315,7 @@ class RiccatiBackend:
     def note_shift(self) -> None:
         """The guess was shifted one stage: the next QP starts from the stored pairs shifted alike (a second
         shift without a QP between: cold)."""
-        self._warm = WarmStart.SHIFTED if self._warm is WarmStart.SAME else WarmStart.COLD
+        self._warm = _SHIFTED if self._warm is _SAME else _COLD
 
     def reset_warm(self) -> None:
         """The next QP starts cold (a new guess)."""
@@ -326,7 +331,7 @@ class RiccatiBackend:
 
     def settle(self, code: int) -> int:
         """After a call that returned ``code``: the next call's warm start. Returns ``code``."""
-        self._warm = WarmStart.SAME if code == 0 and self.settings.warm_start else WarmStart.COLD
+        self._warm = _SAME if code == 0 and self.settings.warm_start else _COLD
         return code
 
     @property
@@ -336,11 +341,12 @@ class RiccatiBackend:
         call = self._solve_c
         return call.func, call.ipm_args, call.args[1:], self._info
 
-    def report(self, code: int) -> tuple[QPStatus, int, float, str]:
-        """(status, iterations, inequality residual, message) of the call that returned ``code``."""
+    def report(self, code: int, mu_text: str | None = None) -> tuple[QPStatus, int, float, str]:
+        """(status, iterations, inequality residual, message) of the call that returned ``code``; ``mu_text``: the
+        final mu as ``f"{mu:.2e}"`` writes it, formatted by the caller (:meth:`controllers.glue.StepGlue.step`)."""
         _, iterations, mu, residual = self._info[:4].tolist()
         status, name = _STATUS_NAMES[code]
-        return status, int(iterations), residual, f"riccati {name}, mu {mu:.2e}"
+        return status, int(iterations), residual, f"riccati {name}, mu {f'{mu:.2e}' if mu_text is None else mu_text}"
 
     @property
     def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -339,17 +339,19 @@ class RTISolver:
         self._prepared = False
         backend.arm()
         flag = glue.step(x0)
-        _, code, finite, accepted, t0, t1, t_qp, t_solved, t_end = glue.step_out[:9].tolist()
-        prepare = {"linearization": t1 - t0, "qp_update": 0.0, "preparation": t1 - t0}
+        _, code, finite, accepted, t0, t1, t_qp, t_solved, t_end = glue.step_values[:9]
         if code == -1.0:
             raise RuntimeError(f"{self.stage._native.name}: compiled evaluation returned {flag}")
         self._finite = code != -2.0
+        lin = t1 - t0
         if not self._finite:
-            return StepInfo(QPStatus.NON_FINITE, False, times={"feedback": t_end - t1, "qp": 0.0, **prepare},
-                            message="non-finite linearisation or state")
-        status, iterations, residual, message = backend.report(backend.settle(int(code)))
-        return self._outcome(status, bool(accepted), glue.norm if finite else None, iterations, residual, message,
-                             {"feedback": t_end - t1, "qp": t_solved - t_qp, **prepare})
+            return StepInfo(QPStatus.NON_FINITE, False, message="non-finite linearisation or state",
+                            times={"feedback": t_end - t1, "qp": 0.0, "linearization": lin, "qp_update": 0.0,
+                                   "preparation": lin})
+        status, iterations, residual, message = backend.report(backend.settle(int(code)), glue.mu_text())
+        return self._outcome(status, accepted == 1.0, glue.norm if finite else None, iterations, residual, message,
+                             {"feedback": t_end - t1, "qp": t_solved - t_qp, "linearization": lin, "qp_update": 0.0,
+                              "preparation": lin})
 
     def solve(self, x0: np.ndarray, max_iterations: int = 50, tolerance: float = 1e-6) -> StepInfo:
         """SQP: Gauss-Newton iterations with full steps until the scaled step is below ``tolerance``."""

@@ -16,6 +16,7 @@
  * No allocation, no global state: safe to call from several threads on different buffers.
  */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 #include <time.h>
 
@@ -267,6 +268,16 @@ int glue_action(int K, int acceleration, const double *u, const double *g, const
 /* For the tests (controllers/glue.py's numpy_sum): np_sum itself. */
 double glue_np_sum(const double *a, long long n) { return np_sum(a, n); }
 
+/* Python's f"{v:.2e}" into text (32 bytes): printf's %.2e (both correctly rounded, round half to even, the exponent
+ * with at least two digits, "inf" and "-inf"), and "nan" for every NaN (printf writes "-nan" for a negative one). */
+void glue_format_e2(double v, char *text)
+{
+    if (v != v)
+        strcpy(text, "nan");
+    else
+        snprintf(text, 32, "%.2e", v);
+}
+
 /* The Riccati solver's entry point (controllers/riccati_ipm.c: its settings, then 26 buffers). */
 typedef int (*qp_fn)(const void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *,
                      void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *, void *,
@@ -301,9 +312,11 @@ static void outputs(void *const *p, const long long *n, const double *x0, const 
  *   3. qx0 = (x0 - xs_0) / scale_x (StageQP.set_initial_state); Q(qa...) the QP: its code;
  *   4. accepted = solved[code] or (usable[code] and info[3] <= accept) (rti._SOLVED, QPStatus.usable), then
  *      glue_apply(accepted): finite solution -> max |z| and, where accepted, the step on the guess;
- *   5. after 2 or 4, outputs(): the policy's envelope peaks and action candidate.
+ *   5. the QP's mu as text for its message (RiccatiBackend.report); after 2 or 4, outputs(): the policy's envelope
+ *      peaks and action candidate.
  * p: pointers L, larg, lres, liw, lw, check, x0, xs, scale_x, qx0, Q, qa (27 pointers), info, solved (int, one per
- *    code), usable (int), zx, zu, zs, scale_u, scale_s, ws, norm, the action's constants, the action (float32).
+ *    code), usable (int), zx, zu, zs, scale_u, scale_s, ws, norm, the action's constants, the action (float32), the
+ *    QP's final mu as text (glue_format_e2, char[32]).
  * n: N, nx, nu, ns, number of QP codes, the check's length, the plan's first node (-1: no outputs), K, acceleration.
  * out: accept threshold (in); then the status (-1, -2 or the QP code), finite (glue_apply's result), accepted, the
  *    times t_start, t_linearised, t_qp, t_solved, t_end (seconds, CLOCK_MONOTONIC), outputs() (9-17). Returns L's
@@ -348,6 +361,7 @@ int glue_step(void *const *p, const long long *n, double *out)
     out[1] = (double)code;
     out[3] = (double)accepted;
     out[2] = (double)glue_apply(N, nx, nu, ns, p[15], p[16], p[17], scale_x, p[18], p[19], xs, ws, p[21], accepted);
+    glue_format_e2(info[2], p[24]);
     outputs(p, n, x0, xs, ws, out);
     out[8] = seconds();
     return 0;
