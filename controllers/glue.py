@@ -256,10 +256,11 @@ class StepGlue:
         self._step_keep = (linearization, check, qp_entry, flags, qp_args)
         self._step = _bound(glue_library().glue_step, table, sizes, _ptr(self.step_out))
 
-    def bind_outputs(self, plan_from: int, action: ActionGlue | None = None) -> None:
+    def bind_outputs(self, plan_from: int, action: ActionGlue | None = None, x0: np.ndarray | None = None) -> None:
         """Have :meth:`step` also compute the policy's reads of the step: the envelope peaks of ``xs[plan_from:]``
         and of x_0 (:meth:`ObservationGlue.plan_peaks`, :meth:`~ObservationGlue.state_peaks`: :meth:`step_peaks`)
-        and, with ``action``, its action for u_0 = ws[0, :K] at x_0 (:meth:`step_action`)."""
+        and, with ``action``, its action for u_0 = ws[0, :K] at x_0 (:meth:`step_action`). ``x0``: the caller's x_0
+        buffer (n_x,) read in place when :meth:`step` gets that very array (:attr:`ObservationGlue.x0`)."""
         if self._step is None:
             raise RuntimeError("StepGlue.bind_outputs needs bind_step first")
         n = self._keep[0].N
@@ -267,6 +268,11 @@ class StepGlue:
             raise ValueError(f"StepGlue.bind_outputs: plan_from must be in [0, {n}] (got {plan_from})")
         table, sizes = self._step.keep
         sizes[6] = plan_from
+        if x0 is not None:
+            if x0.shape != self.x0.shape:
+                raise ValueError(f"StepGlue.bind_outputs: x0 must have shape {self.x0.shape} (got {x0.shape})")
+            table[6] = ctypes.cast(_ptr(x0), ctypes.c_void_p).value
+            self.x0 = x0
         if action is not None:
             if action.num_rotors > self._keep[0].nu:
                 raise ValueError("StepGlue.bind_outputs: the action has more rotors than u has entries")
@@ -304,7 +310,8 @@ class StepGlue:
         the status (-1: that flag was not 0, -2: the linearisation or x_0 is not finite and nothing was solved, else
         the QP's code), whether the solution is finite, whether it was accepted (and applied), the times of the
         phases' boundaries and the outputs of :meth:`bind_outputs`."""
-        np.copyto(self.x0, x0)
+        if x0 is not self.x0:
+            np.copyto(self.x0, x0)
         flag = self._step()
         self.step_values = self.step_out.tolist()
         return flag

@@ -139,11 +139,12 @@ class NMPCPolicy:
                       if self.solver.glue is not None else None)
         self._action_glue = (ActionGlue(platform, self.config.action_mode, self.config.control_period)
                              if self._glue is not None else None)
-        # the plan check's nodes x_k..x_N: a view of the guess buffer (written in place, never replaced)
+        # views of the guess buffers (written in place, never replaced): the checked nodes x_k..x_N, u_0, the slacks
         self._plan_from = self.config.plan_check.first_node(horizon)
         self._checked_nodes = self.solver.xs[self._plan_from:]
+        self._u0, self._slacks = self.solver.ws[0, : self.ocp.nu], self.solver.ws[:, self.ocp.nu:]
         if self._glue is not None and self.solver.glue.has_step:  # the step's peaks and action from its C call
-            self.solver.glue.bind_outputs(self._plan_from, self._action_glue)
+            self.solver.glue.bind_outputs(self._plan_from, self._action_glue, self._glue.x0)
         self.scenario = scenario
         self.observer = (ModelErrorObserver(platform, layout, self.config.control_period,
                                             self.config.disturbance_time_constant)
@@ -295,7 +296,7 @@ class NMPCPolicy:
         recover_action = None
         reinitialised = False
         if accepted and not self._recovering:
-            u0 = solver.ws[0, : self.ocp.nu].copy()
+            u0 = self._u0.copy()
             self._failures = 0
             self._plan_left = cfg.ocp.horizon - 1
         else:
@@ -310,7 +311,7 @@ class NMPCPolicy:
             else:
                 rung = FallbackRung.HOVER
             if rung is FallbackRung.SHIFTED:
-                u0 = solver.ws[0, : self.ocp.nu].copy()
+                u0 = self._u0.copy()
                 self._plan_left -= 1
             else:
                 u0 = self._hover_input(x0)
@@ -322,7 +323,7 @@ class NMPCPolicy:
                 self._failures = 0
                 reinitialised = True
         predicted = solver.xs.copy()
-        slacks = solver.ws[:, self.ocp.nu:].copy()
+        slacks = self._slacks.copy()
         if recover_action is not None:
             action = recover_action
         elif fused and (rung is FallbackRung.NONE or rung is FallbackRung.SHIFTED):  # u_0 = ws[0, :nu]: from C

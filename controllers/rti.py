@@ -349,9 +349,12 @@ class RTISolver:
                             times={"feedback": t_end - t1, "qp": 0.0, "linearization": lin, "qp_update": 0.0,
                                    "preparation": lin})
         status, iterations, residual, message = backend.report(backend.settle(int(code)), glue.mu_text())
+        times = {"feedback": t_end - t1, "qp": t_solved - t_qp, "linearization": lin, "qp_update": 0.0,
+                 "preparation": lin}
+        if finite and accepted:  # the usual step, without _outcome's cases
+            return StepInfo(status, True, iterations, 1, residual, glue.norm, times, message)
         return self._outcome(status, accepted == 1.0, glue.norm if finite else None, iterations, residual, message,
-                             {"feedback": t_end - t1, "qp": t_solved - t_qp, "linearization": lin, "qp_update": 0.0,
-                              "preparation": lin})
+                             times)
 
     def solve(self, x0: np.ndarray, max_iterations: int = 50, tolerance: float = 1e-6) -> StepInfo:
         """SQP: Gauss-Newton iterations with full steps until the scaled step is below ``tolerance``."""
