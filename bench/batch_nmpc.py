@@ -16,9 +16,10 @@ that, other processes held the cores (or the GIL serialised the Python between t
 Two measures that hold on a loaded machine: the voluntary context switches per ``predict``
 (``getrusage``: a thread blocking on the GIL or on a future; the sequential policies make about one),
 and the serial fraction of one world's step: the thread CPU time of world 0's sequential policy inside
-its two long C calls (the compiled linearisation and the Riccati QP, which release the GIL) against
-the rest of its ``predict`` (GIL held), with the Amdahl bound 1 / (s + (1 - s) / T) it implies. The
-script imports the checkout it lies in (not an installed copy).
+its long C call (``StepGlue.step``: the compiled linearisation, the Riccati QP and the step on the guess
+in one call; in older trees the two calls apart), which releases the GIL, against the rest of its
+``predict`` (GIL held), with the Amdahl bound 1 / (s + (1 - s) / T) it implies. The script imports the
+checkout it lies in (not an installed copy).
 """
 
 from __future__ import annotations

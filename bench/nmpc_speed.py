@@ -74,14 +74,21 @@ def compiled_calls(policy: NMPCPolicy) -> tuple[CTimer, CTimer]:
     and of the C QP solver's call alone (the Riccati backend)."""
     timer, qp_timer = CTimer(), CTimer()
     solver = policy.solver
-    for native in (solver._F_native, solver.stage._native):
+    # the whole step's compiled part in one call (StepGlue.step: linearisation, QP, the step on the guess): that call
+    # is timed, not the two inside it (wrapping them would switch the one call off); the QP's own time is then the
+    # step's "qp" phase (wall), its thread CPU is not separated
+    fused = getattr(solver.glue, "has_step", False)
+    if fused:
+        timer.wrap(solver.glue, "_step")
+    for native in (solver._F_native, None if fused else solver.stage._native):
         if native is not None:
             timer.wrap(native, "_fun")
     # the Riccati backend calls the C solver through the call object bound in setup (RiccatiLibrary.bind)
-    if hasattr(solver.backend, "_solve_c"):
+    if hasattr(solver.backend, "_solve_c") and not fused:
         timer.wrap(solver.backend, "_solve_c", also=qp_timer)
     # the per-step glue in C (controllers.glue; its shift calls the model step from C, not through _fun)
-    for glue, calls in ((solver.glue, ("_apply", "_check", "_shift")), (policy._glue, ("_peaks_plan", "_peaks_state")),
+    for glue, calls in ((solver.glue, ("_apply", "_check", "_shift")),
+                        (policy._glue, ("_peaks_plan", "_peaks_state", "_load")),
                         (getattr(policy, "_action_glue", None), ("_call",))):
         for attr in calls:
             if hasattr(glue, attr):  # (None: no glue; the bench also times older trees, without some calls)
