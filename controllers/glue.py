@@ -325,7 +325,7 @@ class StepGlue:
 
     def shift(self) -> int:
         """:meth:`RTISolver.shift` of the guess (u_{N-1} repeated, x_N propagated); the model step's flag."""
-        return int(self._shift())
+        return self._shift()  # (an int: restype c_int)
 
 
 class ActionGlue:

@@ -59,6 +59,10 @@ class FallbackRung(enum.Enum):
     RECOVER = "recover"
 
 
+# the rungs every step reads, as module constants (an Enum member's class attribute is ~7x slower to look up)
+_NONE, _SHIFTED = FallbackRung.NONE, FallbackRung.SHIFTED
+
+
 @dataclass(frozen=True)
 class NMPCConfig:
     """Configuration of :class:`NMPCPolicy`.
@@ -292,7 +296,7 @@ class NMPCPolicy:
                                                         else check.recovered.verdict(pf, peaks0)):
                 self._recovering = False
             plan_check = plan_check or state_check
-        rung = FallbackRung.NONE
+        rung = _NONE
         recover_action = None
         reinitialised = False
         if accepted and not self._recovering:
@@ -326,7 +330,7 @@ class NMPCPolicy:
         slacks = self._slacks.copy()
         if recover_action is not None:
             action = recover_action
-        elif fused and (rung is FallbackRung.NONE or rung is FallbackRung.SHIFTED):  # u_0 = ws[0, :nu]: from C
+        elif fused and (rung is _NONE or rung is _SHIFTED):  # u_0 = ws[0, :nu]: its action from the C call
             action = solver.glue.step_action()
             action = self._action(u0, x0) if action is None else action
         else:
