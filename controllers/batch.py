@@ -3,9 +3,10 @@
 :class:`BatchNMPCPolicy` holds ``B`` independent :class:`~controllers.policy.NMPCPolicy` objects
 (each its own warm start, fallback ladder, disturbance estimate and ``last_info``) and calls
 their ``predict`` from a thread pool. The per-world work is compiled C called through ctypes
-(the linearisation, :class:`~controllers.codegen.NativeFunction`, and the Riccati QP solver),
+(the linearisation and the Riccati QP solver in one call, :meth:`controllers.glue.StepGlue.step`),
 which releases the GIL, so worlds run in parallel on as many cores as there are threads; what
-holds the GIL is the Python between those calls. World ``i``'s actions are those of an
+holds the GIL is the Python around that call (docs/nmpc.md, "Batch speed, ninth round": 0.29-0.32 ms
+of a 5.6-6.0 ms world step on the shared machine, where main held 0.54-0.63 ms). World ``i``'s actions are those of an
 ``NMPCPolicy`` fed world ``i``'s observations alone (same code, same buffers: equal to the bit).
 
 Scheduling (docs/nmpc.md, "Batch speed, eighth round"): the calling thread works too, beside
