@@ -260,7 +260,8 @@ class StepGlue:
         """Have :meth:`step` also compute the policy's reads of the step: the envelope peaks of ``xs[plan_from:]``
         and of x_0 (:meth:`ObservationGlue.plan_peaks`, :meth:`~ObservationGlue.state_peaks`: :meth:`step_peaks`)
         and, with ``action``, its action for u_0 = ws[0, :K] at x_0 (:meth:`step_action`). ``x0``: the caller's x_0
-        buffer (n_x,) read in place when :meth:`step` gets that very array (:attr:`ObservationGlue.x0`)."""
+        buffer (n_x,) read in place when :meth:`step` gets that very array (:attr:`ObservationGlue.x0`; another x_0
+        is copied into it)."""
         if self._step is None:
             raise RuntimeError("StepGlue.bind_outputs needs bind_step first")
         n = self._keep[0].N
