@@ -16,9 +16,10 @@ that, other processes held the cores (or the GIL serialised the Python between t
 Two measures that hold on a loaded machine: the voluntary context switches per ``predict``
 (``getrusage``: a thread blocking on the GIL or on a future; the sequential policies make about one),
 and the serial fraction of one world's step: the thread CPU time of world 0's sequential policy inside
-its two long C calls (the compiled linearisation and the Riccati QP, which release the GIL) against
-the rest of its ``predict`` (GIL held), with the Amdahl bound 1 / (s + (1 - s) / T) it implies. The
-script imports the checkout it lies in (not an installed copy).
+its long C call (``StepGlue.step``: the compiled linearisation, the Riccati QP and the step on the guess
+in one call; in older trees the two calls apart), which releases the GIL, against the rest of its
+``predict`` (GIL held), with the Amdahl bound 1 / (s + (1 - s) / T) it implies. The script imports the
+checkout it lies in (not an installed copy).
 """
 
 from __future__ import annotations
@@ -47,16 +48,23 @@ def _switches() -> int:
 
 
 class ReleasedTime:
-    """Thread CPU time inside a policy's GIL-releasing C calls (compiled linearisation, Riccati QP), wrapped."""
+    """Thread CPU time inside a policy's long GIL-releasing C calls, wrapped: the fused step (``StepGlue.step``:
+    linearisation, QP and the step on the guess in one call), or in a tree without it the compiled linearisation
+    and the Riccati QP (wrapping those two where the fused step exists would switch it off)."""
 
     def __init__(self, policy: NMPCPolicy) -> None:
         self.seconds = 0.0
         solver = policy.solver
+        glue = getattr(solver, "glue", None)
         native = getattr(solver.stage, "_native", None)
-        self.wrapped = native is not None and hasattr(solver.backend, "_solve_c")
-        if self.wrapped:
-            native._fun = self._timed(native._fun)
-            solver.backend._solve_c = self._timed(solver.backend._solve_c)
+        if glue is not None and getattr(glue, "has_step", False):
+            self.wrapped = True
+            glue._step = self._timed(glue._step)
+        else:
+            self.wrapped = native is not None and hasattr(solver.backend, "_solve_c")
+            if self.wrapped:
+                native._fun = self._timed(native._fun)
+                solver.backend._solve_c = self._timed(solver.backend._solve_c)
 
     def _timed(self, fun):
         def call(*args):

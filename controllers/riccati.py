@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,6 +85,11 @@ class WarmStart(enum.IntEnum):
     COLD = 0
     SAME = 1
     SHIFTED = 2
+
+
+# the members as module constants: the per-step transitions read these (an Enum member's class attribute lookup is
+# ~7x a global's, docs/nmpc.md "Batch speed, ninth round")
+_COLD, _SAME, _SHIFTED = WarmStart.COLD, WarmStart.SAME, WarmStart.SHIFTED
 
 
 @dataclass(frozen=True)
@@ -309,17 +315,38 @@ class RiccatiBackend:
     def note_shift(self) -> None:
         """The guess was shifted one stage: the next QP starts from the stored pairs shifted alike (a second
         shift without a QP between: cold)."""
-        self._warm = WarmStart.SHIFTED if self._warm is WarmStart.SAME else WarmStart.COLD
+        self._warm = _SHIFTED if self._warm is _SAME else _COLD
 
     def reset_warm(self) -> None:
         """The next QP starts cold (a new guess)."""
         self._warm = WarmStart.COLD
 
     def _call(self) -> int:
+        self.arm()
+        return self.settle(int(self._solve_c()))
+
+    def arm(self) -> None:
+        """Before a call of the bound solver (here or from C, :attr:`c_entry`): the warm start it uses."""
         self._args.warm = self._warm
-        code = int(self._solve_c())
-        self._warm = WarmStart.SAME if code == 0 and self.settings.warm_start else WarmStart.COLD
+
+    def settle(self, code: int) -> int:
+        """After a call that returned ``code``: the next call's warm start. Returns ``code``."""
+        self._warm = _SAME if code == 0 and self.settings.warm_start else _COLD
         return code
+
+    @property
+    def c_entry(self) -> tuple[Any, Any, tuple, np.ndarray]:
+        """The bound call for a caller in C (:meth:`controllers.glue.StepGlue.bind_step`): the solver's ctypes
+        function, its settings structure, its 26 buffer pointers and the ``info`` buffer (what :meth:`report` reads)."""
+        call = self._solve_c
+        return call.func, call.ipm_args, call.args[1:], self._info
+
+    def report(self, code: int, mu_text: str | None = None) -> tuple[QPStatus, int, float, str]:
+        """(status, iterations, inequality residual, message) of the call that returned ``code``; ``mu_text``: the
+        final mu as ``f"{mu:.2e}"`` writes it, formatted by the caller (:meth:`controllers.glue.StepGlue.step`)."""
+        _, iterations, mu, residual = self._info[:4].tolist()
+        status, name = _STATUS_NAMES[code]
+        return status, int(iterations), residual, f"riccati {name}, mu {f'{mu:.2e}' if mu_text is None else mu_text}"
 
     @property
     def solution_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -330,10 +357,7 @@ class RiccatiBackend:
         """Solve the bound QP and leave the solution in :attr:`solution_parts`: (status, iterations, inequality
         residual, message) as :meth:`solve` reports them, less its check that the solution is finite (the
         caller's, e.g. :meth:`controllers.glue.StepGlue.apply`), without stacking z."""
-        code = self._call()
-        info = self._info
-        status, name = _STATUS_NAMES[code]
-        return status, int(info[1]), float(info[3]), f"riccati {name}, mu {info[2]:.2e}"
+        return self.report(self._call())
 
     def solve(self) -> QPResult:
         """Solve the bound QP; ``z`` is (x_0..x_N, u_0..u_{N-1}, s_0..s_{N-1}) stacked, scaled."""
