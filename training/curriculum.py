@@ -25,8 +25,8 @@ median survival factors exp(r_task) of steps 0-52 and 106-158), and the policies
 ~30 % of their first 53 steps (docs/training.md, "Pricing the bounds"). A stage's ``excess_penalties`` entry
 ``c`` therefore prices the amount of the violation outside it:
 
-    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p - y |omega_z| / omega_bound,
-    e = sum_bounds max(0, m / m_max - 1),
+    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p - y |omega_z| / omega_bound - q s - u (1 - v),
+    e = sum_bounds max(0, m / m_max - 1),        v = 1 if the target is in view, else 0,
 
 ``m`` the body rate |omega|_inf and the speed |v| of the true state, ``m_max`` the platform's bounds
 (:func:`bound_excess`): a cost that does not fade with the task terms and whose gradient points back inside
@@ -49,6 +49,13 @@ over the target and the obstacles (the bodies the benchmark's obstacle violation
 before the violation, and a step inside costs at least q: the lean PPO policies on ``FollowObstaclesRandom-v0``
 entered d_min by 15 % of it at the median, for 0.8 s, with the obstacle on the way to the target (docs/training.md,
 "Pure RL: the clearance priced from a margin").
+
+A stage's ``view_prices`` entry ``u`` adds ``u`` on every step with the target outside the camera's FoV
+(:func:`out_of_view`, the benchmark's in-view metric's complement). Inside the exponential the env's
+``target_in_view`` term is worth the share ``1 - exp(-w_view)`` of a step's survival factor, little where the task
+terms are poor anyway; the clearance-priced policies that trailed the target lost it through the FoV's lower edge
+as they drifted 1-2 m above it over the episode (docs/training.md, "Pure RL: the view priced outside the
+exponential").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
@@ -106,6 +113,8 @@ class CurriculumConfig:
         clearance_prices: per stage, the price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`),
             outside the exponential (module docstring); empty: 0 in every stage.
         clearance_margin: the margin m > 0 above d_min, as a fraction of it, from which the shortfall grows.
+        view_prices: per stage, the price u >= 0 of a step with the target out of view (:func:`out_of_view`),
+            outside the exponential (module docstring); empty: 0 in every stage.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -123,6 +132,7 @@ class CurriculumConfig:
     yaw_rate_prices: tuple[float, ...] = ()
     clearance_prices: tuple[float, ...] = ()
     clearance_margin: float = 0.25
+    view_prices: tuple[float, ...] = ()
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -139,7 +149,7 @@ class CurriculumConfig:
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
         # the optional per-stage prices
-        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices"):
+        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices", "view_prices"):
             prices = getattr(self, name)
             if len(prices) not in (0, k):
                 raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
@@ -183,6 +193,10 @@ class CurriculumConfig:
     def clearance_price(self, stage: int) -> float:
         """Stage ``stage``'s price q of the clearance shortfall (0 without ``clearance_prices``)."""
         return float(self.clearance_prices[stage]) if self.clearance_prices else 0.0
+
+    def view_price(self, stage: int) -> float:
+        """Stage ``stage``'s price u of an out-of-view step (0 without ``view_prices``)."""
+        return float(self.view_prices[stage]) if self.view_prices else 0.0
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -266,20 +280,26 @@ def clearance_shortfall(target_distance: np.ndarray, obstacle_distances: np.ndar
     return (np.maximum(edge - d, 0.0) / (margin * d_min)[:, None]).sum(axis=1)
 
 
+def out_of_view(in_fov: np.ndarray) -> np.ndarray:
+    """Per world, 1.0 where the target is outside the camera's FoV (``in_fov`` False: ``info["target_in_fov"]``,
+    eq. 4.16-4.19 and the sensor's range) and 0.0 where it is inside."""
+    return 1.0 - np.asarray(in_fov, dtype=np.bool_).astype(np.float64)
+
+
 def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
                     cfg: CurriculumConfig, outside: np.ndarray | float = 0.0) -> np.ndarray:
     """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
     and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w, ``outside``
-    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound + q s``)."""
+    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)``)."""
     alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale) - outside
     return np.where(terminated, -cfg.termination_penalty, alive)
 
 
 class VectorSurvivalReward(NextStepAutoreset):
     """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
-    env's minus ``w n + c e + k p + y |omega_z| / omega_bound + q s``); 0 in a world's autoreset step.
+    env's minus ``w n + c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)``); 0 in a world's autoreset step.
     ``info["env_reward"]`` keeps the env's own reward, ``info["violation_penalty"]`` the priced
-    ``w n + c e + k p + y |omega_z| / omega_bound + q s`` of the step.
+    ``w n + c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)`` of the step.
 
     Args:
         env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``;
@@ -292,21 +312,22 @@ class VectorSurvivalReward(NextStepAutoreset):
         yaw_rate_price: this stage's price y >= 0 of the relative yaw rate (:func:`relative_yaw_rate`).
         clearance_price: this stage's price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`, with
             ``cfg.clearance_margin``).
+        view_price: this stage's price u >= 0 of an out-of-view step (:func:`out_of_view`).
     """
 
     def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
                  proximity_price: float | None = None, yaw_rate_price: float = 0.0,
-                 clearance_price: float = 0.0) -> None:
+                 clearance_price: float = 0.0, view_price: float = 0.0) -> None:
         super().__init__(env)
         proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
         for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
                             ("proximity_price", proximity_price), ("yaw_rate_price", yaw_rate_price),
-                            ("clearance_price", clearance_price)):
+                            ("clearance_price", clearance_price), ("view_price", view_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
         self.proximity_price, self.yaw_rate_price = float(proximity_price), float(yaw_rate_price)
-        self.clearance_price = float(clearance_price)
+        self.clearance_price, self.view_price = float(clearance_price), float(view_price)
         self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -324,6 +345,8 @@ class VectorSurvivalReward(NextStepAutoreset):
             outside = outside + self.clearance_price * clearance_shortfall(
                 info["target_distance"], info["obstacle_distances"], self._world.world[:, K.W_D_MIN],
                 self.cfg.clearance_margin)
+        if self.view_price > 0:
+            outside = outside + self.view_price * out_of_view(info["target_in_fov"])
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)

@@ -19,6 +19,7 @@ from training.curriculum import (
     VectorSurvivalReward,
     bound_excess,
     clearance_shortfall,
+    out_of_view,
     scaled_env_kwargs,
     survival_reward,
 )
@@ -176,6 +177,48 @@ def test_clearance_price_enters_outside_the_exponential(monkeypatch):
     assert priced_steps > 0
 
 
+def test_out_of_view_values():
+    """1 where the target is outside the FoV, 0 inside, per world; booleans or 0/1 flags alike."""
+    np.testing.assert_array_equal(out_of_view(np.array([True, False, False, True])), [0.0, 1.0, 1.0, 0.0])
+    np.testing.assert_array_equal(out_of_view(np.array([1, 0], dtype=np.uint8)), [0.0, 1.0])
+    assert out_of_view(np.zeros(0, dtype=bool)).shape == (0,)
+
+
+def test_view_price_enters_outside_the_exponential():
+    """In the wrapper the view price u adds u on each step whose target is out of view (info["target_in_fov"]
+    False), beside the clearance price; FollowObstaclesRandom-v0 worlds, half of them turned away from the target
+    after the reset (a yaw of pi in their true states), so that both kinds of step occur."""
+    env_id, n, u, q, margin = "UAVPerception/FollowObstaclesRandom-v0", 8, 0.7, 1.5, 0.5
+    base = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    cur = CurriculumConfig.flat(0.3, clearance_prices=(q,), clearance_margin=margin, view_prices=(u,))
+    assert cur.view_price(0) == u and CurriculumConfig.flat(0.3).view_price(0) == 0.0
+    env = VectorSurvivalReward(base, cur, 0.3, clearance_price=q, view_price=cur.view_price(0))
+    env.reset(seed=11)
+    world = base._world
+    w, x, y, z = (world.state[: n // 2, 3 + i].copy() for i in range(4))
+    world.state[: n // 2, 3:7] = np.column_stack([-z, -y, x, w])  # (0, 0, 0, 1) * q: a yaw of pi first
+    previous_done = np.zeros(n, dtype=bool)
+    seen = {True: 0, False: 0}
+    for _ in range(30):
+        _, r, terminated, truncated, info = env.step(np.zeros((n, 4), dtype=np.float32))
+        d_min = world.world[:, K.W_D_MIN]
+        d = np.column_stack([info["target_distance"], info["obstacle_distances"]])
+        shortfall = np.sum(np.maximum((1 + margin) * d_min[:, None] - d, 0) / (margin * d_min[:, None]), axis=1)
+        terms = info["reward_terms"]
+        task = info["env_reward"] - terms["alive"] - terms["termination"]
+        count = violation_count(info["constraint_violations"])
+        live = ~previous_done & ~terminated
+        lost = np.where(info["target_in_fov"], 0.0, 1.0)
+        np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - q * shortfall - u * lost)[live],
+                                   rtol=1e-12)
+        np.testing.assert_allclose(info["violation_penalty"][live],
+                                   (0.3 * count + q * shortfall + u * lost)[live], rtol=1e-12)
+        for flag in (True, False):
+            seen[flag] += int((live & (info["target_in_fov"] == flag)).sum())
+        previous_done = terminated | truncated
+    assert seen[True] > 0 and seen[False] > 0
+
+
 def test_without_survival_the_reward_is_the_env_minus_the_penalty():
     base = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
     env = VectorSurvivalReward(base, CurriculumConfig.flat(0.4, survival=False), 0.4)
@@ -215,12 +258,12 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
     assert json.loads((tmp_path / "run" / "curriculum.json").read_text())["stage_steps"] == [0, 64, 96]
 
 
-def test_later_stages_carry_the_excess_proximity_and_yaw_rate_prices(tmp_path, monkeypatch):
+def test_later_stages_carry_the_excess_proximity_yaw_rate_and_view_prices(tmp_path, monkeypatch):
     """One run from scratch: the training env of each stage is priced with that stage's excess price c, proximity
-    price k (``proximity_prices``) and yaw-rate price y (``yaw_rate_prices``), 0 until the stage that switches them
-    on."""
+    price k (``proximity_prices``), yaw-rate price y (``yaw_rate_prices``) and view price u (``view_prices``), 0 until
+    the stage that switches them on."""
     built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price,
-                                                            env.yaw_rate_price))
+                                                            env.yaw_rate_price, env.view_price))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=4 * per_update, seed=3, eval_freq=0,
@@ -228,9 +271,10 @@ def test_later_stages_carry_the_excess_proximity_and_yaw_rate_prices(tmp_path, m
                          lean_ppo__num_minibatches=1, lean_ppo__update_epochs=1, progress_bar=False)
     cur = CurriculumConfig(stage_steps=(0, per_update, 2 * per_update), difficulties=(0.0, 1.0, 1.0),
                            penalties=(0.1, 0.5, 0.5), excess_penalties=(0.0, 2.0, 4.0),
-                           proximity_prices=(0.0, 0.0, 1.0), yaw_rate_prices=(0.0, 0.5, 0.5))
+                           proximity_prices=(0.0, 0.0, 1.0), yaw_rate_prices=(0.0, 0.5, 0.5),
+                           view_prices=(0.0, 0.0, 0.8))
     lean_ppo.train_lean_ppo(cfg, curriculum=cur)
-    assert built == [(0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5), (2, 4.0, 1.0, 0.5)]
+    assert built == [(0, 0.0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5, 0.0), (2, 4.0, 1.0, 0.5, 0.8)]
     assert [cur.proximity_price_at(i) for i in range(3)] == [0.0, 0.0, 1.0]
     assert CurriculumConfig.flat(0.5, proximity_price=0.3).proximity_price_at(0) == 0.3
     assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
@@ -253,6 +297,9 @@ def test_later_stages_carry_the_excess_proximity_and_yaw_rate_prices(tmp_path, m
     ({"yaw_rate_prices": (0.0, 0.5, float("inf"), 0.5)}, "yaw_rate_prices must be finite"),
     ({"clearance_prices": (1.0,)}, "clearance_prices needs one entry per stage"),
     ({"clearance_prices": (0.0, 0.0, -2.0, 1.0)}, "clearance_prices must be finite"),
+    ({"view_prices": (1.0, 1.0)}, "view_prices needs one entry per stage"),
+    ({"view_prices": (0.0, 0.0, -0.5, 1.0)}, "view_prices must be finite"),
+    ({"view_prices": (0.0, float("nan"), 0.0, 1.0)}, "view_prices must be finite"),
     ({"clearance_margin": 0.0}, "clearance_margin"),
     ({"clearance_margin": float("nan")}, "clearance_margin"),
     ({"actor_delay": -1}, "actor_delay"),
