@@ -25,8 +25,8 @@ median survival factors exp(r_task) of steps 0-52 and 106-158), and the policies
 ~30 % of their first 53 steps (docs/training.md, "Pricing the bounds"). A stage's ``excess_penalties`` entry
 ``c`` therefore prices the amount of the violation outside it:
 
-    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p - y |omega_z| / omega_bound - q s - u (1 - v),
-    e = sum_bounds max(0, m / m_max - 1),        v = 1 if the target is in view, else 0,
+    r' = alive_bonus * exp((r_task - w n) / scale) - c e - k p - y |omega_z| / omega_bound - q s - u f,
+    e = sum_bounds max(0, m / m_max - 1),
 
 ``m`` the body rate |omega|_inf and the speed |v| of the true state, ``m_max`` the platform's bounds
 (:func:`bound_excess`): a cost that does not fade with the task terms and whose gradient points back inside
@@ -50,12 +50,17 @@ before the violation, and a step inside costs at least q: the lean PPO policies 
 entered d_min by 15 % of it at the median, for 0.8 s, with the obstacle on the way to the target (docs/training.md,
 "Pure RL: the clearance priced from a margin").
 
-A stage's ``view_prices`` entry ``u`` adds ``u`` on every step with the target outside the camera's FoV
-(:func:`out_of_view`, the benchmark's in-view metric's complement). Inside the exponential the env's
-``target_in_view`` term is worth the share ``1 - exp(-w_view)`` of a step's survival factor, little where the task
-terms are poor anyway; the clearance-priced policies that trailed the target lost it through the FoV's lower edge
-as they drifted 1-2 m above it over the episode (docs/training.md, "Pure RL: the view priced outside the
-exponential").
+A stage's ``fov_prices`` entry ``u`` adds ``u f``, the FoV constraint (eq. 4.19) priced by its amount from a margin
+inside the FoV's edges on (:func:`fov_shortfall`):
+
+    f = sum_{h, v} max(0, g / d + mu) / mu,        mu = ``fov_margin``,
+
+g the larger linear FoV residual of each axis (|x^C| - tan(theta / 2) z^C of the true target, <= 0 in view), d the
+target distance: 0 while the target is more than mu (in units of g / d) inside both edges, 1 per axis at an edge,
+more beyond. Inside the exponential the env's ``target_in_view`` term (0 or w_view) has no gradient before the target
+leaves, and a lost view costs only the share ``1 - exp(-w_view)`` of a step's survival factor; the clearance-priced
+policies that trailed the target climbed 1-2 m above its plane over an episode and lost it through the FoV's lower
+edge (docs/training.md, "Pure RL: the field of view priced from a margin").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
@@ -113,8 +118,10 @@ class CurriculumConfig:
         clearance_prices: per stage, the price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`),
             outside the exponential (module docstring); empty: 0 in every stage.
         clearance_margin: the margin m > 0 above d_min, as a fraction of it, from which the shortfall grows.
-        view_prices: per stage, the price u >= 0 of a step with the target out of view (:func:`out_of_view`),
-            outside the exponential (module docstring); empty: 0 in every stage.
+        fov_prices: per stage, the price u >= 0 of the FoV shortfall (:func:`fov_shortfall`), outside the
+            exponential (module docstring); empty: 0 in every stage.
+        fov_margin: the margin mu > 0 inside the FoV's edges, in units of the residual over the target distance,
+            from which the FoV shortfall grows.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -132,7 +139,8 @@ class CurriculumConfig:
     yaw_rate_prices: tuple[float, ...] = ()
     clearance_prices: tuple[float, ...] = ()
     clearance_margin: float = 0.25
-    view_prices: tuple[float, ...] = ()
+    fov_prices: tuple[float, ...] = ()
+    fov_margin: float = 0.5
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -149,7 +157,7 @@ class CurriculumConfig:
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
         # the optional per-stage prices
-        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices", "view_prices"):
+        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices", "fov_prices"):
             prices = getattr(self, name)
             if len(prices) not in (0, k):
                 raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
@@ -161,7 +169,7 @@ class CurriculumConfig:
                               f"or proximity_prices (per stage), not both")
         if isinstance(self.actor_delay, bool) or not isinstance(self.actor_delay, int) or self.actor_delay < 0:
             raise ConfigError(f"CurriculumConfig.actor_delay must be an int >= 0 (got {self.actor_delay!r})")
-        for name in ("alive_bonus", "scale", "clearance_margin"):
+        for name in ("alive_bonus", "scale", "clearance_margin", "fov_margin"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"CurriculumConfig.{name} must be finite and > 0 (got {value!r})")
@@ -194,9 +202,9 @@ class CurriculumConfig:
         """Stage ``stage``'s price q of the clearance shortfall (0 without ``clearance_prices``)."""
         return float(self.clearance_prices[stage]) if self.clearance_prices else 0.0
 
-    def view_price(self, stage: int) -> float:
-        """Stage ``stage``'s price u of an out-of-view step (0 without ``view_prices``)."""
-        return float(self.view_prices[stage]) if self.view_prices else 0.0
+    def fov_price(self, stage: int) -> float:
+        """Stage ``stage``'s price u of the FoV shortfall (0 without ``fov_prices``)."""
+        return float(self.fov_prices[stage]) if self.fov_prices else 0.0
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -280,26 +288,29 @@ def clearance_shortfall(target_distance: np.ndarray, obstacle_distances: np.ndar
     return (np.maximum(edge - d, 0.0) / (margin * d_min)[:, None]).sum(axis=1)
 
 
-def out_of_view(in_fov: np.ndarray) -> np.ndarray:
-    """Per world, 1.0 where the target is outside the camera's FoV (``in_fov`` False: ``info["target_in_fov"]``,
-    eq. 4.16-4.19 and the sensor's range) and 0.0 where it is inside."""
-    return 1.0 - np.asarray(in_fov, dtype=np.bool_).astype(np.float64)
+def fov_shortfall(metrics: np.ndarray, margin: float) -> np.ndarray:
+    """Per world, ``sum_{h, v} max(0, g / d + margin) / margin`` from the kernel's metric rows (``WorldBatch.metrics``,
+    (METRICS_SIZE, B)): g the larger linear FoV residual of each axis (eq. 4.19, ``M_FOV_H`` and ``M_FOV_V``; <= 0
+    with the true target inside that axis' edges), d the target distance (``M_TARGET_DIST``, at least 1e-9): 0 deep
+    inside the FoV, 1 per axis at its edge, linear in g / d."""
+    d = np.maximum(metrics[K.M_TARGET_DIST], 1e-9)
+    return sum(np.maximum(metrics[row] / d + margin, 0.0) for row in (K.M_FOV_H, K.M_FOV_V)) / margin
 
 
 def survival_reward(task: np.ndarray, violations: np.ndarray, terminated: np.ndarray, penalty: float,
                     cfg: CurriculumConfig, outside: np.ndarray | float = 0.0) -> np.ndarray:
     """The survival reward of the module docstring, per world: ``task`` the env's reward without its ``alive``
     and ``termination`` terms, ``violations`` the count of violated bounds, ``penalty`` the weight w, ``outside``
-    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)``)."""
+    the cost priced outside the exponential (``c e + k p + y |omega_z| / omega_bound + q s + u f``)."""
     alive = cfg.alive_bonus * np.exp((task - penalty * violations) / cfg.scale) - outside
     return np.where(terminated, -cfg.termination_penalty, alive)
 
 
 class VectorSurvivalReward(NextStepAutoreset):
     """Vector env, training only: the reward of :func:`survival_reward` (or, with ``cfg.survival`` False, the
-    env's minus ``w n + c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)``); 0 in a world's autoreset step.
+    env's minus ``w n + c e + k p + y |omega_z| / omega_bound + q s + u f``); 0 in a world's autoreset step.
     ``info["env_reward"]`` keeps the env's own reward, ``info["violation_penalty"]`` the priced
-    ``w n + c e + k p + y |omega_z| / omega_bound + q s + u (1 - v)`` of the step.
+    ``w n + c e + k p + y |omega_z| / omega_bound + q s + u f`` of the step.
 
     Args:
         env: the batched env, possibly wrapped (its ``info["reward_terms"]`` and ``["constraint_violations"]``;
@@ -312,22 +323,22 @@ class VectorSurvivalReward(NextStepAutoreset):
         yaw_rate_price: this stage's price y >= 0 of the relative yaw rate (:func:`relative_yaw_rate`).
         clearance_price: this stage's price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`, with
             ``cfg.clearance_margin``).
-        view_price: this stage's price u >= 0 of an out-of-view step (:func:`out_of_view`).
+        fov_price: this stage's price u >= 0 of the FoV shortfall (:func:`fov_shortfall`, with ``cfg.fov_margin``).
     """
 
     def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
                  proximity_price: float | None = None, yaw_rate_price: float = 0.0,
-                 clearance_price: float = 0.0, view_price: float = 0.0) -> None:
+                 clearance_price: float = 0.0, fov_price: float = 0.0) -> None:
         super().__init__(env)
         proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
         for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
                             ("proximity_price", proximity_price), ("yaw_rate_price", yaw_rate_price),
-                            ("clearance_price", clearance_price), ("view_price", view_price)):
+                            ("clearance_price", clearance_price), ("fov_price", fov_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
         self.proximity_price, self.yaw_rate_price = float(proximity_price), float(yaw_rate_price)
-        self.clearance_price, self.view_price = float(clearance_price), float(view_price)
+        self.clearance_price, self.fov_price = float(clearance_price), float(fov_price)
         self._world, self._platform = env.unwrapped._world, env.unwrapped.platform  # the true state; read only
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -345,8 +356,8 @@ class VectorSurvivalReward(NextStepAutoreset):
             outside = outside + self.clearance_price * clearance_shortfall(
                 info["target_distance"], info["obstacle_distances"], self._world.world[:, K.W_D_MIN],
                 self.cfg.clearance_margin)
-        if self.view_price > 0:
-            outside = outside + self.view_price * out_of_view(info["target_in_fov"])
+        if self.fov_price > 0:
+            outside = outside + self.fov_price * fov_shortfall(self._world.metrics, self.cfg.fov_margin)
         if self.cfg.survival:
             task = reward - terms["alive"] - terms["termination"]
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)

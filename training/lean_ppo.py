@@ -103,7 +103,7 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
     if use_curriculum:
         env = VectorSurvivalReward(env, curriculum, curriculum.penalties[stage], curriculum.excess_penalty(stage),
                                    curriculum.proximity_price_at(stage), curriculum.yaw_rate_price(stage),
-                                   curriculum.clearance_price(stage), curriculum.view_price(stage))
+                                   curriculum.clearance_price(stage), curriculum.fov_price(stage))
     elif not evaluation and lean.violation_penalty > 0:
         env = VectorViolationPenalty(env, lean.violation_penalty)
     return env

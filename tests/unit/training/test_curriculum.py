@@ -19,7 +19,7 @@ from training.curriculum import (
     VectorSurvivalReward,
     bound_excess,
     clearance_shortfall,
-    out_of_view,
+    fov_shortfall,
     scaled_env_kwargs,
     survival_reward,
 )
@@ -177,22 +177,30 @@ def test_clearance_price_enters_outside_the_exponential(monkeypatch):
     assert priced_steps > 0
 
 
-def test_out_of_view_values():
-    """1 where the target is outside the FoV, 0 inside, per world; booleans or 0/1 flags alike."""
-    np.testing.assert_array_equal(out_of_view(np.array([True, False, False, True])), [0.0, 1.0, 1.0, 0.0])
-    np.testing.assert_array_equal(out_of_view(np.array([1, 0], dtype=np.uint8)), [0.0, 1.0])
-    assert out_of_view(np.zeros(0, dtype=bool)).shape == (0,)
+def test_fov_shortfall_values_on_constructed_metrics():
+    """0 while both axes' residuals are more than mu d inside, 1 per axis at its edge, linear in g / d, summed over
+    the two axes; each world its own target distance."""
+    metrics = np.zeros((K.METRICS_SIZE, 5))
+    metrics[K.M_TARGET_DIST] = [2.0, 2.0, 1.0, 4.0, 0.5]
+    metrics[K.M_FOV_H] = [-2.0, 0.0, -0.25, 1.0, -0.1]
+    metrics[K.M_FOV_V] = [-1.5, -1.0, 0.1, -1.0, -0.5]
+    # world 0: g / d = -1 and -0.75, both deeper than mu = 0.5; world 1: h at its edge (1), v at -0.5 (0);
+    # world 2: h at -0.25 (0.5), v 0.1 outside (1.2); world 3: h 0.25 outside (1.5), v at -0.25 (0.5);
+    # world 4: h at -0.2 (0.6), v at -1 (0)
+    np.testing.assert_allclose(fov_shortfall(metrics, 0.5), [0.0, 1.0, 1.7, 2.0, 0.6])
+    np.testing.assert_allclose(fov_shortfall(metrics, 1.0)[:2], [0.25, 1.5])
 
 
-def test_view_price_enters_outside_the_exponential():
-    """In the wrapper the view price u adds u on each step whose target is out of view (info["target_in_fov"]
-    False), beside the clearance price; FollowObstaclesRandom-v0 worlds, half of them turned away from the target
-    after the reset (a yaw of pi in their true states), so that both kinds of step occur."""
-    env_id, n, u, q, margin = "UAVPerception/FollowObstaclesRandom-v0", 8, 0.7, 1.5, 0.5
+def test_fov_price_enters_outside_the_exponential():
+    """In the wrapper the FoV price u adds u fov_shortfall(the true state's metrics, mu) beside the clearance price,
+    on FollowObstaclesRandom-v0 worlds, half of them turned away from the target after the reset (a yaw of pi in
+    their true states); the shortfall is at least 1 on every out-of-view step (info["target_in_fov"] False) and at
+    most 2 (1 per axis) on every step in view."""
+    env_id, n, u, mu, q, margin = "UAVPerception/FollowObstaclesRandom-v0", 8, 0.7, 0.4, 1.5, 0.5
     base = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-    cur = CurriculumConfig.flat(0.3, clearance_prices=(q,), clearance_margin=margin, view_prices=(u,))
-    assert cur.view_price(0) == u and CurriculumConfig.flat(0.3).view_price(0) == 0.0
-    env = VectorSurvivalReward(base, cur, 0.3, clearance_price=q, view_price=cur.view_price(0))
+    cur = CurriculumConfig.flat(0.3, clearance_prices=(q,), clearance_margin=margin, fov_prices=(u,), fov_margin=mu)
+    assert cur.fov_price(0) == u and CurriculumConfig.flat(0.3).fov_price(0) == 0.0
+    env = VectorSurvivalReward(base, cur, 0.3, clearance_price=q, fov_price=cur.fov_price(0))
     env.reset(seed=11)
     world = base._world
     w, x, y, z = (world.state[: n // 2, 3 + i].copy() for i in range(4))
@@ -201,20 +209,24 @@ def test_view_price_enters_outside_the_exponential():
     seen = {True: 0, False: 0}
     for _ in range(30):
         _, r, terminated, truncated, info = env.step(np.zeros((n, 4), dtype=np.float32))
+        m = world.metrics
         d_min = world.world[:, K.W_D_MIN]
         d = np.column_stack([info["target_distance"], info["obstacle_distances"]])
         shortfall = np.sum(np.maximum((1 + margin) * d_min[:, None] - d, 0) / (margin * d_min[:, None]), axis=1)
+        fov = np.array([sum(max(0.0, m[row, b] / info["target_distance"][b] + mu) / mu
+                            for row in (K.M_FOV_H, K.M_FOV_V)) for b in range(n)])
         terms = info["reward_terms"]
         task = info["env_reward"] - terms["alive"] - terms["termination"]
         count = violation_count(info["constraint_violations"])
         live = ~previous_done & ~terminated
-        lost = np.where(info["target_in_fov"], 0.0, 1.0)
-        np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - q * shortfall - u * lost)[live],
+        np.testing.assert_allclose(r[live], (np.exp(task - 0.3 * count) - q * shortfall - u * fov)[live],
                                    rtol=1e-12)
-        np.testing.assert_allclose(info["violation_penalty"][live],
-                                   (0.3 * count + q * shortfall + u * lost)[live], rtol=1e-12)
+        np.testing.assert_allclose(info["violation_penalty"][live], (0.3 * count + q * shortfall + u * fov)[live],
+                                   rtol=1e-12)
+        in_view = info["target_in_fov"]
+        assert np.all(fov[live & ~in_view] >= 1.0) and np.all(fov[live & in_view] <= 2.0)
         for flag in (True, False):
-            seen[flag] += int((live & (info["target_in_fov"] == flag)).sum())
+            seen[flag] += int((live & (in_view == flag)).sum())
         previous_done = terminated | truncated
     assert seen[True] > 0 and seen[False] > 0
 
@@ -258,12 +270,12 @@ def test_training_rebuilds_the_env_at_each_stage_first_step(tmp_path, monkeypatc
     assert json.loads((tmp_path / "run" / "curriculum.json").read_text())["stage_steps"] == [0, 64, 96]
 
 
-def test_later_stages_carry_the_excess_proximity_yaw_rate_and_view_prices(tmp_path, monkeypatch):
+def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_path, monkeypatch):
     """One run from scratch: the training env of each stage is priced with that stage's excess price c, proximity
-    price k (``proximity_prices``), yaw-rate price y (``yaw_rate_prices``) and view price u (``view_prices``), 0 until
+    price k (``proximity_prices``), yaw-rate price y (``yaw_rate_prices``) and FoV price u (``fov_prices``), 0 until
     the stage that switches them on."""
     built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price,
-                                                            env.yaw_rate_price, env.view_price))
+                                                            env.yaw_rate_price, env.fov_price))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=4 * per_update, seed=3, eval_freq=0,
@@ -272,7 +284,7 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_view_prices(tmp_pa
     cur = CurriculumConfig(stage_steps=(0, per_update, 2 * per_update), difficulties=(0.0, 1.0, 1.0),
                            penalties=(0.1, 0.5, 0.5), excess_penalties=(0.0, 2.0, 4.0),
                            proximity_prices=(0.0, 0.0, 1.0), yaw_rate_prices=(0.0, 0.5, 0.5),
-                           view_prices=(0.0, 0.0, 0.8))
+                           fov_prices=(0.0, 0.0, 0.8))
     lean_ppo.train_lean_ppo(cfg, curriculum=cur)
     assert built == [(0, 0.0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5, 0.0), (2, 4.0, 1.0, 0.5, 0.8)]
     assert [cur.proximity_price_at(i) for i in range(3)] == [0.0, 0.0, 1.0]
@@ -297,9 +309,11 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_view_prices(tmp_pa
     ({"yaw_rate_prices": (0.0, 0.5, float("inf"), 0.5)}, "yaw_rate_prices must be finite"),
     ({"clearance_prices": (1.0,)}, "clearance_prices needs one entry per stage"),
     ({"clearance_prices": (0.0, 0.0, -2.0, 1.0)}, "clearance_prices must be finite"),
-    ({"view_prices": (1.0, 1.0)}, "view_prices needs one entry per stage"),
-    ({"view_prices": (0.0, 0.0, -0.5, 1.0)}, "view_prices must be finite"),
-    ({"view_prices": (0.0, float("nan"), 0.0, 1.0)}, "view_prices must be finite"),
+    ({"fov_prices": (1.0, 1.0)}, "fov_prices needs one entry per stage"),
+    ({"fov_prices": (0.0, 0.0, -0.5, 1.0)}, "fov_prices must be finite"),
+    ({"fov_prices": (0.0, float("nan"), 0.0, 1.0)}, "fov_prices must be finite"),
+    ({"fov_margin": 0.0}, "fov_margin"),
+    ({"fov_margin": float("inf")}, "fov_margin"),
     ({"clearance_margin": 0.0}, "clearance_margin"),
     ({"clearance_margin": float("nan")}, "clearance_margin"),
     ({"actor_delay": -1}, "actor_delay"),
