@@ -7,8 +7,9 @@ step before it the target distance, the closest obstacle's distance over d_min a
 inside the clearance margin ``(1 + m) d_min`` of an obstacle (m = ``--margin``, 0.5 as in the fine-tunes) or had
 been in the second before, the side through which the target left the FoV (from the true camera-frame position
 the observation's ``target_camera`` holds at the last in-view step: ``horizontal`` |x| over the half-FoV,
-``vertical`` |y|), and the vehicle's yaw rate. The summary: the out-of-view fraction, the share of its steps in
-losses that started near an obstacle, at a target distance above ``2 d*``, through each side, and the quantiles.
+``vertical`` |y|), the vehicle's yaw rate and its height above the target. The summary: the out-of-view
+fraction, the share of its steps in losses that started near an obstacle, at a target distance above ``2 d*``,
+through each side, the quantiles, and the mean height above the target per 200 steps of the episode.
 
     python results/pure_rl/view_trace.py RUN_DIR [RUN_DIR ...] [--seeds 100:132] [--margin 0.5] [--json OUT.jsonl]
 """
@@ -28,10 +29,11 @@ from uav_perception_env.state import RATE
 
 def record(model: str, first: int, count: int) -> dict[str, np.ndarray]:
     """Per step (T) and world (B): in view, target distance, closest obstacle distance (inf without one), the target
-    in the camera frame (T, B, 3), the yaw rate, running; and d_min (B,), the control period [s]."""
+    in the camera frame (T, B, 3), the vehicle's height above the target, the yaw rate, running; and d_min (B,), the
+    control period [s]."""
     env, agent, band = load_for_eval(model, count)
     world = env.unwrapped._world
-    rows: dict[str, list] = {k: [] for k in ("fov", "dist", "obst", "cam", "yaw", "running")}
+    rows: dict[str, list] = {k: [] for k in ("fov", "dist", "obst", "cam", "height", "yaw", "running")}
     for running, _, _, _, info in policy_steps(env, agent, band, first):
         raw = world.layout.unpack(world.obs)
         rows["running"].append(running.copy())
@@ -39,6 +41,7 @@ def record(model: str, first: int, count: int) -> dict[str, np.ndarray]:
         rows["dist"].append(np.asarray(info["target_distance"]).copy())
         rows["obst"].append(np.min(info["obstacle_distances"], axis=1, initial=np.inf))
         rows["cam"].append(raw["target_camera"].copy())
+        rows["height"].append(-raw["target_rel_position"][:, 2].copy())
         rows["yaw"].append(world.state[:, RATE.stop - 1].copy())
     out = {k: np.array(v) for k, v in rows.items()}
     out["d_min"] = world.world[:, K.W_D_MIN].copy()
@@ -69,6 +72,7 @@ def losses(rec: dict[str, np.ndarray], margin: float, d_star: float) -> list[dic
                 "far": bool(rec["dist"][before, b] > 2.0 * d_star),
                 "side": "behind" if cz <= 0 else ("horizontal" if abs(cx) / depth >= abs(cy) / depth else "vertical"),
                 "yaw_rate": float(rec["yaw"][before, b]),
+                "height_above_target": float(rec["height"][before, b]),
                 "at_start": bool(start == 0),
             })
     return rows
@@ -97,6 +101,9 @@ def summary(model: str, rec: dict[str, np.ndarray], rows: list[dict]) -> dict:
         "share_behind": share("side", "behind"),
         "loss_steps_q10_50_90": q("steps"), "target_distance_at_loss_q10_50_90": q("target_distance"),
         "obstacle_over_d_min_at_loss_q10_50_90": q("obstacle_over_d_min"), "yaw_rate_at_loss_q10_50_90": q("yaw_rate"),
+        "height_above_target_at_loss_q10_50_90": q("height_above_target"),
+        "height_above_target_per_200_steps": [round(float(h[r].mean()), 3) for h, r in (
+            (rec["height"][a:a + 200], rec["running"][a:a + 200]) for a in range(0, len(rec["height"]), 200))],
     }
 
 
