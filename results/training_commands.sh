@@ -534,3 +534,63 @@ for ref in nmpc_offset_free_view nmpc_schedule; do
       --out results/params/final_200_299/vs_$ref \
       --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299"
 done
+# ---- issue 14, the field of view priced from a margin (docs/training.md "Pure RL: the field of view priced from a
+# margin"; helper purerl6, 2026-12-17 01:12- UTC, shared 2-core machine beside the lead's NMPC-in-the-loop SAC runs,
+# load average 4-9; every job niced, one thread, one heavy job at a time) ----
+R=results/pure_rl/run_dirs
+# the NMPC row of the fresh held-out seeds 350-399 (run first: it does not depend on the fine-tunes; not looked at
+# before the recipe was chosen)
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark --policy nmpc \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 350:400 --worlds 8 --threads 1 --out runs/heldout_obstacles_350/nmpc
+# where the clearance-priced models lose the target (development seeds 100-131; one summary line per model)
+(cd results/pure_rl && for r in yaw2_s1000 yaw2_s1001 clear2_s1000 clear2_s1001 clear2_s1002 clear2_s1003; do
+  python view_trace.py run_dirs/fobr_$r --json view_trace.jsonl; done)
+# one more fine-tune of each clearance-priced model (q = 4 -> 6) with the FoV price u (fov_prices) from the margin mu
+# (fov_margin) inside the FoV's edges, on top of the last recipe's prices (w 0.5, c 4, k 1, y 2, m 0.5); 2M env steps
+fov_finetune() {  # SEED INIT_ZIP OUT Q U
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 2000000 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [$4],
+                     \"clearance_margin\": 0.5, \"fov_prices\": [$5], \"fov_margin\": 0.5, \"actor_delay\": 100000}"
+}
+# a first probe (at commit b862735, where the price was the binary out-of-view step, CurriculumConfig.view_prices,
+# since replaced by fov_prices): q = 6 and u = 1 per out-of-view step, seeds 1001 and 1003 (run_dirs/fobr_view_s100*)
+# round 1: q = 6, u = 1 from the q = 4 models; the ablation (training seed 1001): the same with u = 0
+for s in 1000 1001 1002 1003; do fov_finetune $s $R/fobr_clear2_s$s/final_model.zip runs/fobr_fov/fov_s$s 6.0 1.0; done
+fov_finetune 1001 $R/fobr_clear2_s1001/final_model.zip runs/fobr_fov/nofov_s1001 6.0 0.0
+# round 2: q = 6, u = 2 from round 1 (its final models, copied unchanged to $R/fobr_fov_s*)
+for s in 1000 1001 1002 1003; do fov_finetune $s runs/fobr_fov/fov_s$s/final_model.zip runs/fobr_fov/fov2_s$s 6.0 2.0; done
+# (run directories copied small to results/pure_rl/run_dirs/fobr_{view,fov,fov2,nofov}_s100*)
+# development seeds 100-199 (appended to results/pure_rl/dev_eval.jsonl) and the view traces (view_trace.jsonl)
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_view/view_s100{1,3}/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/fov_s100{0,1,2,3}/final_model.zip --pool fov_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/nofov_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/fov2_s100{0,1,2,3}/final_model.zip --pool fov2_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+(cd results/pure_rl && for r in fov_s1000 fov_s1001 nofov_s1001 fov2_s1000 fov2_s1001 fov2_s1002 fov2_s1003; do
+  python view_trace.py run_dirs/fobr_$r --json view_trace.jsonl; done)
+python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_fov.png \
+    r1_s1000=$R/fobr_fov_s1000 r1_s1001=$R/fobr_fov_s1001 r1_s1002=$R/fobr_fov_s1002 r1_s1003=$R/fobr_fov_s1003 \
+    u0_s1001=$R/fobr_nofov_s1001 r2_s1000=$R/fobr_fov2_s1000 r2_s1001=$R/fobr_fov2_s1001 \
+    r2_s1002=$R/fobr_fov2_s1002 r2_s1003=$R/fobr_fov2_s1003
+# the ablation's second round (training seed 1001, q = 6, u = 0 from the first; run after the held-out benchmark)
+fov_finetune 1001 runs/fobr_fov/nofov_s1001/final_model.zip runs/fobr_fov/nofov2_s1001 6.0 0.0
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/nofov2_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
+# the report row fixed on the development seeds (round 2, ppo_fov2_*; docs/training.md says the rule), then the fresh
+# held-out seeds 350-399 once, 02:20-02:28 UTC: round 2 and round 1 (ppo_fov_*, a second row fixed before the run) in
+# one benchmark, the NMPC row above, the same code; their episodes.csv concatenated, one report, the goals of each round
+P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov2_s$s=$R/fobr_fov2_s$s/final_model.zip"; done
+for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov_s$s=$R/fobr_fov_s$s/final_model.zip"; done
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 350:400 --out runs/heldout_obstacles_350/ppo
+O=results/pure_rl/heldout_obstacles_350
+{ cat runs/heldout_obstacles_350/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_350/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --title "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 350-399" \
+    --pool ppo_fov2_pooled=ppo_fov2_s1000,ppo_fov2_s1001,ppo_fov2_s1002,ppo_fov2_s1003 \
+    --pool ppo_fov_pooled=ppo_fov_s1000,ppo_fov_s1001,ppo_fov_s1002,ppo_fov_s1003
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov2_s --obstacles --json $O/goals.json
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov_s --obstacles --json $O/goals_round1.json
