@@ -570,11 +570,11 @@ python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/fov_s100{0,1,2,
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/nofov_s1001/final_model.zip --json results/pure_rl/dev_eval.jsonl
 python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/fov2_s100{0,1,2,3}/final_model.zip --pool fov2_pooled \
     --json results/pure_rl/dev_eval.jsonl
-(cd results/pure_rl && for r in fov_s1000 fov_s1001 nofov_s1001 fov2_s1000 fov2_s1001 fov2_s1002 fov2_s1003; do
+(cd results/pure_rl && for r in fov_s1000 fov_s1001 nofov_s1001 fov2_s1000 fov2_s1001 fov2_s1002 fov2_s1003 nofov2_s1001; do
   python view_trace.py run_dirs/fobr_$r --json view_trace.jsonl; done)
 python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_fov.png \
     r1_s1000=$R/fobr_fov_s1000 r1_s1001=$R/fobr_fov_s1001 r1_s1002=$R/fobr_fov_s1002 r1_s1003=$R/fobr_fov_s1003 \
-    u0_s1001=$R/fobr_nofov_s1001 r2_s1000=$R/fobr_fov2_s1000 r2_s1001=$R/fobr_fov2_s1001 \
+    u0_s1001=$R/fobr_nofov_s1001 u0b_s1001=$R/fobr_nofov2_s1001 r2_s1000=$R/fobr_fov2_s1000 r2_s1001=$R/fobr_fov2_s1001 \
     r2_s1002=$R/fobr_fov2_s1002 r2_s1003=$R/fobr_fov2_s1003
 # the ablation's second round (training seed 1001, q = 6, u = 0 from the first; run after the held-out benchmark)
 fov_finetune 1001 runs/fobr_fov/nofov_s1001/final_model.zip runs/fobr_fov/nofov2_s1001 6.0 0.0
