@@ -534,3 +534,33 @@ for ref in nmpc_offset_free_view nmpc_schedule; do
       --out results/params/final_200_299/vs_$ref \
       --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299"
 done
+
+# ---- issue 13 section 3, fifth pass: FollowObstaclesRandom-v0 with the fourth pass's recipe unchanged (lead,
+# 2026-12-17 01:12-02:30 UTC, shared 2-core machine, load average 4-10 beside two helpers' jobs) ----
+# four training seeds, the same flags as paired_run above on the other env, all four at once; kept as
+# results/params/fobr_paired_s0 ... fobr_paired_s3
+fobr_paired_run() {  # SEED
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 24000 --seed $1 \
+      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
+      --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress --out runs/fobr_s$1
+}
+for s in 0 1 2 3; do fobr_paired_run $s & done; wait
+# the final table on held-out seeds 200-249 (untouched by issue 13 until this run; 200-299 was planned, the second
+# half was dropped for the session's CPU before any episode of it was flown): base, schedule, the four runs
+fobr_final_eval() {  # OUT POLICY
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark --policy $2 \
+      --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 --worlds 8 --threads 1 --out runs/$1
+}
+fobr_final_eval final_fobr_ofv_a nmpc_offset_free_view & fobr_final_eval final_fobr_sched_a nmpc_schedule &
+for s in 0 1 2 3; do fobr_final_eval final_fobr_s${s}_a fobr_params_paired_s$s=runs/fobr_s$s & done; wait
+O=results/params/final_fobr_200_249
+mkdir -p $O
+{ cat runs/final_fobr_ofv_a/episodes.csv; tail -n +2 runs/final_fobr_sched_a/episodes.csv
+  for s in 0 1 2 3; do tail -n +2 runs/final_fobr_s${s}_a/episodes.csv; done; } > $O/episodes.csv
+for ref in nmpc_offset_free_view nmpc_schedule; do
+  python -m training.cli report --episodes $O/episodes.csv --reference $ref \
+      --pool fobr_params_paired=fobr_params_paired_s0,fobr_params_paired_s1,fobr_params_paired_s2,fobr_params_paired_s3 \
+      --out $O/vs_$ref \
+      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0, held-out seeds 200-249"
+done
