@@ -15,12 +15,10 @@ was in the actor's observation (its ``obstacle_mask`` slot; the target is always
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 import numpy as np
 import torch
-from dev_eval import dev_seeds, load_for_eval
+from dev_eval import load_for_eval, run_traces
 
 from training.lean_ppo import env_action
 from uav_perception_env import kernels as K
@@ -118,19 +116,7 @@ def main() -> None:
     parser.add_argument("--json", help="append one summary JSON line per model to this file")
     parser.add_argument("--rows", action="store_true", help="also print every violation")
     a = parser.parse_args()
-    first, end = dev_seeds(a.seeds)
-    for model in a.models:
-        rec = record(model, first, end - first)
-        rows = violations(rec)
-        if a.rows:
-            for r in rows:
-                print(json.dumps(r))
-        s = {"seeds": a.seeds, **summary(model, rec, rows)}
-        print(json.dumps(s))
-        if a.json:
-            with Path(a.json).open("a") as f:
-                f.write(json.dumps(s) + "\n")
-
+    run_traces(a.models, a.seeds, record, violations, summary, a.json, a.rows)
 
 if __name__ == "__main__":
     main()

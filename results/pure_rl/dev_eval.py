@@ -107,6 +107,21 @@ def print_rows(rows: list[dict], json_path: str | None) -> None:
                 f.write(json.dumps(row) + "\n")
 
 
+
+def run_traces(models: list[str], seeds: str, record, events, summary, json_path: str | None = None,
+               print_events: bool = False) -> None:
+    """The trace scripts' loop: per model, ``record`` its development episodes of ``seeds``, split them into
+    ``events`` (printed one JSON line each with ``print_events``), print the model's ``summary`` as one JSON line
+    and append it to ``json_path`` if given."""
+    first, end = dev_seeds(seeds)
+    for model in models:
+        rec = record(model, first, end - first)
+        rows = events(rec)
+        if print_events:
+            for r in rows:
+                print(json.dumps(r))
+        print_rows([{"seeds": seeds, **summary(model, rec, rows)}], json_path)
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", help="lean PPO run dirs or model .zip files, or 'hover'")

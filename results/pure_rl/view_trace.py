@@ -17,11 +17,9 @@ through each side, the quantiles, and the mean height above the target per 200 s
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 import numpy as np
-from dev_eval import dev_seeds, load_for_eval, policy_steps
+from dev_eval import load_for_eval, policy_steps, run_traces
 
 from uav_perception_env import kernels as K
 from uav_perception_env.state import RATE
@@ -116,19 +114,7 @@ def main() -> None:
     parser.add_argument("--json", help="append one summary JSON line per model to this file")
     parser.add_argument("--rows", action="store_true", help="also print every loss")
     a = parser.parse_args()
-    first, end = dev_seeds(a.seeds)
-    for model in a.models:
-        rec = record(model, first, end - first)
-        rows = losses(rec, a.margin, a.d_star)
-        if a.rows:
-            for r in rows:
-                print(json.dumps(r))
-        s = {"seeds": a.seeds, **summary(model, rec, rows)}
-        print(json.dumps(s))
-        if a.json:
-            with Path(a.json).open("a") as f:
-                f.write(json.dumps(s) + "\n")
-
+    run_traces(a.models, a.seeds, record, lambda rec: losses(rec, a.margin, a.d_star), summary, a.json, a.rows)
 
 if __name__ == "__main__":
     main()
