@@ -625,3 +625,30 @@ for ref in nmpc_offset_free_view nmpc_schedule; do
       --out $O/vs_$ref \
       --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0, held-out seeds 200-249"
 done
+
+# ---- issue 14, round 3 of the FoV-priced fine-tunes (lead, 2026-12-17 02:39-03:00 UTC; docs/training.md "Round 3";
+# the report rule was fixed before any round-3 run) ----
+# q = 10 (from 6), u = 2, 2M env steps from each round-2 model, two at a time, niced beside CI (fov_finetune above)
+R=results/pure_rl/run_dirs
+for s in 1000 1001 1002 1003; do fov_finetune $s $R/fobr_fov2_s$s/final_model.zip runs/fobr_fov3/fov3_s$s 10.0 2.0; done
+# (run directories copied small to $R/fobr_fov3_s100*)
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov3/fov3_s100{0,1,2,3}/final_model.zip --pool fov3_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/learning_curves_fov3.png \
+    r3_s1000=$R/fobr_fov3_s1000 r3_s1001=$R/fobr_fov3_s1001 r3_s1002=$R/fobr_fov3_s1002 r3_s1003=$R/fobr_fov3_s1003
+# the fresh held-out seeds 400-449 (flown by no policy before), once: the NMPC row (started before the dev eval, not
+# looked at before it), then round 3 (the report row by the rule) and round 2 (a second row fixed before the run)
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli benchmark --policy nmpc \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 400:450 --worlds 8 --threads 1 --out runs/heldout_obstacles_400/nmpc
+P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov3_s$s=$R/fobr_fov3_s$s/final_model.zip"; done
+for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov2_s$s=$R/fobr_fov2_s$s/final_model.zip"; done
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $P \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 400:450 --out runs/heldout_obstacles_400/ppo
+O=results/pure_rl/heldout_obstacles_400
+{ cat runs/heldout_obstacles_400/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_400/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --title "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes, round 3) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 400-449" \
+    --pool ppo_fov3_pooled=ppo_fov3_s1000,ppo_fov3_s1001,ppo_fov3_s1002,ppo_fov3_s1003 \
+    --pool ppo_fov2_pooled=ppo_fov2_s1000,ppo_fov2_s1001,ppo_fov2_s1002,ppo_fov2_s1003
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov3_s --obstacles --json $O/goals.json
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov2_s --obstacles --json $O/goals_round2.json
