@@ -344,15 +344,11 @@ class RTISolver:
             raise RuntimeError(f"{self.stage._native.name}: compiled evaluation returned {flag}")
         self._finite = code != -2.0
         lin = t1 - t0
-        if not self._finite:
-            return StepInfo(QPStatus.NON_FINITE, False, message="non-finite linearisation or state",
-                            times={"feedback": t_end - t1, "qp": 0.0, "linearization": lin, "qp_update": 0.0,
-                                   "preparation": lin})
-        status, iterations, residual, message = backend.report(backend.settle(int(code)), glue.mu_text())
         times = {"feedback": t_end - t1, "qp": t_solved - t_qp, "linearization": lin, "qp_update": 0.0,
-                 "preparation": lin}
-        if finite and accepted:  # the usual step, without _outcome's cases
-            return StepInfo(status, True, iterations, 1, residual, glue.norm, times, message)
+                 "preparation": lin}  # (glue_step leaves t_qp = t_solved where nothing was solved: "qp" 0.0)
+        if not self._finite:
+            return StepInfo(QPStatus.NON_FINITE, False, message="non-finite linearisation or state", times=times)
+        status, iterations, residual, message = backend.report(backend.settle(int(code)), glue.mu_text())
         return self._outcome(status, accepted == 1.0, glue.norm if finite else None, iterations, residual, message,
                              times)
 

@@ -508,20 +508,22 @@ python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear_s --o
 # docs/training.md "Fourth pass"), 24k env steps each (2,400 agent decisions over 8 worlds), two at a time;
 # the runs are kept as results/params/paired_s0 ... paired_s3
 # the offsets one run chooses over a development episode: python results/params/action_trace.py results/params/paired_s0 150
-paired_run() {  # SEED
+paired_run() {  # SEED [ENV] [OUT]: FollowRandom-v0 into runs/fr_s$SEED unless given
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 24000 --seed $1 \
+      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} --timesteps 24000 --seed $1 \
       --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
-      --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress --out runs/fr_s$1
+      --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress \
+      --out ${3:-runs/fr_s$1}
 }
 paired_run 0 & paired_run 1 & wait
 paired_run 2 & paired_run 3 & wait
 # the final table on the held-out seeds 200-299 (untouched by issue 13 until this run): the base and the searched
 # schedule, the four runs two per process, then one report per reference pooling the four training seeds per scenario
-final_eval() {  # OUT POLICY...
+final_eval() {  # OUT POLICY... (the env and seeds: $EVAL_ENV and $EVAL_SEEDS, FollowRandom-v0 200:300 unless set)
   local out=$1; shift
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $(printf -- "--policy %s " "$@") \
-      --env UAVPerception/FollowRandom-v0 --seeds 200:300 --worlds 8 --threads 1 --out runs/$out
+      --env ${EVAL_ENV:-UAVPerception/FollowRandom-v0} --seeds ${EVAL_SEEDS:-200:300} --worlds 8 --threads 1 \
+      --out runs/$out
 }
 final_eval final_fr_ofv nmpc_offset_free_view & final_eval final_fr_sched nmpc_schedule &
 for s in 0 1 2 3; do final_eval final_fr_s$s params_paired_s$s=runs/fr_s$s & done; wait
@@ -598,23 +600,15 @@ python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov_s --obs
 
 # ---- issue 13 section 3, fifth pass: FollowObstaclesRandom-v0 with the fourth pass's recipe unchanged (lead,
 # 2026-12-17 01:12-02:30 UTC, shared 2-core machine, load average 4-10 beside two helpers' jobs) ----
-# four training seeds, the same flags as paired_run above on the other env, all four at once; kept as
+# four training seeds, paired_run above on the other env, all four at once; kept as
 # results/params/fobr_paired_s0 ... fobr_paired_s3
-fobr_paired_run() {  # SEED
-  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 24000 --seed $1 \
-      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
-      --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress --out runs/fobr_s$1
-}
-for s in 0 1 2 3; do fobr_paired_run $s & done; wait
+for s in 0 1 2 3; do paired_run $s UAVPerception/FollowObstaclesRandom-v0 runs/fobr_s$s & done; wait
 # the final table on held-out seeds 200-249 (untouched by issue 13 until this run; 200-299 was planned, the second
 # half was dropped for the session's CPU before any episode of it was flown): base, schedule, the four runs
-fobr_final_eval() {  # OUT POLICY
-  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark --policy $2 \
-      --env UAVPerception/FollowObstaclesRandom-v0 --seeds 200:250 --worlds 8 --threads 1 --out runs/$1
-}
-fobr_final_eval final_fobr_ofv_a nmpc_offset_free_view & fobr_final_eval final_fobr_sched_a nmpc_schedule &
-for s in 0 1 2 3; do fobr_final_eval final_fobr_s${s}_a fobr_params_paired_s$s=runs/fobr_s$s & done; wait
+export EVAL_ENV=UAVPerception/FollowObstaclesRandom-v0 EVAL_SEEDS=200:250
+final_eval final_fobr_ofv_a nmpc_offset_free_view & final_eval final_fobr_sched_a nmpc_schedule &
+for s in 0 1 2 3; do final_eval final_fobr_s${s}_a fobr_params_paired_s$s=runs/fobr_s$s & done; wait
+unset EVAL_ENV EVAL_SEEDS
 O=results/params/final_fobr_200_249
 mkdir -p $O
 { cat runs/final_fobr_ofv_a/episodes.csv; tail -n +2 runs/final_fobr_sched_a/episodes.csv

@@ -185,26 +185,31 @@ class CurriculumConfig:
         """No curriculum: one stage on the id itself with the violation weight ``penalty``."""
         return cls(stage_steps=(0,), difficulties=(1.0,), penalties=(penalty,), survival=survival, **kwargs)
 
+    @staticmethod
+    def _stage_price(prices: tuple[float, ...], stage: int, default: float = 0.0) -> float:
+        """``prices[stage]`` of an optional per-stage price, ``default`` where the tuple is empty."""
+        return float(prices[stage]) if prices else float(default)
+
     def excess_penalty(self, stage: int) -> float:
         """Stage ``stage``'s price of the bounds' relative excess (0 without ``excess_penalties``)."""
-        return float(self.excess_penalties[stage]) if self.excess_penalties else 0.0
+        return self._stage_price(self.excess_penalties, stage)
 
     def proximity_price_at(self, stage: int) -> float:
         """Stage ``stage``'s multiple k of the ``obstacle_proximity`` cost (``proximity_prices[stage]``, else the
         run's ``proximity_price``)."""
-        return float(self.proximity_prices[stage]) if self.proximity_prices else float(self.proximity_price)
+        return self._stage_price(self.proximity_prices, stage, self.proximity_price)
 
     def yaw_rate_price(self, stage: int) -> float:
         """Stage ``stage``'s price y of the relative yaw rate (0 without ``yaw_rate_prices``)."""
-        return float(self.yaw_rate_prices[stage]) if self.yaw_rate_prices else 0.0
+        return self._stage_price(self.yaw_rate_prices, stage)
 
     def clearance_price(self, stage: int) -> float:
         """Stage ``stage``'s price q of the clearance shortfall (0 without ``clearance_prices``)."""
-        return float(self.clearance_prices[stage]) if self.clearance_prices else 0.0
+        return self._stage_price(self.clearance_prices, stage)
 
     def fov_price(self, stage: int) -> float:
         """Stage ``stage``'s price u of the FoV shortfall (0 without ``fov_prices``)."""
-        return float(self.fov_prices[stage]) if self.fov_prices else 0.0
+        return self._stage_price(self.fov_prices, stage)
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
