@@ -488,18 +488,24 @@ python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/
 # the fresh held-out seeds 300-349 (200-299 of this id were seen by the earlier recipes), once, 23:11-23:18 UTC: the
 # final models (q = 4, ppo_clear2_*; the report row) and the q = 2 ones (ppo_clear_*) in one benchmark, the NMPC row
 # above (21:59-22:17 UTC), the same code; their episodes.csv concatenated, one report, the goals of each recipe
-P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_clear2_s$s=$R/fobr_clear2_s$s/final_model.zip"; done
-for s in 1000 1001 1002 1003; do P="$P --policy ppo_clear_s$s=$R/fobr_clear_s$s/final_model.zip"; done
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
-    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 300:350 --out runs/heldout_obstacles_300/ppo
-O=results/pure_rl/heldout_obstacles_300
-{ cat runs/heldout_obstacles_300/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_300/ppo/episodes.csv; } > $O/episodes.csv
-python -m training.cli report --episodes $O/episodes.csv --out $O \
-    --title "Pure RL (lean PPO, yaw- and clearance-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 300-349" \
-    --pool ppo_clear2_pooled=ppo_clear2_s1000,ppo_clear2_s1001,ppo_clear2_s1002,ppo_clear2_s1003 \
-    --pool ppo_clear_pooled=ppo_clear_s1000,ppo_clear_s1001,ppo_clear_s1002,ppo_clear_s1003
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear2_s --obstacles --json $O/goals.json
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_clear_s --obstacles --json $O/goals_q2.json
+heldout_rounds() {  # FIRST:END NAME "TITLE" A B B_GOALS: the rounds A (the report row) and B of four training seeds
+  # each (ppo_A_s*, ppo_B_s* from $R/fobr_A_s*/final_model.zip) in one benchmark, joined to the NMPC row already in
+  # runs/NAME/nmpc; one report pooling each round, the goals of A (goals.json) and of B (B_GOALS) under results/pure_rl/NAME
+  local seeds=$1 name=$2 title=$3 a=$4 b=$5 goals_b=$6 P="" r s
+  for r in $a $b; do for s in 1000 1001 1002 1003; do P="$P --policy ppo_${r}_s$s=$R/fobr_${r}_s$s/final_model.zip"; done; done
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
+      --env UAVPerception/FollowObstaclesRandom-v0 --seeds $seeds --out runs/$name/ppo
+  local O=results/pure_rl/$name
+  { cat runs/$name/nmpc/episodes.csv; tail -n +2 runs/$name/ppo/episodes.csv; } > $O/episodes.csv
+  python -m training.cli report --episodes $O/episodes.csv --out $O --title "$title" \
+      --pool ppo_${a}_pooled=ppo_${a}_s1000,ppo_${a}_s1001,ppo_${a}_s1002,ppo_${a}_s1003 \
+      --pool ppo_${b}_pooled=ppo_${b}_s1000,ppo_${b}_s1001,ppo_${b}_s1002,ppo_${b}_s1003
+  python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_${a}_s --obstacles --json $O/goals.json
+  python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_${b}_s --obstacles --json $O/$goals_b
+}
+heldout_rounds 300:350 heldout_obstacles_300 \
+    "Pure RL (lean PPO, yaw- and clearance-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 300-349" \
+    clear2 clear goals_q2.json
 # ---- issue 13 section 3, fourth pass: the paired-reward runs trained and the final table (lead, 2026-12-16
 # 21:58-00:00 UTC, shared 2-core machine, load average 4-8 from three helpers' jobs) ----
 # (the six benchmarks below were run once more after distance_error_late was added; the rows of the first run equal
@@ -584,18 +590,9 @@ python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_fov/nofov2_s1001/fi
 # the report row fixed on the development seeds (round 2, ppo_fov2_*; docs/training.md says the rule), then the fresh
 # held-out seeds 350-399 once, 02:20-02:28 UTC: round 2 and round 1 (ppo_fov_*, a second row fixed before the run) in
 # one benchmark, the NMPC row above, the same code; their episodes.csv concatenated, one report, the goals of each round
-P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov2_s$s=$R/fobr_fov2_s$s/final_model.zip"; done
-for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov_s$s=$R/fobr_fov_s$s/final_model.zip"; done
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
-    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 350:400 --out runs/heldout_obstacles_350/ppo
-O=results/pure_rl/heldout_obstacles_350
-{ cat runs/heldout_obstacles_350/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_350/ppo/episodes.csv; } > $O/episodes.csv
-python -m training.cli report --episodes $O/episodes.csv --out $O \
-    --title "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 350-399" \
-    --pool ppo_fov2_pooled=ppo_fov2_s1000,ppo_fov2_s1001,ppo_fov2_s1002,ppo_fov2_s1003 \
-    --pool ppo_fov_pooled=ppo_fov_s1000,ppo_fov_s1001,ppo_fov_s1002,ppo_fov_s1003
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov2_s --obstacles --json $O/goals.json
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov_s --obstacles --json $O/goals_round1.json
+heldout_rounds 350:400 heldout_obstacles_350 \
+    "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 350-399" \
+    fov2 fov goals_round1.json
 
 
 # ---- issue 13 section 3, fifth pass: FollowObstaclesRandom-v0 with the fourth pass's recipe unchanged (lead,
@@ -634,15 +631,6 @@ python results/pure_rl/plot_curves.py --episode-steps 800 --out results/pure_rl/
 # looked at before it), then round 3 (the report row by the rule) and round 2 (a second row fixed before the run)
 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli benchmark --policy nmpc \
     --env UAVPerception/FollowObstaclesRandom-v0 --seeds 400:450 --worlds 8 --threads 1 --out runs/heldout_obstacles_400/nmpc
-P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov3_s$s=$R/fobr_fov3_s$s/final_model.zip"; done
-for s in 1000 1001 1002 1003; do P="$P --policy ppo_fov2_s$s=$R/fobr_fov2_s$s/final_model.zip"; done
-OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $P \
-    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 400:450 --out runs/heldout_obstacles_400/ppo
-O=results/pure_rl/heldout_obstacles_400
-{ cat runs/heldout_obstacles_400/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_400/ppo/episodes.csv; } > $O/episodes.csv
-python -m training.cli report --episodes $O/episodes.csv --out $O \
-    --title "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes, round 3) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 400-449" \
-    --pool ppo_fov3_pooled=ppo_fov3_s1000,ppo_fov3_s1001,ppo_fov3_s1002,ppo_fov3_s1003 \
-    --pool ppo_fov2_pooled=ppo_fov2_s1000,ppo_fov2_s1001,ppo_fov2_s1002,ppo_fov2_s1003
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov3_s --obstacles --json $O/goals.json
-python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov2_s --obstacles --json $O/goals_round2.json
+heldout_rounds 400:450 heldout_obstacles_400 \
+    "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes, round 3) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 400-449" \
+    fov3 fov2 goals_round2.json
