@@ -23,6 +23,7 @@ import gc
 import json
 import platform as host
 import time
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
@@ -112,6 +113,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="RiccatiSettings.fast(): the start at mu0 = 0.1 with lam >= 0.1 and step_tol 1e-2")
     parser.add_argument("--warm-qp", action="store_true",
                         help="RiccatiSettings.warm_start: each QP started from the previous one's pairs, shifted")
+    parser.add_argument("--qp-max-iter", type=int, default=None,
+                        help="RiccatiSettings.max_iter: an iteration budget per QP (default 30); a QP stopped there "
+                             "is applied if its primal residual is within RTIOptions.accept_primal_residual")
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--ipopt-every", type=int, default=20, help="IPOPT solve every k-th step")
     parser.add_argument("--seed", type=int, default=0)
@@ -125,6 +129,8 @@ def main(argv=None) -> dict:
     riccati = RiccatiSettings.fast() if args.fast_qp else RiccatiSettings()
     if args.warm_qp:
         riccati = replace(riccati, warm_start=True)
+    if args.qp_max_iter is not None:
+        riccati = replace(riccati, max_iter=args.qp_max_iter)
     policy = NMPCPolicy.from_env(env, config=NMPCConfig(rti=RTIOptions(qp_backend=args.qp_backend, riccati=riccati)),
                                  horizon=args.horizon, kinematic_constraints=args.kinematic)
     ipopt = IpoptOCPSolver(policy.ocp, max_iter=500, tol=1e-6)
@@ -133,6 +139,7 @@ def main(argv=None) -> dict:
     phases: dict[str, list[float]] = {"total": [], "preparation": [], "feedback": [], "linearization": [],
                                       "qp_update": [], "qp": []}
     ipopt_ms, ipopt_ok, qp_iters, python_ms, gc_passes = [], [], [], [], []
+    statuses, rejected, fallbacks = Counter(), 0, Counter()  # the QPs' outcomes (a budget may stop some early)
     python_cpu_ms, step_cpu_ms, qp_cpu_ms = [], [], []  # thread CPU time: robust to other processes on the machine
     timer, qp_timer = compiled_calls(policy)
     collections = [0]  # garbage-collector passes started, to tell gc pauses from slow QPs in the tail
@@ -156,6 +163,9 @@ def main(argv=None) -> dict:
                 if k in li["times"]:
                     phases[k].append(li["times"][k] * 1e3)
             qp_iters.append(li["qp_iterations"])
+            statuses[li["status"]] += 1
+            rejected += not li["accepted"]
+            fallbacks[li["fallback"]] += 1
             python_ms.append((li["times"]["total"] - (timer.seconds - c_before)) * 1e3)
             python_cpu_ms.append((cpu_step - (timer.cpu_seconds - cpu_c_before)) * 1e3)
             step_cpu_ms.append(cpu_step * 1e3)
@@ -190,6 +200,7 @@ def main(argv=None) -> dict:
         "qp_iterations": stats(qp_iters) if qp_iters else {},
         "ipopt": {**stats(ipopt_ms), "success_fraction": float(np.mean(ipopt_ok))},
         "terminated": bool(terminated),
+        "qp_statuses": dict(statuses), "qp_rejected": rejected, "fallbacks": dict(fallbacks),
         # what the slowest 5 % of the steps have that the others do not: more QP iterations, a gc pass
         "tail": {"qp_iterations_slow_mean": float(iters[slow].mean()) if slow.any() else float("nan"),
                  "qp_iterations_mean": float(iters.mean()),
@@ -219,6 +230,7 @@ def main(argv=None) -> dict:
     print(f"steps above p95: QP iterations mean {tail['qp_iterations_slow_mean']:.2f} (all steps "
           f"{tail['qp_iterations_mean']:.2f}); with a gc pass {100 * tail['gc_fraction_slow']:.0f} % (all steps "
           f"{100 * tail['gc_fraction']:.0f} %)")
+    print(f"QP statuses {dict(statuses)}, {rejected} not applied; fallback rungs {dict(fallbacks)}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2))

@@ -634,3 +634,53 @@ OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli benchmar
 heldout_rounds 400:450 heldout_obstacles_400 \
     "Pure RL (lean PPO, yaw-, clearance- and FoV-priced fine-tunes, round 3) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 400-449" \
     fov3 fov2 goals_round2.json
+
+# ---- issue 14, round 4: obstacle contacts as constraint terminations (CaT), from the round-3 models (lead,
+# 2026-12-17 04:10-04:57 UTC, a fresh quiet 2-core machine; docs/training.md "Round 4"; the report rule was fixed
+# before any round-4 model was evaluated; it failed, so no held-out run was made) ----
+cat_finetune() {  # SEED INIT_ZIP OUT P DEPTH STEPS Q: round 3's prices with the clearance price Q and a termination of
+                  # probability P inside d_min (full from DEPTH d_min deep on), STEPS env steps
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps $6 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [$7],
+                     \"clearance_margin\": 0.5, \"fov_prices\": [2.0], \"fov_margin\": 0.5,
+                     \"termination_probabilities\": [$4], \"termination_depth\": $5, \"actor_delay\": 100000}"
+}
+bound_finetune() {  # SEED INIT_ZIP OUT STEPS C W: round 3's prices with the excess price C and the violation weight W
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps $4 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [$6], \"excess_penalties\": [$5],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [10.0],
+                     \"clearance_margin\": 0.5, \"fov_prices\": [2.0], \"fov_margin\": 0.5, \"actor_delay\": 100000}"
+}
+R=results/pure_rl/run_dirs
+# the fresh held-out seeds 450-499: the NMPC row first (04:10-04:16), kept unread in runs/ since the rule failed
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 10 python -m training.cli benchmark --policy nmpc \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 450:500 --worlds 8 --threads 1 --out runs/heldout_obstacles_450/nmpc
+# round 4: p = 0.5, depth 0.1, q = 10, 2M env steps from each round-3 model; the ablation at equal steps on training
+# seed 1002 (the largest development obstacle mean of round 3) with p = 0. (The first s1000 run stopped with NaN
+# actions: its 1024 worlds truncated together, and the reward statistics' update got an empty batch; fixed in
+# RunningNorm.update, then rerun.) Run directories copied small to $R/fobr_cat_s100* and $R/fobr_nocat_s1002.
+for s in 1000 1001 1002 1003; do cat_finetune $s $R/fobr_fov3_s$s/final_model.zip runs/fobr_cat/cat_s$s 0.5 0.1 2000000 10.0; done
+cat_finetune 1002 $R/fobr_fov3_s1002/final_model.zip runs/fobr_cat/nocat_s1002 0.0 0.1 2000000 10.0
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_cat/cat_s100{0,1,2,3}/final_model.zip --pool cat_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_cat/nocat_s1002/final_model.zip --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 $R/fobr_fov3_s100{0,1,2,3}/final_model.zip --pool fov3_here  # printed only
+# the development sweep after the rule failed (training seeds 1002 and 1003, 8M env steps unless said; runs/fobr_sweep):
+# D p = 0; E p = 0.5 depth 0.1 with q = 0; F p = 0.5 depth 0.1 with q = 10; G c = 1; H c = 1, w = 0.2. (A, B, C and the
+# first round-4 runs used a first version of the termination that left the reward unchanged, not kept: their commands
+# were cat_finetune with p = 0.5 / depth 0.1 (A, 8M), p = 1 / depth 0.02 (B 2M, C 8M), q = 10.)
+S=runs/fobr_sweep
+for s in 1002 1003; do
+  cat_finetune $s $R/fobr_fov3_s$s/final_model.zip $S/D_s$s 0.0 0.1 8000000 10.0
+  bound_finetune $s $R/fobr_fov3_s$s/final_model.zip $S/G_s$s 8000000 1.0 0.5
+  bound_finetune $s $R/fobr_fov3_s$s/final_model.zip $S/H_s$s 8000000 1.0 0.2
+done
+cat_finetune 1002 $R/fobr_fov3_s1002/final_model.zip $S/E_s1002 0.5 0.1 8000000 0.0
+cat_finetune 1002 $R/fobr_fov3_s1002/final_model.zip $S/F_s1002 0.5 0.1 8000000 10.0
+python results/pure_rl/dev_eval.py --seeds 100:200 $S/{D,G,H}_s100{2,3}/final_model.zip $S/{E,F}_s1002/final_model.zip \
+    --json results/pure_rl/dev_sweep_cat.jsonl

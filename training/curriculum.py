@@ -61,6 +61,19 @@ more beyond. Inside the exponential the env's ``target_in_view`` term (0 or w_vi
 leaves, and a lost view costs only the share ``1 - exp(-w_view)`` of a step's survival factor; the clearance-priced
 policies that trailed the target climbed 1-2 m above its plane over an episode and lost it through the FoV's lower
 edge (docs/training.md, "Pure RL: the field of view priced from a margin").
+A stage's ``termination_probabilities`` entry ``p`` makes a body inside d_min a constraint *termination*, as in
+CaT (Chane-Sane et al. 2024, "CaT: Constraints as Terminations for Legged Locomotion"): the step ends the episode
+with probability ``delta = p min(1, s_in / depth)``, ``s_in = sum_bodies max(0, d_min - d_l) / d_min`` over the
+target and the obstacles (:func:`termination_probability`; ``depth`` = ``termination_depth``), taken in
+expectation rather than sampled: the world flies on, the step's reward is the expectation
+``(1 - delta) r' - delta termination_penalty`` of the surviving and the terminating step, and the learner discounts
+what follows by ``1 - delta`` (``info["termination_probability"]``, which :func:`~training.lean_ppo.train_lean_ppo`
+folds into its GAE as a termination of that weight). A price costs the same per step wherever the rest of the reward
+stands, so the policy can trade it against the view and the distance terms; a termination costs what the rest of the
+episode was worth. That needs the rest to be worth something: where the prices make the surviving steps negative (a
+clearance price q = 10 inside d_min), a termination cuts a negative future and pays, so the clearance price should
+be 0 beside it (docs/training.md, "Round 4"). The clearance-priced policies kept cutting through d_min toward the
+target in about 11 % of their held-out episodes whatever the clearance price (q = 4, 6, 10: "Round 3").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
@@ -122,6 +135,10 @@ class CurriculumConfig:
             exponential (module docstring); empty: 0 in every stage.
         fov_margin: the margin mu > 0 inside the FoV's edges, in units of the residual over the target distance,
             from which the FoV shortfall grows.
+        termination_probabilities: per stage, the probability p in [0, 1] of the constraint termination of a step
+            with a body inside d_min (:func:`termination_probability`, module docstring); empty: 0 in every stage.
+        termination_depth: the depth inside d_min, as a fraction of it (> 0), at which the termination's
+            probability reaches p.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
     """
@@ -141,6 +158,8 @@ class CurriculumConfig:
     clearance_margin: float = 0.25
     fov_prices: tuple[float, ...] = ()
     fov_margin: float = 0.5
+    termination_probabilities: tuple[float, ...] = ()
+    termination_depth: float = 0.1
     actor_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -157,19 +176,23 @@ class CurriculumConfig:
         if not all(np.isfinite(w) and w >= 0 for w in self.penalties):
             raise ConfigError(f"CurriculumConfig.penalties must be finite and >= 0 (got {self.penalties})")
         # the optional per-stage prices
-        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices", "fov_prices"):
+        for name in ("excess_penalties", "proximity_prices", "yaw_rate_prices", "clearance_prices", "fov_prices",
+                     "termination_probabilities"):
             prices = getattr(self, name)
             if len(prices) not in (0, k):
                 raise ConfigError(f"CurriculumConfig.{name} needs one entry per stage ({k}) or none "
                                   f"(got {len(prices)})")
             if not all(np.isfinite(c) and c >= 0 for c in prices):
                 raise ConfigError(f"CurriculumConfig.{name} must be finite and >= 0 (got {prices})")
+        if not all(p <= 1.0 for p in self.termination_probabilities):
+            raise ConfigError(f"CurriculumConfig.termination_probabilities must lie in [0, 1] "
+                              f"(got {self.termination_probabilities})")
         if self.proximity_prices and self.proximity_price != 0:
             raise ConfigError(f"CurriculumConfig: give proximity_price (one for the run, got {self.proximity_price!r}) "
                               f"or proximity_prices (per stage), not both")
         if isinstance(self.actor_delay, bool) or not isinstance(self.actor_delay, int) or self.actor_delay < 0:
             raise ConfigError(f"CurriculumConfig.actor_delay must be an int >= 0 (got {self.actor_delay!r})")
-        for name in ("alive_bonus", "scale", "clearance_margin", "fov_margin"):
+        for name in ("alive_bonus", "scale", "clearance_margin", "fov_margin", "termination_depth"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"CurriculumConfig.{name} must be finite and > 0 (got {value!r})")
@@ -210,6 +233,10 @@ class CurriculumConfig:
     def fov_price(self, stage: int) -> float:
         """Stage ``stage``'s price u of the FoV shortfall (0 without ``fov_prices``)."""
         return self._stage_price(self.fov_prices, stage)
+
+    def termination_probability_at(self, stage: int) -> float:
+        """Stage ``stage``'s probability p of a constraint termination (0 without ``termination_probabilities``)."""
+        return self._stage_price(self.termination_probabilities, stage)
 
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
@@ -293,6 +320,17 @@ def clearance_shortfall(target_distance: np.ndarray, obstacle_distances: np.ndar
     return (np.maximum(edge - d, 0.0) / (margin * d_min)[:, None]).sum(axis=1)
 
 
+def termination_probability(target_distance: np.ndarray, obstacle_distances: np.ndarray, d_min: np.ndarray,
+                            probability: float, depth: float) -> np.ndarray:
+    """Per world, the constraint termination's probability ``probability * min(1, s_in / depth)`` (CaT), with
+    ``s_in = sum_bodies max(0, d_min - d) / d_min`` over the target distance ``target_distance`` (B,) and the
+    obstacle distances ``obstacle_distances`` (B, L; an empty slot is inf) and the worlds' safety distances
+    ``d_min`` (B,): 0 outside d_min, ``probability`` from ``depth`` d_min inside on."""
+    d = np.column_stack([target_distance, obstacle_distances])
+    inside = (np.maximum(d_min[:, None] - d, 0.0) / d_min[:, None]).sum(axis=1)
+    return probability * np.minimum(inside / depth, 1.0)
+
+
 def fov_shortfall(metrics: np.ndarray, margin: float) -> np.ndarray:
     """Per world, ``sum_{h, v} max(0, g / d + margin) / margin`` from the kernel's metric rows (``WorldBatch.metrics``,
     (METRICS_SIZE, B)): g the larger linear FoV residual of each axis (eq. 4.19, ``M_FOV_H`` and ``M_FOV_V``; <= 0
@@ -329,11 +367,15 @@ class VectorSurvivalReward(NextStepAutoreset):
         clearance_price: this stage's price q >= 0 of the clearance shortfall (:func:`clearance_shortfall`, with
             ``cfg.clearance_margin``).
         fov_price: this stage's price u >= 0 of the FoV shortfall (:func:`fov_shortfall`, with ``cfg.fov_margin``).
+        termination_probability: this stage's probability p in [0, 1] of a constraint termination inside d_min
+            (:func:`termination_probability`, with ``cfg.termination_depth``); > 0 adds
+            ``info["termination_probability"]`` delta (0 in a world's autoreset step) and makes the reward of a step
+            that does not terminate ``(1 - delta) r - delta cfg.termination_penalty``.
     """
 
     def __init__(self, env: VectorEnv, cfg: CurriculumConfig, penalty: float, excess_penalty: float = 0.0,
                  proximity_price: float | None = None, yaw_rate_price: float = 0.0,
-                 clearance_price: float = 0.0, fov_price: float = 0.0) -> None:
+                 clearance_price: float = 0.0, fov_price: float = 0.0, termination_probability: float = 0.0) -> None:
         super().__init__(env)
         proximity_price = cfg.proximity_price if proximity_price is None else proximity_price
         for name, value in (("penalty", penalty), ("excess_penalty", excess_penalty),
@@ -341,6 +383,9 @@ class VectorSurvivalReward(NextStepAutoreset):
                             ("clearance_price", clearance_price), ("fov_price", fov_price)):
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0 (got {value!r})")
+        if not 0.0 <= termination_probability <= 1.0:
+            raise ConfigError(f"termination_probability must lie in [0, 1] (got {termination_probability!r})")
+        self.termination_probability = float(termination_probability)
         self.cfg, self.penalty, self.excess_penalty = cfg, float(penalty), float(excess_penalty)
         self.proximity_price, self.yaw_rate_price = float(proximity_price), float(yaw_rate_price)
         self.clearance_price, self.fov_price = float(clearance_price), float(fov_price)
@@ -368,6 +413,12 @@ class VectorSurvivalReward(NextStepAutoreset):
             new = survival_reward(task, n, terminated, self.penalty, self.cfg, outside)
         else:
             new = reward - self.penalty * n - outside
+        if self.termination_probability > 0:  # the constraint termination in expectation: its reward too
+            delta = np.where(resetting, 0.0, termination_probability(
+                info["target_distance"], info["obstacle_distances"], self._world.world[:, K.W_D_MIN],
+                self.termination_probability, self.cfg.termination_depth))
+            new = np.where(terminated, new, (1.0 - delta) * new - delta * self.cfg.termination_penalty)
+            info["termination_probability"], info["_termination_probability"] = delta, np.ones(self.num_envs, bool)
         new = np.where(resetting, 0.0, new)
         mask = np.ones(self.num_envs, dtype=np.bool_)
         priced = self.penalty * n + outside

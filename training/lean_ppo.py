@@ -103,7 +103,8 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
     if use_curriculum:
         env = VectorSurvivalReward(env, curriculum, curriculum.penalties[stage], curriculum.excess_penalty(stage),
                                    curriculum.proximity_price_at(stage), curriculum.yaw_rate_price(stage),
-                                   curriculum.clearance_price(stage), curriculum.fov_price(stage))
+                                   curriculum.clearance_price(stage), curriculum.fov_price(stage),
+                                   curriculum.termination_probability_at(stage))
     elif not evaluation and lean.violation_penalty > 0:
         env = VectorViolationPenalty(env, lean.violation_penalty)
     return env
@@ -135,8 +136,12 @@ class RunningNorm(nn.Module):
 
     @torch.no_grad()
     def update(self, x: torch.Tensor) -> None:
+        """Fold the rows of ``x`` (n, size) into the statistics; an empty batch (every world in its autoreset step,
+        as after a fleet that started together truncates together) leaves them as they are."""
         x = x.to(torch.float64)
         n = x.shape[0]
+        if n == 0:
+            return
         mean, var = x.mean(0), x.var(0, unbiased=False)
         delta, total = mean - self.mean, self.count + n
         self.mean += delta * n / total
@@ -367,7 +372,9 @@ def gae(rewards: torch.Tensor, values: torch.Tensor, next_value: torch.Tensor, t
 
     Step t's successor is the observation step t returned (the episode's true last one when it ended),
     whose value is ``values[t + 1]`` (``next_value`` after the last step): a terminated step does not
-    bootstrap, a truncated one does, and an ended episode's chain stops there.
+    bootstrap, a truncated one does, and an ended episode's chain stops there. ``terminated`` and ``done`` may
+    be probabilities in [0, 1] (a constraint termination taken in expectation, CaT): the bootstrap and the
+    chain are then weighted by ``1 - terminated[t]`` and ``1 - done[t]``.
     """
     adv = torch.zeros_like(rewards)
     last = torch.zeros_like(next_value)
@@ -502,8 +509,13 @@ def train_lean_ppo(cfg: TrainConfig, *, max_seconds: float | None = None,
                 ret[torch.from_numpy(done)] = 0.0
                 r = (r / torch.sqrt(ret_rms.var + 1e-8)).clamp(-10.0, 10.0)
             buf.rewards[t] = r
-            buf.terminated[t] = torch.from_numpy(terminated)
-            buf.done[t] = torch.from_numpy(done)
+            if "termination_probability" in info:  # a constraint termination of that weight (CaT, in expectation)
+                soft = info["termination_probability"]
+                buf.terminated[t] = torch.from_numpy(np.maximum(terminated, soft))
+                buf.done[t] = torch.from_numpy(np.maximum(done, soft))
+            else:
+                buf.terminated[t] = torch.from_numpy(terminated)
+                buf.done[t] = torch.from_numpy(done)
             obs, priv = torch.from_numpy(obs_np), torch.from_numpy(info["privileged"])
             valid = ~torch.from_numpy(done)
             timings.policy += t1 - t0 + time.perf_counter() - t2

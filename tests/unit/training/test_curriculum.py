@@ -22,6 +22,7 @@ from training.curriculum import (
     fov_shortfall,
     scaled_env_kwargs,
     survival_reward,
+    termination_probability,
 )
 from uav_perception_env import kernels as K
 from uav_perception_env.errors import ConfigError
@@ -177,6 +178,64 @@ def test_clearance_price_enters_outside_the_exponential(monkeypatch):
     assert priced_steps > 0
 
 
+def test_termination_probability_values_on_constructed_distances():
+    """0 outside d_min, p s_in / depth inside (s_in the summed depth over d_min of the target and the obstacles),
+    capped at p; each world its own d_min; an empty slot (inf) counts nothing."""
+    d_min = np.array([1.0, 1.0, 1.0, 0.5, 1.0])
+    target = np.array([1.5, 1.0, 0.98, 0.45, 0.99])
+    obstacles = np.array([[np.inf, 1.01], [0.95, np.inf], [0.97, np.inf], [0.6, np.inf], [0.99, 0.2]])
+    # world 0: outside; world 1: the target at d_min (0), an obstacle 5 % inside (half of depth 0.1);
+    # world 2: 2 % + 3 % inside; world 3 (d_min 0.5): the target 10 % inside; world 4: far inside (the cap)
+    np.testing.assert_allclose(termination_probability(target, obstacles, d_min, 0.8, 0.1),
+                               [0.0, 0.4, 0.4, 0.8, 0.8])
+    np.testing.assert_allclose(termination_probability(target, obstacles, d_min, 1.0, 0.5), [0, 0.1, 0.1, 0.2, 1.0])
+    assert termination_probability(np.array([0.5]), np.zeros((1, 0)), np.ones(1), 0.0, 0.1)[0] == 0.0
+
+
+def test_termination_probability_is_reported_and_the_reward_is_its_expectation():
+    """In the wrapper a stage's termination probability p adds info["termination_probability"] delta = p min(1,
+    s_in / depth) from the info distances and the worlds' d_min (0 in an autoreset step), and a step that does not
+    terminate pays (1 - delta) r - delta termination_penalty, r the reward the prices alone make, on
+    FollowObstaclesRandom-v0 worlds whose vehicles start 0.8-1.1 d_min from the target."""
+    env_id, n, q, p, depth = "UAVPerception/FollowObstaclesRandom-v0", 8, 1.5, 0.6, 0.1
+    rewards, deltas, ends = {}, [], []
+    for prob in (0.0, p):
+        base = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+        cur = CurriculumConfig.flat(0.3, clearance_prices=(q,), clearance_margin=0.5, termination_probabilities=(prob,),
+                                    termination_depth=depth)
+        assert cur.termination_probability_at(0) == prob
+        env = VectorSurvivalReward(base, cur, 0.3, clearance_price=q,
+                                   termination_probability=cur.termination_probability_at(0))
+        env.reset(seed=7)
+        world = base._world
+        rel = world.layout.unpack(world.obs)["target_rel_position"].astype(np.float64)
+        wanted = np.linspace(0.8, 1.1, n) * world.world[:, K.W_D_MIN]
+        world.state[:, 0:3] += rel * (1 - wanted / np.linalg.norm(rel, axis=1))[:, None]
+        previous_done, inside, out = np.zeros(n, dtype=bool), 0, []
+        for _ in range(30):
+            _, r, terminated, truncated, info = env.step(np.zeros((n, 4), dtype=np.float32))
+            out.append(r)
+            if prob == 0.0:
+                assert "termination_probability" not in info
+            else:
+                d_min = world.world[:, K.W_D_MIN]
+                d = np.column_stack([info["target_distance"], info["obstacle_distances"]])
+                s_in = np.sum(np.maximum(d_min[:, None] - d, 0) / d_min[:, None], axis=1)
+                expected = np.where(previous_done, 0.0, p * np.minimum(s_in / depth, 1.0))
+                np.testing.assert_allclose(info["termination_probability"], expected, rtol=1e-12)
+                inside += int((expected > 0).sum())
+                deltas.append(expected)
+                ends.append(terminated)
+            previous_done = terminated | truncated
+        rewards[prob] = np.array(out)
+        if prob > 0:
+            assert inside > 0
+    delta, ended = np.array(deltas), np.array(ends)
+    expected = np.where(ended, rewards[0.0], (1 - delta) * rewards[0.0] - delta * cur.termination_penalty)
+    np.testing.assert_allclose(rewards[p], expected, rtol=1e-12, atol=1e-12)
+    assert np.any(delta > 0) and np.all(rewards[p][delta > 0] < rewards[0.0][delta > 0])
+
+
 def test_fov_shortfall_values_on_constructed_metrics():
     """0 while both axes' residuals are more than mu d inside, 1 per axis at its edge, linear in g / d, summed over
     the two axes; each world its own target distance."""
@@ -275,7 +334,8 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_pat
     price k (``proximity_prices``), yaw-rate price y (``yaw_rate_prices``) and FoV price u (``fov_prices``), 0 until
     the stage that switches them on."""
     built = _record_training_envs(monkeypatch, lambda env: (env.excess_penalty, env.proximity_price,
-                                                            env.yaw_rate_price, env.fov_price))
+                                                            env.yaw_rate_price, env.fov_price,
+                                                            env.termination_probability))
     worlds, steps = 4, 8
     per_update = worlds * steps
     cfg = default_config("lean_ppo", ENV_ID, total_timesteps=4 * per_update, seed=3, eval_freq=0,
@@ -284,9 +344,9 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_pat
     cur = CurriculumConfig(stage_steps=(0, per_update, 2 * per_update), difficulties=(0.0, 1.0, 1.0),
                            penalties=(0.1, 0.5, 0.5), excess_penalties=(0.0, 2.0, 4.0),
                            proximity_prices=(0.0, 0.0, 1.0), yaw_rate_prices=(0.0, 0.5, 0.5),
-                           fov_prices=(0.0, 0.0, 0.8))
+                           fov_prices=(0.0, 0.0, 0.8), termination_probabilities=(0.0, 0.5, 1.0))
     lean_ppo.train_lean_ppo(cfg, curriculum=cur)
-    assert built == [(0, 0.0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5, 0.0), (2, 4.0, 1.0, 0.5, 0.8)]
+    assert built == [(0, 0.0, 0.0, 0.0, 0.0, 0.0), (1, 2.0, 0.0, 0.5, 0.0, 0.5), (2, 4.0, 1.0, 0.5, 0.8, 1.0)]
     assert [cur.proximity_price_at(i) for i in range(3)] == [0.0, 0.0, 1.0]
     assert CurriculumConfig.flat(0.5, proximity_price=0.3).proximity_price_at(0) == 0.3
     assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
@@ -316,6 +376,10 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_pat
     ({"fov_margin": float("inf")}, "fov_margin"),
     ({"clearance_margin": 0.0}, "clearance_margin"),
     ({"clearance_margin": float("nan")}, "clearance_margin"),
+    ({"termination_probabilities": (0.5,)}, "termination_probabilities needs one entry per stage"),
+    ({"termination_probabilities": (0.0, 0.0, 0.5, 1.5)}, r"termination_probabilities must lie in \[0, 1\]"),
+    ({"termination_probabilities": (0.0, 0.0, -0.1, 1.0)}, "termination_probabilities must be finite"),
+    ({"termination_depth": 0.0}, "termination_depth"),
     ({"actor_delay": -1}, "actor_delay"),
     ({"actor_delay": 2.5}, "actor_delay"),
 ])

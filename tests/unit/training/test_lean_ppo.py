@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+import training.lean_ppo as lean_ppo
 from controllers.disturbance import DisturbanceObserver
 from training.agents import make_policy
 from training.cli import main as cli_main
@@ -112,6 +113,56 @@ def test_gae_equals_the_written_out_sum_with_terminations_and_truncations():
                                atol=1e-12)
 
 
+def test_a_termination_of_probability_p_is_the_p_mixture_of_ending_and_flying_on():
+    """A constraint termination taken in expectation (CaT): GAE with terminated = done = p at one step equals
+    p GAE(the episode ends there) + (1 - p) GAE(it flies on) at every step up to it, and leaves the steps after it
+    as they are (the advantage is linear in the weight 1 - p that the bootstrap and the chain carry there)."""
+    rng = np.random.default_rng(8)
+    t_steps, n, s, p = 9, 4, 5, 0.3
+    rewards, values, next_value = rng.normal(size=(t_steps, n)), rng.normal(size=(t_steps, n)), rng.normal(size=n)
+    flying, ending = np.zeros((t_steps, n)), np.zeros((t_steps, n))
+    ending[s] = 1.0
+    soft = flying.copy()
+    soft[s] = p
+    tensors = [torch.tensor(a) for a in (rewards, values, next_value)]
+    got = gae(*tensors, torch.tensor(soft), torch.tensor(soft), 0.95, 0.9).numpy()
+    end = gae(*tensors, torch.tensor(ending), torch.tensor(ending), 0.95, 0.9).numpy()
+    fly = gae(*tensors, torch.tensor(flying), torch.tensor(flying), 0.95, 0.9).numpy()
+    np.testing.assert_allclose(got, p * end + (1 - p) * fly, atol=1e-12)
+    np.testing.assert_allclose(got[s + 1:], fly[s + 1:], atol=1e-12)
+    assert np.all(np.abs(end[: s + 1] - fly[: s + 1]) > 1e-6)  # the mixture is not trivially one of them
+
+
+def test_the_loop_folds_the_termination_probability_into_its_gae(tmp_path, monkeypatch):
+    """With ``info["termination_probability"]`` from the training env, the rollout's terminated and done entries the
+    GAE receives are max(env flag, probability): the probability on surviving steps, 1 where the env ended."""
+    import training.curriculum as curriculum_module
+
+    original_step = curriculum_module.VectorSurvivalReward.step
+
+    def step_with_probability(self, actions):
+        obs, reward, terminated, truncated, info = original_step(self, actions)
+        info["termination_probability"] = np.full(self.num_envs, 0.25)
+        return obs, reward, terminated, truncated, info
+
+    monkeypatch.setattr(curriculum_module.VectorSurvivalReward, "step", step_with_probability)
+    seen = []
+    original_gae = lean_ppo.gae
+
+    def recording_gae(rewards, values, next_value, terminated, done, gamma, lam):
+        seen.append((terminated.clone(), done.clone()))
+        return original_gae(rewards, values, next_value, terminated, done, gamma, lam)
+
+    monkeypatch.setattr(lean_ppo, "gae", recording_gae)
+    cfg = tiny_lean_config(tmp_path / "run", eval_freq=0, total_timesteps=2 * 32 * 8)
+    lean_ppo.train_lean_ppo(cfg, curriculum=CurriculumConfig.flat(0.1))
+    assert len(seen) == 2
+    for terminated, done in seen:
+        assert set(np.unique(terminated.numpy())) <= {0.25, 1.0} and set(np.unique(done.numpy())) <= {0.25, 1.0}
+        assert np.all(done.numpy() >= terminated.numpy())
+        assert (terminated.numpy() == 0.25).mean() > 0.5
+
+
 def test_running_norm_equals_the_statistics_of_all_batches_and_log_prob_the_gaussian():
     rng = np.random.default_rng(6)
     batches = [rng.normal(3.0, 2.0, size=(m, 4)) for m in (5, 17, 40)]
@@ -124,6 +175,23 @@ def test_running_norm_equals_the_statistics_of_all_batches_and_log_prob_the_gaus
     mean, log_std, a = torch.randn(6, 4), torch.randn(4) * 0.3, torch.randn(6, 4)
     expected = torch.distributions.Normal(mean, log_std.exp()).log_prob(a).sum(1)
     torch.testing.assert_close(gaussian_log_prob(mean, log_std, a), expected)
+
+
+def test_a_fleet_that_truncates_together_keeps_finite_statistics(tmp_path):
+    """Worlds reset together and never crashing truncate at the same step, so the next step has no valid world: the
+    reward statistics' update gets an empty batch and must leave them finite (it made them NaN, then the actions)."""
+    norm = RunningNorm(2)
+    norm.update(torch.tensor([[1.0, 2.0], [3.0, 2.0]]))
+    before = [t.clone() for t in (norm.mean, norm.var, norm.count)]
+    norm.update(torch.zeros(0, 2))
+    for old, new in zip(before, (norm.mean, norm.var, norm.count), strict=True):
+        torch.testing.assert_close(new, old)
+    cfg = tiny_lean_config(tmp_path / "run", eval_freq=0, total_timesteps=3 * 4 * 8, env__n_envs=4,
+                           env__max_episode_steps=4)
+    train_lean_ppo(cfg)
+    agent = load_agent(tmp_path / "run" / "final_model.zip")
+    assert all(torch.isfinite(p).all() for p in agent.parameters())
+    assert all(torch.isfinite(b).all() for b in agent.buffers())
 
 
 def tiny_lean_config(out, **overrides) -> TrainConfig:

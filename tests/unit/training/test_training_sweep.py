@@ -53,13 +53,15 @@ def test_bad_sweep_input(tmp_path):
 
 @pytest.fixture
 def ray_cluster():
-    """A one-node Ray cluster with 2 CPUs (``ray start --head``), stopped afterwards; yields its address."""
+    """A one-node Ray cluster with 2 CPUs (``ray start --head``) on the loopback interface, stopped afterwards; yields
+    its address. Without ``--node-ip-address`` the head registers the machine's first interface address, which a
+    sandboxed machine may not route to itself (the driver then waits for it forever)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     ray_cli = Path(sys.executable).with_name("ray")
-    head = subprocess.Popen([str(ray_cli), "start", "--head", f"--port={port}", "--num-cpus=2",
-                             "--include-dashboard=false", "--disable-usage-stats", "--block"],
+    head = subprocess.Popen([str(ray_cli), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
+                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", "--block"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         yield f"127.0.0.1:{port}"
