@@ -514,9 +514,9 @@ heldout_rounds 300:350 heldout_obstacles_300 \
 # docs/training.md "Fourth pass"), 24k env steps each (2,400 agent decisions over 8 worlds), two at a time;
 # the runs are kept as results/params/paired_s0 ... paired_s3
 # the offsets one run chooses over a development episode: python results/params/action_trace.py results/params/paired_s0 150
-paired_run() {  # SEED [ENV] [OUT]: FollowRandom-v0 into runs/fr_s$SEED unless given
+paired_run() {  # SEED [ENV] [OUT] [ENV_KWARGS_JSON]: FollowRandom-v0 into runs/fr_s$SEED unless given
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} --timesteps 24000 --seed $1 \
+      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} ${4:+--env-kwargs "$4"} --timesteps 24000 --seed $1 \
       --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
       --set params.action=offset --set params.violation_price=10 --set checkpoint_freq=0 --no-progress \
       --out ${3:-runs/fr_s$1}
@@ -525,10 +525,12 @@ paired_run 0 & paired_run 1 & wait
 paired_run 2 & paired_run 3 & wait
 # the final table on the held-out seeds 200-299 (untouched by issue 13 until this run): the base and the searched
 # schedule, the four runs two per process, then one report per reference pooling the four training seeds per scenario
-final_eval() {  # OUT POLICY... (the env and seeds: $EVAL_ENV and $EVAL_SEEDS, FollowRandom-v0 200:300 unless set)
+final_eval() {  # OUT POLICY... (the env, seeds and env kwargs: $EVAL_ENV, $EVAL_SEEDS, $EVAL_KWARGS; FollowRandom-v0
+                # 200:300 and none unless set)
   local out=$1; shift
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli benchmark $(printf -- "--policy %s " "$@") \
-      --env ${EVAL_ENV:-UAVPerception/FollowRandom-v0} --seeds ${EVAL_SEEDS:-200:300} --worlds 8 --threads 1 \
+      --env ${EVAL_ENV:-UAVPerception/FollowRandom-v0} ${EVAL_KWARGS:+--env-kwargs "$EVAL_KWARGS"} \
+      --seeds ${EVAL_SEEDS:-200:300} --worlds 8 --threads 1 \
       --out runs/$out
 }
 final_eval final_fr_ofv nmpc_offset_free_view & final_eval final_fr_sched nmpc_schedule &
@@ -684,3 +686,27 @@ cat_finetune 1002 $R/fobr_fov3_s1002/final_model.zip $S/E_s1002 0.5 0.1 8000000 
 cat_finetune 1002 $R/fobr_fov3_s1002/final_model.zip $S/F_s1002 0.5 0.1 8000000 10.0
 python results/pure_rl/dev_eval.py --seeds 100:200 $S/{D,G,H}_s100{2,3}/final_model.zip $S/{E,F}_s1002/final_model.zip \
     --json results/pure_rl/dev_sweep_cat.jsonl
+
+# ---- issue 13 section 5, the sensing="camera" table: the fourth pass's recipe unchanged on FollowRandom-v0 with the
+# camera sensor (lead, 2026-12-17 05:34 UTC-, the fresh quiet 2-core machine; docs/training.md "Sixth pass") ----
+# the recipe and the report set (seeds 200-249 with the camera, flown before only by the NMPC variants of issue 11's
+# sensing benchmark) fixed before any run; no development evaluation, no selection; kept as results/params/cam_paired_s*
+# paired_run and final_eval above, with the camera's env kwargs
+CAM='{"sensing": "camera"}'
+paired_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_s0 "$CAM" & paired_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_s1 "$CAM"; wait
+paired_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_s2 "$CAM" & paired_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_s3 "$CAM"; wait
+export EVAL_SEEDS=200:250 EVAL_KWARGS="$CAM"
+final_eval final_cam_ofv nmpc_offset_free_view & final_eval final_cam_sched nmpc_schedule; wait
+final_eval final_cam_s0 params_paired_cam_s0=runs/fr_cam_s0 & final_eval final_cam_s1 params_paired_cam_s1=runs/fr_cam_s1; wait
+final_eval final_cam_s2 params_paired_cam_s2=runs/fr_cam_s2 & final_eval final_cam_s3 params_paired_cam_s3=runs/fr_cam_s3; wait
+unset EVAL_SEEDS EVAL_KWARGS
+O=results/params/final_cam_200_249
+mkdir -p $O
+{ cat runs/final_cam_ofv/episodes.csv; tail -n +2 runs/final_cam_sched/episodes.csv
+  for s in 0 1 2 3; do tail -n +2 runs/final_cam_s$s/episodes.csv; done; } > $O/episodes.csv
+for ref in nmpc_offset_free_view nmpc_schedule; do
+  python -m training.cli report --episodes $O/episodes.csv --reference $ref \
+      --pool params_paired_cam=params_paired_cam_s0,params_paired_cam_s1,params_paired_cam_s2,params_paired_cam_s3 \
+      --out $O/vs_$ref \
+      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0 with sensing=camera, held-out seeds 200-249"
+done
