@@ -710,3 +710,23 @@ for ref in nmpc_offset_free_view nmpc_schedule; do
       --out $O/vs_$ref \
       --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0 with sensing=camera, held-out seeds 200-249"
 done
+# the same on FollowObstaclesRandom-v0 with the camera (05:53-06:2x UTC; the first pair niced beside the CI run), kept
+# as results/params/fobr_cam_paired_s*; the table on seeds 200-249 with the camera
+E=UAVPerception/FollowObstaclesRandom-v0
+paired_run 0 $E runs/fobr_cam_s0 "$CAM" & paired_run 1 $E runs/fobr_cam_s1 "$CAM"; wait
+paired_run 2 $E runs/fobr_cam_s2 "$CAM" & paired_run 3 $E runs/fobr_cam_s3 "$CAM"; wait
+export EVAL_ENV=$E EVAL_SEEDS=200:250 EVAL_KWARGS="$CAM"
+final_eval final_fobr_cam_ofv nmpc_offset_free_view & final_eval final_fobr_cam_sched nmpc_schedule; wait
+final_eval final_fobr_cam_s0 fobr_params_paired_cam_s0=runs/fobr_cam_s0 & final_eval final_fobr_cam_s1 fobr_params_paired_cam_s1=runs/fobr_cam_s1; wait
+final_eval final_fobr_cam_s2 fobr_params_paired_cam_s2=runs/fobr_cam_s2 & final_eval final_fobr_cam_s3 fobr_params_paired_cam_s3=runs/fobr_cam_s3; wait
+unset EVAL_ENV EVAL_SEEDS EVAL_KWARGS
+O=results/params/final_fobr_cam_200_249
+mkdir -p $O
+{ cat runs/final_fobr_cam_ofv/episodes.csv; tail -n +2 runs/final_fobr_cam_sched/episodes.csv
+  for s in 0 1 2 3; do tail -n +2 runs/final_fobr_cam_s$s/episodes.csv; done; } > $O/episodes.csv
+P=fobr_params_paired_cam
+for ref in nmpc_offset_free_view nmpc_schedule; do
+  python -m training.cli report --episodes $O/episodes.csv --reference $ref --pool $P=${P}_s0,${P}_s1,${P}_s2,${P}_s3 \
+      --out $O/vs_$ref \
+      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0 with sensing=camera, held-out seeds 200-249"
+done
