@@ -68,12 +68,14 @@ target and the obstacles (:func:`termination_probability`; ``depth`` = ``termina
 expectation rather than sampled: the world flies on, the step's reward is the expectation
 ``(1 - delta) r' - delta termination_penalty`` of the surviving and the terminating step, and the learner discounts
 what follows by ``1 - delta`` (``info["termination_probability"]``, which :func:`~training.lean_ppo.train_lean_ppo`
-folds into its GAE as a termination of that weight). A price costs the same per step wherever the rest of the reward
-stands, so the policy can trade it against the view and the distance terms; a termination costs what the rest of the
-episode was worth. That needs the rest to be worth something: where the prices make the surviving steps negative (a
-clearance price q = 10 inside d_min), a termination cuts a negative future and pays, so the clearance price should
-be 0 beside it (docs/training.md, "Round 4"). The clearance-priced policies kept cutting through d_min toward the
-target in about 11 % of their held-out episodes whatever the clearance price (q = 4, 6, 10: "Round 3").
+folds into its GAE as a termination of that weight). The idea: a price costs the same per step wherever the rest of
+the reward stands, so the policy can trade it against the view and the distance terms, while a termination costs what
+the rest of the episode was worth. Measured on FollowObstaclesRandom-v0 (docs/training.md, "Round 4") it raised the
+obstacle violations, with the clearance price beside it and more without: the weight ``1 - delta`` on what follows
+the entry also discounts the price that accumulates over the rest of a violation, so ending there costs less than
+staying did. It is kept as an option with that measurement; the clearance-priced policies it was tried on kept
+cutting through d_min toward the target in about 11 % of their held-out episodes whatever the clearance price (q = 4,
+6, 10: "Round 3").
 A surviving step can then pay less than zero; the price is meant to be ramped on after the policy flies (the
 anchor ramps its penalties after hovering is learnt): by fine-tuning a flying run, or in one run from scratch by
 stages whose ``excess_penalties`` and ``proximity_prices`` are 0 until the policy flies.
