@@ -535,15 +535,19 @@ final_eval() {  # OUT POLICY... (the env, seeds and env kwargs: $EVAL_ENV, $EVAL
 }
 final_eval final_fr_ofv nmpc_offset_free_view & final_eval final_fr_sched nmpc_schedule &
 for s in 0 1 2 3; do final_eval final_fr_s$s params_paired_s$s=runs/fr_s$s & done; wait
-mkdir -p results/params/final_200_299
-{ cat runs/final_fr_ofv/episodes.csv; tail -n +2 runs/final_fr_sched/episodes.csv
-  for s in 0 1 2 3; do tail -n +2 runs/final_fr_s$s/episodes.csv; done; } > results/params/final_200_299/episodes.csv
-for ref in nmpc_offset_free_view nmpc_schedule; do
-  python -m training.cli report --episodes results/params/final_200_299/episodes.csv --reference $ref \
-      --pool params_paired=params_paired_s0,params_paired_s1,params_paired_s2,params_paired_s3 \
-      --out results/params/final_200_299/vs_$ref \
-      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299"
-done
+final_tables() {  # O POOL "TITLE" FIRST_RUN RUN...: the runs' episodes.csv joined (the first with its header) into
+  # $O/episodes.csv, then one report per reference (the base, the schedule) pooling POOL's training seeds 0-3
+  local O=$1 P=$2 title=$3 first=$4 r; shift 4
+  mkdir -p $O
+  { cat runs/$first/episodes.csv; for r in "$@"; do tail -n +2 runs/$r/episodes.csv; done; } > $O/episodes.csv
+  for ref in nmpc_offset_free_view nmpc_schedule; do
+    python -m training.cli report --episodes $O/episodes.csv --reference $ref \
+        --pool $P=${P}_s0,${P}_s1,${P}_s2,${P}_s3 --out $O/vs_$ref --title "$title"
+  done
+}
+final_tables results/params/final_200_299 params_paired \
+    "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299" \
+    final_fr_ofv final_fr_sched final_fr_s{0,1,2,3}
 # ---- issue 14, the field of view priced from a margin (docs/training.md "Pure RL: the field of view priced from a
 # margin"; helper purerl6, 2026-12-17 01:12- UTC, shared 2-core machine beside the lead's NMPC-in-the-loop SAC runs,
 # load average 4-9; every job niced, one thread, one heavy job at a time) ----
@@ -608,16 +612,9 @@ export EVAL_ENV=UAVPerception/FollowObstaclesRandom-v0 EVAL_SEEDS=200:250
 final_eval final_fobr_ofv_a nmpc_offset_free_view & final_eval final_fobr_sched_a nmpc_schedule &
 for s in 0 1 2 3; do final_eval final_fobr_s${s}_a fobr_params_paired_s$s=runs/fobr_s$s & done; wait
 unset EVAL_ENV EVAL_SEEDS
-O=results/params/final_fobr_200_249
-mkdir -p $O
-{ cat runs/final_fobr_ofv_a/episodes.csv; tail -n +2 runs/final_fobr_sched_a/episodes.csv
-  for s in 0 1 2 3; do tail -n +2 runs/final_fobr_s${s}_a/episodes.csv; done; } > $O/episodes.csv
-for ref in nmpc_offset_free_view nmpc_schedule; do
-  python -m training.cli report --episodes $O/episodes.csv --reference $ref \
-      --pool fobr_params_paired=fobr_params_paired_s0,fobr_params_paired_s1,fobr_params_paired_s2,fobr_params_paired_s3 \
-      --out $O/vs_$ref \
-      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0, held-out seeds 200-249"
-done
+final_tables results/params/final_fobr_200_249 fobr_params_paired \
+    "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0, held-out seeds 200-249" \
+    final_fobr_ofv_a final_fobr_sched_a final_fobr_s{0,1,2,3}_a
 
 # ---- issue 14, round 3 of the FoV-priced fine-tunes (lead, 2026-12-17 02:39-03:00 UTC; docs/training.md "Round 3";
 # the report rule was fixed before any round-3 run) ----
@@ -700,16 +697,9 @@ final_eval final_cam_ofv nmpc_offset_free_view & final_eval final_cam_sched nmpc
 final_eval final_cam_s0 params_paired_cam_s0=runs/fr_cam_s0 & final_eval final_cam_s1 params_paired_cam_s1=runs/fr_cam_s1; wait
 final_eval final_cam_s2 params_paired_cam_s2=runs/fr_cam_s2 & final_eval final_cam_s3 params_paired_cam_s3=runs/fr_cam_s3; wait
 unset EVAL_SEEDS EVAL_KWARGS
-O=results/params/final_cam_200_249
-mkdir -p $O
-{ cat runs/final_cam_ofv/episodes.csv; tail -n +2 runs/final_cam_sched/episodes.csv
-  for s in 0 1 2 3; do tail -n +2 runs/final_cam_s$s/episodes.csv; done; } > $O/episodes.csv
-for ref in nmpc_offset_free_view nmpc_schedule; do
-  python -m training.cli report --episodes $O/episodes.csv --reference $ref \
-      --pool params_paired_cam=params_paired_cam_s0,params_paired_cam_s1,params_paired_cam_s2,params_paired_cam_s3 \
-      --out $O/vs_$ref \
-      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0 with sensing=camera, held-out seeds 200-249"
-done
+final_tables results/params/final_cam_200_249 params_paired_cam \
+    "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0 with sensing=camera, held-out seeds 200-249" \
+    final_cam_ofv final_cam_sched final_cam_s{0,1,2,3}
 # the same on FollowObstaclesRandom-v0 with the camera (05:53-06:2x UTC; the first pair niced beside the CI run), kept
 # as results/params/fobr_cam_paired_s*; the table on seeds 200-249 with the camera
 E=UAVPerception/FollowObstaclesRandom-v0
@@ -720,13 +710,6 @@ final_eval final_fobr_cam_ofv nmpc_offset_free_view & final_eval final_fobr_cam_
 final_eval final_fobr_cam_s0 fobr_params_paired_cam_s0=runs/fobr_cam_s0 & final_eval final_fobr_cam_s1 fobr_params_paired_cam_s1=runs/fobr_cam_s1; wait
 final_eval final_fobr_cam_s2 fobr_params_paired_cam_s2=runs/fobr_cam_s2 & final_eval final_fobr_cam_s3 fobr_params_paired_cam_s3=runs/fobr_cam_s3; wait
 unset EVAL_ENV EVAL_SEEDS EVAL_KWARGS
-O=results/params/final_fobr_cam_200_249
-mkdir -p $O
-{ cat runs/final_fobr_cam_ofv/episodes.csv; tail -n +2 runs/final_fobr_cam_sched/episodes.csv
-  for s in 0 1 2 3; do tail -n +2 runs/final_fobr_cam_s$s/episodes.csv; done; } > $O/episodes.csv
-P=fobr_params_paired_cam
-for ref in nmpc_offset_free_view nmpc_schedule; do
-  python -m training.cli report --episodes $O/episodes.csv --reference $ref --pool $P=${P}_s0,${P}_s1,${P}_s2,${P}_s3 \
-      --out $O/vs_$ref \
-      --title "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0 with sensing=camera, held-out seeds 200-249"
-done
+final_tables results/params/final_fobr_cam_200_249 fobr_params_paired_cam \
+    "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0 with sensing=camera, held-out seeds 200-249" \
+    final_fobr_cam_ofv final_fobr_cam_sched final_fobr_cam_s{0,1,2,3}
