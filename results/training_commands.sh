@@ -713,3 +713,81 @@ unset EVAL_ENV EVAL_SEEDS EVAL_KWARGS
 final_tables results/params/final_fobr_cam_200_249 fobr_params_paired_cam \
     "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0 with sensing=camera, held-out seeds 200-249" \
     final_fobr_cam_ofv final_fobr_cam_sched final_fobr_cam_s{0,1,2,3}
+
+# ---- issue 14, round 5: the crowded training layout (lead, 2026-12-17 06:48 UTC-, the fast quiet 2-core machine) ----
+# Report rule fixed at 06:48 UTC before any round-5 run: round 5 (every training episode with four obstacles,
+# CurriculumConfig.obstacle_counts = [[4, 4]], round 3's prices, 4M env steps from each round-3 model) becomes the
+# report row if on the development seeds 100-199, four training seeds pooled, its obstacle-violation mean is below
+# both round 3's re-evaluated here and the equal-steps ablation's (the same fine-tune on the id's layout, 1-4
+# obstacles), its in-view IQM is at least 0.92 and its early-end fraction at most 0.03; then the fresh seeds 450-499
+# once (the NMPC row flown at 04:10, not read), round 3 and the ablation as rows fixed in advance; otherwise none.
+crowd_finetune() {  # SEED INIT_ZIP OUT STEPS COUNTS: round 3's prices, the training layouts' obstacle count COUNTS
+                    # ('[4, 4]') or the id's ('' : no override), STEPS env steps
+  local counts=""
+  [ -n "$5" ] && counts="\"obstacle_counts\": [$5],"
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli train --algo lean_ppo \
+      --env UAVPerception/FollowObstaclesRandom-v0 --timesteps $4 --no-progress --eval-freq 1000000 \
+      --eval-episodes 16 --set lean_ppo.num_minibatches=16 --seed $1 --max-seconds 1500 --init-model $2 --out $3 \
+      --curriculum "{\"stage_steps\": [0], \"difficulties\": [1.0], \"penalties\": [0.5], \"excess_penalties\": [4.0],
+                     \"proximity_prices\": [1.0], \"yaw_rate_prices\": [2.0], \"clearance_prices\": [10.0], $counts
+                     \"clearance_margin\": 0.5, \"fov_prices\": [2.0], \"fov_margin\": 0.5, \"actor_delay\": 100000}"
+}
+C=runs/fobr_crowd
+for s in 1000 1001 1002 1003; do
+  crowd_finetune $s $R/fobr_fov3_s$s/final_model.zip $C/crowd_s$s 4000000 '[4, 4]' &
+  crowd_finetune $s $R/fobr_fov3_s$s/final_model.zip $C/same_s$s 4000000 ''; wait
+done
+
+# ---- issue 13 section 3, "minus its base" everywhere (lead, 2026-12-17 06:56 UTC): the committed residual benchmarks
+# re-reported with each residual agent (and pool) against its base NMPC (uavpe report --base); the numbers of the
+# existing tables are unchanged (summary.json compared entry by entry), the summaries gain the base table
+title() { head -1 $1/summary.md | sed 's/^# //'; }
+D=results/offset_free/follow_random
+POOLS=(--pool residual_of_final_seeds0-3=residual_of_final,residual_of_s1_final,residual_of_s2_final,residual_of_s3_final
+       --pool residual_of_best_seeds0-3=residual_of_best,residual_of_s1_best,residual_of_s2_best,residual_of_s3_best)
+B=(); for l in residual_of_final residual_of_best residual_of_s{1,2,3}_{final,best} residual_of_{final,best}_seeds0-3; do B+=(--base $l=nmpc_offset_free); done
+uavpe report --episodes $D/episodes.csv --out $D --title "$(title $D)" "${POOLS[@]}" "${B[@]}" > /dev/null
+D=results/offset_free/track_trajectory_random
+B=(); for l in residual_of_{best,final} residual_of_cp_{best,final}; do B+=(--base $l=nmpc_offset_free); done
+uavpe report --episodes $D/episodes.csv --out $D --title "$(title $D)" "${B[@]}" > /dev/null
+D=results/view_weights/follow_random
+POOLS_50=(--pool residual_of_final_seeds0-3=residual_of_final,residual_of_s1_final,residual_of_s2_final,residual_of_s3_final
+          --pool residual_of_best_seeds0-3=residual_of_best,residual_of_s1_best,residual_of_s2_best,residual_of_s3_best
+          --pool residual_ofv_final_seeds0-3=residual_ofv_s0_final,residual_ofv_s1_final,residual_ofv_s2_final,residual_ofv_s3_final
+          --pool residual_ofv_best_seeds0-3=residual_ofv_s0_best,residual_ofv_s1_best,residual_ofv_s2_best,residual_ofv_s3_best)
+B=(); for l in residual_of_final residual_of_best residual_of_s{1,2,3}_{final,best} residual_of_{final,best}_seeds0-3; do B+=(--base $l=nmpc_offset_free); done
+for l in residual_ofv_s{0,1,2,3}_{final,best} residual_ofv_{final,best}_seeds0-3; do B+=(--base $l=nmpc_offset_free_view); done
+uavpe report --episodes $D/episodes.csv --out $D --title "$(title $D)" "${POOLS_50[@]}" "${B[@]}" > /dev/null
+D=results/heldout/follow_random
+POOL_HELDOUT=(--pool residual_ofv_best_seeds0-3=residual_ofv_s0_best,residual_ofv_s1_best,residual_ofv_s2_best,residual_ofv_s3_best)
+B=(); for l in residual_ofv_s{0,1,2,3}_best residual_ofv_best_seeds0-3; do B+=(--base $l=nmpc_offset_free_view); done
+uavpe report --episodes $D/episodes.csv --out $D --title "$(title $D)" "${POOL_HELDOUT[@]}" "${B[@]}" > /dev/null
+
+# issue 14 round 5 (continued): development seeds 100-199 (06:58 UTC): round 5 pooled 0.0061 < the ablation's 0.0087
+# and round 3's 0.0113 here, in view 1.0, early ends 0.015: the rule passed. Run directories copied small to
+# $R/fobr_crowd_s100* and $R/fobr_same_s100*. Then the fresh held-out seeds 450-499 once: round 5 (the report row),
+# round 3 and the ablation (rows fixed by the rule), joined to the NMPC row flown at 04:10
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_crowd/crowd_s100{0,1,2,3}/final_model.zip --pool crowd_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+python results/pure_rl/dev_eval.py --seeds 100:200 runs/fobr_crowd/same_s100{0,1,2,3}/final_model.zip --pool same_pooled \
+    --json results/pure_rl/dev_eval.jsonl
+P=""; for r in crowd fov3 same; do for s in 1000 1001 1002 1003; do P="$P --policy ppo_${r}_s$s=$R/fobr_${r}_s$s/final_model.zip"; done; done
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 450:500 --out runs/heldout_obstacles_450/ppo
+O=results/pure_rl/heldout_obstacles_450; mkdir -p $O
+{ cat runs/heldout_obstacles_450/nmpc/episodes.csv; tail -n +2 runs/heldout_obstacles_450/ppo/episodes.csv; } > $O/episodes.csv
+python -m training.cli report --episodes $O/episodes.csv --out $O \
+    --title "Pure RL (lean PPO, round 5: the crowded training layout) vs the NMPC, FollowObstaclesRandom-v0, fresh held-out seeds 450-499" \
+    --pool ppo_crowd_pooled=ppo_crowd_s1000,ppo_crowd_s1001,ppo_crowd_s1002,ppo_crowd_s1003 \
+    --pool ppo_fov3_pooled=ppo_fov3_s1000,ppo_fov3_s1001,ppo_fov3_s1002,ppo_fov3_s1003 \
+    --pool ppo_same_pooled=ppo_same_s1000,ppo_same_s1001,ppo_same_s1002,ppo_same_s1003
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_crowd_s --obstacles --json $O/goals.json
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_fov3_s --obstacles --json $O/goals_round3.json
+python results/pure_rl/heldout_goals.py $O/episodes.csv --prefix ppo_same_s --obstacles --json $O/goals_ablation.json
+# a secondary check, not the report (07:02 UTC, after the held-out run): round 5 on the earlier held-out sets 300-449,
+# which earlier rounds' reports had flown (never used to develop or select round 5), against the NMPC rows committed
+# with those reports (results/pure_rl/heldout_obstacles_{300,350,400}/episodes.csv)
+P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_crowd_s$s=$R/fobr_crowd_s$s/final_model.zip"; done
+OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
+    --env UAVPerception/FollowObstaclesRandom-v0 --seeds 300:450 --out runs/crowd_300_449
+python results/pure_rl/seed_sets.py

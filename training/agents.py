@@ -170,6 +170,19 @@ def check_policy_spec(spec: str) -> None:
     _run_dir(resolve_model_path(path))
 
 
+def policy_base(spec: str) -> str | None:
+    """The base policy a saved agent acts on: a residual agent's ``residual.base``, an NMPC-parameter agent's
+    ``params.base`` (one of ``BASE_POLICIES``); ``None`` for a named policy or an agent that acts alone."""
+    if spec in NAMED_POLICIES:
+        return None
+    config = saved_config(spec)
+    if config.residual.enabled:
+        return config.residual.base
+    if config.params.enabled:
+        return config.params.base
+    return None
+
+
 def make_policy(spec: str, env: gym.Env) -> BasePolicy:
     """A policy for ``env`` from a spec (one of ``NAMED_POLICIES`` or a model path)."""
     check_policy_spec(spec)

@@ -106,6 +106,21 @@ def evaluate_on_ray(policies: dict[str, str], env_ids: Sequence[str], seeds: Seq
         return [e for block in ray.get(refs) for e in block]
 
 
+def benchmarked_bases(policies: dict[str, str]) -> dict[str, str]:
+    """Label -> label of its base, for every agent of ``policies`` (label -> spec) whose base policy
+    (:func:`training.agents.policy_base`: a residual agent's NMPC, an NMPC-parameter agent's) is benchmarked
+    beside it as a named policy: the pairs of the summary's "minus its base" table."""
+    from .agents import policy_base
+
+    named = {spec: label for label, spec in policies.items()}
+    bases = {}
+    for label, spec in policies.items():
+        base = policy_base(spec)
+        if base is not None and base in named:
+            bases[label] = named[base]
+    return bases
+
+
 def run_benchmark(policies: dict[str, str], env_ids: Sequence[str], seeds: Sequence[int], out: str | Path,
                   reference: str | None = None, env_kwargs: dict[str, Any] | None = None,
                   run_dirs: dict[str, str | Path] | None = None, max_steps: int | None = None,
@@ -129,7 +144,7 @@ def run_benchmark(policies: dict[str, str], env_ids: Sequence[str], seeds: Seque
                                  progress=progress, worlds=worlds, threads=threads)
     if reference is None and "nmpc" in policies:
         reference = "nmpc"
-    summary = summarize(episodes, reference=reference, n_resamples=n_resamples)
+    summary = summarize(episodes, reference=reference, n_resamples=n_resamples, bases=benchmarked_bases(policies))
     write_episodes_csv(episodes, out / "episodes.csv")
     write_summary(summary, out, title=title, notes=notes)
     plot_metric_bars(summary, out / "metrics.png")

@@ -90,6 +90,10 @@ def _pool_item(text: str) -> tuple[str, list[str]]:
     return label, [m for m in _split_values(members) if m]
 
 
+def _base_item(text: str) -> tuple[str, str]:
+    return split_pair(text, "LABEL=BASE")
+
+
 def _policy_item(text: str) -> tuple[str, str]:
     """``--policy LABEL=SPEC`` or ``--policy SPEC`` (labelled by itself)."""
     if "=" not in text:
@@ -273,6 +277,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--pool", action="append", default=None, metavar="LABEL=P1,P2,...", type=_pool_item,
                    dest="pools", help="add a policy made of several policies' episodes (e.g. one config's training "
                    "seeds), repeatable")
+    r.add_argument("--base", action="append", default=None, metavar="LABEL=BASE", type=_base_item, dest="bases",
+                   help="the policy LABEL (e.g. a residual agent, or a --pool of them) acts on BASE: a table of "
+                   "LABEL minus BASE on the same scenarios, repeatable (benchmark finds its agents' bases itself)")
 
     s = sub.add_parser("sweep", help="train over seeds/configs with Ray Tune (optional extra 'ray')",
                        description="Grid of seeds (and optional config values) trained with Ray Tune, one CPU per "
@@ -404,7 +411,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     reference = args.reference
     if reference is None and any(e.policy == "nmpc" for e in episodes):
         reference = "nmpc"
-    summary = summarize(episodes, reference=reference, n_resamples=args.resamples)
+    summary = summarize(episodes, reference=reference, n_resamples=args.resamples,
+                        bases=_unique(args.bases, "--base"))
     write_summary(summary, args.out, title=args.title)
     plot_metric_bars(summary, Path(args.out) / "metrics.png")
     print(summary_markdown(summary, title=args.title))

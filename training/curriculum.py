@@ -143,6 +143,10 @@ class CurriculumConfig:
             probability reaches p.
         actor_delay: env steps at the run's start during which only the critic learns (>= 0): a warm-started
             actor keeps its behaviour while the critic learns this run's reward.
+        obstacle_counts: per stage, the (low, high) inclusive number of crossing obstacles the stage's training
+            layouts draw in place of the id's ``Randomization.obstacle_count`` (e.g. (4, 4): every episode crowded,
+            more obstacle crossings per env step); empty: the id's in every stage. The observation keeps the id's
+            obstacle slots, so high may not exceed them (:func:`scaled_env_kwargs`).
     """
 
     stage_steps: tuple[int, ...] = (0, 1_000_000, 2_000_000, 3_000_000)
@@ -163,6 +167,7 @@ class CurriculumConfig:
     termination_probabilities: tuple[float, ...] = ()
     termination_depth: float = 0.1
     actor_delay: int = 0
+    obstacle_counts: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
         k = len(self.stage_steps)
@@ -189,6 +194,17 @@ class CurriculumConfig:
         if not all(p <= 1.0 for p in self.termination_probabilities):
             raise ConfigError(f"CurriculumConfig.termination_probabilities must lie in [0, 1] "
                               f"(got {self.termination_probabilities})")
+        if len(self.obstacle_counts) not in (0, k):
+            raise ConfigError(f"CurriculumConfig.obstacle_counts needs one (low, high) pair per stage ({k}) or none "
+                              f"(got {len(self.obstacle_counts)})")
+        if self.obstacle_counts:  # JSON gives lists: held as tuples, as the other per-stage fields
+            object.__setattr__(self, "obstacle_counts", tuple(
+                tuple(pair) if isinstance(pair, list | tuple) else pair for pair in self.obstacle_counts))
+        for pair in self.obstacle_counts:
+            if not (np.shape(pair) == (2,) and all(isinstance(n, int) and not isinstance(n, bool) for n in pair)
+                    and 0 <= pair[0] <= pair[1]):
+                raise ConfigError(f"CurriculumConfig.obstacle_counts: each entry must be a (low, high) pair of "
+                                  f"integers with 0 <= low <= high (got {pair!r})")
         if self.proximity_prices and self.proximity_price != 0:
             raise ConfigError(f"CurriculumConfig: give proximity_price (one for the run, got {self.proximity_price!r}) "
                               f"or proximity_prices (per stage), not both")
@@ -240,6 +256,10 @@ class CurriculumConfig:
         """Stage ``stage``'s probability p of a constraint termination (0 without ``termination_probabilities``)."""
         return self._stage_price(self.termination_probabilities, stage)
 
+    def obstacle_count_at(self, stage: int) -> tuple[int, int] | None:
+        """Stage ``stage``'s (low, high) obstacle count, ``None`` (the id's) without ``obstacle_counts``."""
+        return tuple(self.obstacle_counts[stage]) if self.obstacle_counts else None
+
     def stage_at(self, step: int) -> int:
         """The index of the stage that env step ``step`` (>= 0) belongs to."""
         return int(np.searchsorted(np.asarray(self.stage_steps), step, side="right") - 1)
@@ -275,9 +295,13 @@ def scaled_randomization(randomization: Randomization, d: float) -> Randomizatio
                    target_jitter=d * randomization.target_jitter)
 
 
-def scaled_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, d: float) -> dict[str, Any]:
+def scaled_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, d: float,
+                      obstacle_count: tuple[int, int] | None = None) -> dict[str, Any]:
     """The ``gym.make_vec`` kwargs of ``env_id`` (with ``env_kwargs``) at difficulty ``d`` in [0, 1]:
-    its realism scaled by :func:`scaled_realism`, its scenario's randomization by :func:`scaled_randomization`."""
+    its realism scaled by :func:`scaled_realism`, its scenario's randomization by :func:`scaled_randomization`.
+
+    ``obstacle_count`` (low, high), if given, replaces the randomization's obstacle count; the observation keeps
+    the id's obstacle slots (``max_obstacles``), so ``high`` may not exceed them, and the id must be randomized."""
     from uav_perception_env.config import REALISM_PRESETS
     from uav_perception_env.named import resolve_named
     from uav_perception_env.scenarios import get_scenario
@@ -290,6 +314,16 @@ def scaled_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, d: float) 
                             none_is_default=True)
     out["realism"] = scaled_realism(realism, d)
     scenario: Scenario = get_scenario(spec["scenario"])
+    if obstacle_count is not None:
+        slots = scenario.max_obstacles if out.get("max_obstacles") is None else out["max_obstacles"]
+        if scenario.randomization is None:
+            raise ConfigError(f"CurriculumConfig.obstacle_counts needs a randomized id ({env_id} draws no layouts)")
+        if not 0 <= obstacle_count[0] <= obstacle_count[1] <= slots:
+            raise ConfigError(f"CurriculumConfig.obstacle_counts: (low, high) must satisfy 0 <= low <= high <= "
+                              f"{slots}, the observation's obstacle slots of {env_id} (got {obstacle_count!r})")
+        out["max_obstacles"] = slots
+        scenario = replace(scenario, randomization=replace(scenario.randomization,
+                                                           obstacle_count=tuple(obstacle_count)))
     if scenario.randomization is not None:
         scenario = replace(scenario, randomization=scaled_randomization(scenario.randomization, d))
     out["scenario"] = scenario

@@ -469,39 +469,54 @@ def _strata(episodes: Sequence[EpisodeMetrics], metric: str) -> list[np.ndarray]
 
 
 def summarize(episodes: Sequence[EpisodeMetrics], reference: str | None = None, confidence: float = 0.95,
-              n_resamples: int = 2000, seed: int = 0) -> dict[str, Any]:
-    """Per-policy aggregates of every metric, and paired differences to ``reference``.
+              n_resamples: int = 2000, seed: int = 0, bases: dict[str, str] | None = None) -> dict[str, Any]:
+    """Per-policy aggregates of every metric, and paired differences to ``reference`` and to each policy's base.
 
     Returns ``{"policies": {policy: {metric: Interval}}, "differences": {policy: {metric: Interval}},
-    "reference": reference, "envs": [...], "seeds": [...]}``. A difference is ``policy - reference``
-    on the same (env, seed), aggregated with the metric's aggregate.
+    "base_differences": {policy: {metric: Interval}}, "bases": {policy: base}, "reference": reference,
+    "envs": [...], "seeds": [...]}``. A difference is ``policy - reference`` (or ``policy - base``) on the same
+    (env, seed), aggregated with the metric's aggregate. ``bases`` maps a policy (e.g. a residual agent) to the
+    policy it corrects (its base NMPC): the "minus its base" column of a residual table.
+
+    Raises:
+        ValueError: for a ``reference``, a policy of ``bases`` or a base that is not among the episodes' policies.
     """
     policies = list(dict.fromkeys(e.policy for e in episodes))
     if reference is not None and reference not in policies:
         raise ValueError(f"reference must be one of the evaluated policies {policies} (got {reference!r})")
-    result: dict[str, Any] = {"policies": {}, "differences": {}, "reference": reference,
-                              "envs": sorted({e.env_id for e in episodes}),
+    bases = dict(bases or {})
+    for p, b in bases.items():
+        if p not in policies or b not in policies or p == b:
+            raise ValueError(f"bases: {p!r} -> {b!r} needs two different evaluated policies (policies: {policies})")
+    result: dict[str, Any] = {"policies": {}, "differences": {}, "base_differences": {}, "bases": bases,
+                              "reference": reference, "envs": sorted({e.env_id for e in episodes}),
                               "seeds": sorted({e.seed for e in episodes})}
     for p in policies:
         eps = [e for e in episodes if e.policy == p]
         result["policies"][p] = {m: stratified_bootstrap(_strata(eps, m), agg, confidence, n_resamples, seed)
                                  for m, (agg, _, _) in METRICS.items()}
     if reference is not None:
-        ref = {(e.env_id, e.seed): e.as_row() for e in episodes if e.policy == reference}
         for p in policies:
-            if p == reference:
-                continue
-            diffs: dict[str, dict[str, list[float]]] = {m: {} for m in METRICS}
-            for e in episodes:
-                if e.policy != p or (e.env_id, e.seed) not in ref:
-                    continue
-                row, r = e.as_row(), ref[(e.env_id, e.seed)]
-                for m in METRICS:
-                    diffs[m].setdefault(e.env_id, []).append(float(row[m]) - float(r[m]))
-            result["differences"][p] = {
-                m: stratified_bootstrap([np.array(v) for _, v in sorted(diffs[m].items())], METRICS[m][0],
-                                        confidence, n_resamples, seed) for m in METRICS}
+            if p != reference:
+                result["differences"][p] = _paired_differences(episodes, p, reference, confidence, n_resamples, seed)
+    for p, b in bases.items():
+        result["base_differences"][p] = _paired_differences(episodes, p, b, confidence, n_resamples, seed)
     return result
+
+
+def _paired_differences(episodes: Sequence[EpisodeMetrics], policy: str, reference: str, confidence: float,
+                        n_resamples: int, seed: int) -> dict[str, Interval]:
+    """Every metric's ``policy - reference`` on the scenarios (env, seed) both ran, stratified by env."""
+    ref = {(e.env_id, e.seed): e.as_row() for e in episodes if e.policy == reference}
+    diffs: dict[str, dict[str, list[float]]] = {m: {} for m in METRICS}
+    for e in episodes:
+        if e.policy != policy or (e.env_id, e.seed) not in ref:
+            continue
+        row, r = e.as_row(), ref[(e.env_id, e.seed)]
+        for m in METRICS:
+            diffs[m].setdefault(e.env_id, []).append(float(row[m]) - float(r[m]))
+    return {m: stratified_bootstrap([np.array(v) for _, v in sorted(diffs[m].items())], METRICS[m][0],
+                                    confidence, n_resamples, seed) for m in METRICS}
 
 
 def pool_policies(episodes: Sequence[EpisodeMetrics], label: str, members: Sequence[str]) -> list[EpisodeMetrics]:

@@ -90,7 +90,8 @@ def make_lean_vec_env(cfg: TrainConfig, num_envs: int, *, evaluation: bool = Fal
     lean = cfg.lean_ppo
     env_spec_kwargs(cfg.env.env_id, cfg.env.env_kwargs)  # a known id
     use_curriculum = curriculum is not None and not evaluation
-    kwargs = (scaled_env_kwargs(cfg.env.env_id, cfg.env.env_kwargs, curriculum.difficulties[stage]) if use_curriculum
+    kwargs = (scaled_env_kwargs(cfg.env.env_id, cfg.env.env_kwargs, curriculum.difficulties[stage],
+                                curriculum.obstacle_count_at(stage)) if use_curriculum
               else dict(cfg.env.env_kwargs))
     if cfg.env.max_episode_steps is not None:
         kwargs["max_episode_steps"] = cfg.env.max_episode_steps

@@ -98,6 +98,14 @@ def summary_markdown(summary: dict[str, Any], title: str = "Benchmark", notes: s
             cells = [format_interval(ivs[m]) + (" *" if ivs[m].excludes_zero() else "")
                      for m in metrics]
             lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    if summary.get("base_differences"):
+        lines += ["", "Paired differences to each policy's base, minus its base (policy - base, same env and seed; "
+                  "`*`: the 95 % interval excludes 0):", "",
+                  "| policy | base | " + " | ".join(metrics) + " |", "|" + "---|" * (len(metrics) + 2)]
+        for p, ivs in summary["base_differences"].items():
+            cells = [format_interval(ivs[m]) + (" *" if ivs[m].excludes_zero() else "")
+                     for m in metrics]
+            lines.append(f"| {p} | {summary['bases'][p]} | " + " | ".join(cells) + " |")
     lines += ["", "Metrics:", ""]
     lines += [f"- `{m}`: {METRICS[m][2]} ({'higher' if METRICS[m][1] else 'lower'} is better)" for m in metrics]
     return "\n".join(lines) + "\n"
@@ -112,12 +120,14 @@ def write_summary(summary: dict[str, Any], out_dir: str | Path, title: str = "Be
     paths["json"].write_text(json.dumps(_json_ready(summary), indent=2, sort_keys=True))
     with paths["csv"].open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["kind", "policy", "metric", "aggregate", "point", "low", "high", "n"])
-        for kind in ("policies", "differences"):
+        w.writerow(["kind", "policy", "metric", "aggregate", "point", "low", "high", "n", "versus"])
+        kinds = {"policies": "policy", "differences": "difference", "base_differences": "base_difference"}
+        for kind, name in kinds.items():
             for p, ivs in summary.get(kind, {}).items():
+                versus = {"policies": "", "differences": summary.get("reference") or "",
+                          "base_differences": summary.get("bases", {}).get(p, "")}[kind]
                 for m, iv in ivs.items():
-                    w.writerow([kind[:-1] if kind == "differences" else "policy", p, m, METRICS[m][0],
-                                iv.point, iv.low, iv.high, iv.n])
+                    w.writerow([name, p, m, METRICS[m][0], iv.point, iv.low, iv.high, iv.n, versus])
     paths["md"].write_text(summary_markdown(summary, title, notes))
     return paths
 

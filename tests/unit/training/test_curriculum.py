@@ -52,6 +52,42 @@ def test_difficulty_one_is_the_registered_id_and_zero_the_nominal_plant():
     assert half.mass_scale == pytest.approx((0.925, 1.075)) and half.wind_force == pytest.approx(0.5)
 
 
+OBSTACLE_ID = "UAVPerception/FollowObstaclesRandom-v0"
+
+
+def test_a_stage_obstacle_count_draws_that_many_obstacles_in_the_ids_slots():
+    """``obstacle_counts`` replaces the randomization's obstacle count of the stage's training layouts: every
+    world of a (4, 4) stage holds four obstacles from its first episode on and after autoresets, a (1, 1) stage
+    one, in the id's four observation slots (the same observation shape); the rest of the draw is the id's."""
+    crowded = scaled_env_kwargs(OBSTACLE_ID, None, 1.0, (4, 4))
+    assert crowded["scenario"].randomization.obstacle_count == (4, 4) and crowded["max_obstacles"] == 4
+    assert crowded["scenario"].randomization.obstacle_speed == scaled_env_kwargs(
+        OBSTACLE_ID, None, 1.0)["scenario"].randomization.obstacle_speed
+    shapes = set()
+    for counts, kwargs in (((4, 4), crowded), ((1, 1), scaled_env_kwargs(OBSTACLE_ID, None, 1.0, (1, 1))),
+                           ((1, 4), {})):
+        env = gym.make_vec(OBSTACLE_ID, num_envs=32, vectorization_mode="vector_entry_point",
+                           max_episode_steps=20, **kwargs)
+        obs, info = env.reset(seed=5)
+        seen = [info["obstacle_mask"].sum(axis=1)]
+        for _ in range(25):  # past one truncation: the autoreset's draws too
+            obs, _, _, _, info = env.step(np.tile(env.unwrapped.single_action_space.sample() * 0, (32, 1)))
+            seen.append(info["obstacle_mask"].sum(axis=1))
+        env.close()
+        shapes.add(obs.shape)
+        seen = np.concatenate(seen)
+        assert seen.min() == counts[0] and seen.max() == counts[1], counts
+    assert len(shapes) == 1
+
+
+def test_a_stage_obstacle_count_is_refused_beyond_the_slots_or_on_a_fixed_layout():
+    with pytest.raises(ConfigError, match=r"0 <= low <= high <= 4, the observation's obstacle slots"):
+        scaled_env_kwargs(OBSTACLE_ID, None, 1.0, (2, 5))
+    with pytest.raises(ConfigError, match="needs a randomized id"):
+        scaled_env_kwargs("UAVPerception/FollowObstacles-v0", None, 1.0, (1, 2))
+    assert scaled_env_kwargs(OBSTACLE_ID, {"max_obstacles": 6}, 1.0, (5, 6))["max_obstacles"] == 6
+
+
 def test_survival_reward_values():
     cur = CurriculumConfig(alive_bonus=2.0, scale=0.5, termination_penalty=7.0)
     task = np.array([-1.0, 0.0, -30.0, -1.0])
@@ -352,6 +388,23 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_pat
     assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
 
 
+def test_training_stages_draw_their_obstacle_counts(tmp_path, monkeypatch):
+    """A run whose stages set ``obstacle_counts`` trains each stage on layouts with that many obstacles; the
+    saved ``curriculum.json`` reads back equal."""
+    built = _record_training_envs(monkeypatch, lambda env: (env.unwrapped.scenario.randomization.obstacle_count,
+                                                            env.unwrapped.observation_layout.max_obstacles))
+    worlds, steps = 4, 8
+    per_update = worlds * steps
+    cfg = default_config("lean_ppo", OBSTACLE_ID, total_timesteps=2 * per_update, seed=3, eval_freq=0,
+                         out=str(tmp_path / "run"), env__n_envs=worlds, lean_ppo__num_steps=steps,
+                         lean_ppo__num_minibatches=1, lean_ppo__update_epochs=1, progress_bar=False)
+    cur = CurriculumConfig(stage_steps=(0, per_update), difficulties=(1.0, 1.0), penalties=(0.5, 0.5),
+                           obstacle_counts=((4, 4), (1, 2)))
+    lean_ppo.train_lean_ppo(cfg, curriculum=cur)
+    assert built == [(0, (4, 4), 4), (1, (1, 2), 4)]
+    assert CurriculumConfig.load(tmp_path / "run" / "curriculum.json") == cur
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"stage_steps": (0, 10), "difficulties": (0.0,), "penalties": (0.1,)}, "same length"),
     ({"stage_steps": (5,), "difficulties": (0.0,), "penalties": (0.1,)}, "start at 0"),
@@ -380,6 +433,11 @@ def test_later_stages_carry_the_excess_proximity_yaw_rate_and_fov_prices(tmp_pat
     ({"termination_probabilities": (0.0, 0.0, 0.5, 1.5)}, r"termination_probabilities must lie in \[0, 1\]"),
     ({"termination_probabilities": (0.0, 0.0, -0.1, 1.0)}, "termination_probabilities must be finite"),
     ({"termination_depth": 0.0}, "termination_depth"),
+    ({"obstacle_counts": ((4, 4),)}, "obstacle_counts needs one"),
+    ({"obstacle_counts": ((0, 1), (0, 1), (3, 2), (4, 4))}, r"obstacle_counts: each entry .*\(3, 2\)"),
+    ({"obstacle_counts": ((0, 1), (0, 1), (-1, 2), (4, 4))}, "0 <= low <= high"),
+    ({"obstacle_counts": ((0, 1), (0, 1), (1.0, 2), (4, 4))}, "pair of integers"),
+    ({"obstacle_counts": ((0, 1), (0, 1), (1, 2, 3), (4, 4))}, "pair of integers"),
     ({"actor_delay": -1}, "actor_delay"),
     ({"actor_delay": 2.5}, "actor_delay"),
 ])

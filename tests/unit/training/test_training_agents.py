@@ -134,3 +134,29 @@ def test_fine_tuning_starts_from_the_saved_agent_and_its_statistics(tmp_path):
     with pytest.raises(ValueError, match="no file"):
         init_from_saved(fresh, venv, tmp_path / "missing.zip")
     venv.close()
+
+
+def test_benchmark_pairs_each_agent_with_its_benchmarked_base(tmp_path):
+    """A residual agent's base is its ``residual.base``, an NMPC-parameter agent's its ``params.base``; the
+    benchmark pairs an agent with the label under which that base runs beside it, and leaves out an agent whose
+    base is not benchmarked and the policies that act alone."""
+    from training.agents import policy_base
+    from training.benchmark import benchmarked_bases
+    from training.config import default_config
+
+    runs = {}
+    for name, kwargs in (("residual", dict(algo="sac", residual=True, base="nmpc_offset_free_view")),
+                         ("residual_geo", dict(algo="sac", residual=True, base="geometric")),
+                         ("params", dict(algo="sac", params=True, base="nmpc_offset_free_view")),
+                         ("pure", dict(algo="ppo"))):
+        run = tmp_path / name
+        run.mkdir()
+        default_config(env_id="UAVPerception/FollowRandom-v0", **kwargs).save(run / "config.json")
+        (run / "final_model.zip").write_bytes(b"")  # never loaded: only the config is read
+        runs[name] = str(run)
+    assert [policy_base(runs[n]) for n in ("residual", "residual_geo", "params", "pure")] == [
+        "nmpc_offset_free_view", "geometric", "nmpc_offset_free_view", None]
+    assert policy_base("nmpc") is None
+    policies = {"base": "nmpc_offset_free_view", "thesis": "nmpc", "res_s0": runs["residual"],
+                "res_geo": runs["residual_geo"], "par_s0": runs["params"], "ppo": runs["pure"]}
+    assert benchmarked_bases(policies) == {"res_s0": "base", "par_s0": "base"}

@@ -61,6 +61,15 @@ def test_train_then_evaluate_then_benchmark(tmp_path, capsys):
                  "--resamples", "100", "--pool", "ppo_runs=ppo"]) == 0
     third = json.loads((pooled / "summary.json").read_text())["policies"]
     assert third["ppo_runs"]["return"]["point"] == pytest.approx(first["ppo"]["return"]["point"])
+    # --base: the table of a policy minus the policy it acts on (here a pool against geometric)
+    based = tmp_path / "based"
+    assert main(["report", "--episodes", str(bench / "episodes.csv"), "--out", str(based), "--resamples", "100",
+                 "--pool", "ppo_runs=ppo", "--base", "ppo_runs=geometric"]) == 0
+    fourth = json.loads((based / "summary.json").read_text())
+    assert fourth["bases"] == {"ppo_runs": "geometric"} and not fourth["differences"]
+    ret = fourth["base_differences"]["ppo_runs"]["return"]["point"]
+    assert ret == pytest.approx(first["ppo"]["return"]["point"] - first["geometric"]["return"]["point"], abs=1e-6)
+    assert "| ppo_runs | geometric |" in (based / "summary.md").read_text()
 
 
 def test_parser_defaults():

@@ -1,5 +1,6 @@
 """Metrics, IQM and the stratified bootstrap on known inputs; writers and plots."""
 
+import csv
 import json
 import math
 
@@ -17,7 +18,7 @@ from training.evaluate import (
     stratified_bootstrap,
     summarize,
 )
-from training.report import plot_metric_bars, read_episodes_csv, write_episodes_csv, write_summary
+from training.report import plot_metric_bars, read_episodes_csv, summary_markdown, write_episodes_csv, write_summary
 from training.residual import HoverPolicy
 
 
@@ -79,6 +80,42 @@ def test_summarize_paired_differences():
     assert summary["policies"]["new"]["tracking_error"].n == 0
     with pytest.raises(ValueError, match="reference must be one of"):
         summarize(eps, reference="nmpc")
+
+
+def test_summarize_minus_its_base():
+    """A residual agent +0.02 over its base on every scenario, the base +0.1 over the reference: the agent's
+    difference to the reference is 0.12, its difference to its base 0.02, both excluding 0; the markdown and the
+    csv carry the base table with the base's label."""
+    eps = []
+    for env in ("A", "B"):
+        for s in range(6):
+            view = 0.5 + 0.03 * s
+            eps += [_episode("nmpc", env, s, in_view_fraction=view),
+                    _episode("base", env, s, in_view_fraction=view + 0.1),
+                    _episode("residual", env, s, in_view_fraction=view + 0.12)]
+    summary = summarize(eps, reference="nmpc", n_resamples=300, bases={"residual": "base"})
+    assert summary["differences"]["residual"]["in_view_fraction"].point == pytest.approx(0.12)
+    minus_base = summary["base_differences"]["residual"]["in_view_fraction"]
+    assert minus_base.point == pytest.approx(0.02) and minus_base.low == pytest.approx(0.02)
+    assert minus_base.excludes_zero() and list(summary["base_differences"]) == ["residual"]
+    text = summary_markdown(summary)
+    table = text[text.index("minus its base"):]
+    row = next(line for line in table.splitlines() if line.startswith("| residual |"))
+    assert row.startswith("| residual | base | ") and "0.020 [0.020, 0.020] *" in row
+    for bad in ({"residual": "hover"}, {"ghost": "base"}, {"base": "base"}):
+        with pytest.raises(ValueError, match="needs two different evaluated policies"):
+            summarize(eps, bases=bad)
+
+
+def test_summary_csv_names_what_each_difference_is_against(tmp_path):
+    eps = [_episode(p, "A", s, in_view_fraction=v + 0.01 * s) for s in range(4)
+           for p, v in (("nmpc", 0.5), ("base", 0.6), ("residual", 0.65))]
+    paths = write_summary(summarize(eps, reference="nmpc", n_resamples=50, bases={"residual": "base"}), tmp_path)
+    rows = list(csv.DictReader(paths["csv"].open()))
+    view = {(r["kind"], r["policy"], r["versus"]): float(r["point"]) for r in rows if r["metric"] == "in_view_fraction"}
+    assert view[("base_difference", "residual", "base")] == pytest.approx(0.05)
+    assert view[("difference", "residual", "nmpc")] == pytest.approx(0.15)
+    assert view[("policy", "residual", "")] == pytest.approx(0.665)
 
 
 def test_pooled_policy_is_the_per_scenario_mean_of_its_runs():
