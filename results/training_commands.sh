@@ -791,3 +791,49 @@ P=""; for s in 1000 1001 1002 1003; do P="$P --policy ppo_crowd_s$s=$R/fobr_crow
 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 nice -n 5 python -m training.cli benchmark $P \
     --env UAVPerception/FollowObstaclesRandom-v0 --seeds 300:450 --out runs/crowd_300_449
 python results/pure_rl/seed_sets.py
+
+# ---- issue 13 section 5, seventh pass: the fourth pass's recipe with the two changes its note named, a smaller
+# offset bound and more decisions (lead, 2026-12-17 07:10 UTC-, the fast quiet 2-core machine) ----
+# The rule, fixed at 07:10 UTC before any run: params SAC with the offset alone bounded at +-0.15 m (from 0.5),
+# the paired reward, violation price 10, 72,000 env steps (7,200 decisions over 8 worlds, 3x the fourth pass), the
+# critic alone for the first 300 decisions, training seeds 0-3; no development evaluation and no selection; judged
+# once on FollowRandom-v0 seeds 300-399 (never flown by an issue-13 policy) by section 5's goal against
+# nmpc_offset_free_view and nmpc_schedule, pooled over the four seeds; runs kept as results/params/small_s*
+small_run() {  # SEED: the seventh pass's run into runs/fr_small_s$SEED
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 72000 --seed $1 \
+      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
+      --set params.action=offset --set params.offset_bound=0.15 --set params.violation_price=10 \
+      --set checkpoint_freq=0 --no-progress --out runs/fr_small_s$1
+}
+small_run 0 & small_run 1; wait
+small_run 2 & small_run 3; wait
+export EVAL_SEEDS=300:400
+final_eval final_small_ofv nmpc_offset_free_view & final_eval final_small_sched nmpc_schedule; wait
+final_eval final_small_s0 params_small_s0=runs/fr_small_s0 & final_eval final_small_s1 params_small_s1=runs/fr_small_s1; wait
+final_eval final_small_s2 params_small_s2=runs/fr_small_s2 & final_eval final_small_s3 params_small_s3=runs/fr_small_s3; wait
+unset EVAL_SEEDS
+final_tables results/params/final_small_300_399 params_small \
+    "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowRandom-v0, held-out seeds 300-399" \
+    final_small_ofv final_small_sched final_small_s{0,1,2,3}
+# the same recipe on FollowObstaclesRandom-v0 (rule fixed at 07:49 UTC, after the FollowRandom-v0 table and before
+# any run on this id: the seventh pass's recipe unchanged, no development evaluation, judged once on seeds 300-349,
+# never flown by an issue-13 policy); runs kept as results/params/fobr_small_s*
+E=UAVPerception/FollowObstaclesRandom-v0
+fobr_small_run() {  # SEED
+  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
+      --base nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 72000 --seed $1 \
+      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
+      --set params.action=offset --set params.offset_bound=0.15 --set params.violation_price=10 \
+      --set checkpoint_freq=0 --no-progress --out runs/fobr_small_s$1
+}
+fobr_small_run 0 & fobr_small_run 1; wait
+fobr_small_run 2 & fobr_small_run 3; wait
+export EVAL_ENV=$E EVAL_SEEDS=300:350
+final_eval final_fobr_small_ofv nmpc_offset_free_view & final_eval final_fobr_small_sched nmpc_schedule; wait
+final_eval final_fobr_small_s0 fobr_params_small_s0=runs/fobr_small_s0 & final_eval final_fobr_small_s1 fobr_params_small_s1=runs/fobr_small_s1; wait
+final_eval final_fobr_small_s2 fobr_params_small_s2=runs/fobr_small_s2 & final_eval final_fobr_small_s3 fobr_params_small_s3=runs/fobr_small_s3; wait
+unset EVAL_ENV EVAL_SEEDS
+final_tables results/params/final_fobr_small_300_349 fobr_params_small \
+    "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowObstaclesRandom-v0, held-out seeds 300-349" \
+    final_fobr_small_ofv final_fobr_small_sched final_fobr_small_s{0,1,2,3}
