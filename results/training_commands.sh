@@ -799,12 +799,12 @@ python results/pure_rl/seed_sets.py
 # critic alone for the first 300 decisions, training seeds 0-3; no development evaluation and no selection; judged
 # once on FollowRandom-v0 seeds 300-399 (never flown by an issue-13 policy) by section 5's goal against
 # nmpc_offset_free_view and nmpc_schedule, pooled over the four seeds; runs kept as results/params/small_s*
-small_run() {  # SEED: the seventh pass's run into runs/fr_small_s$SEED
+small_run() {  # SEED [ENV] [OUT]: the seventh pass's run, FollowRandom-v0 into runs/fr_small_s$SEED unless given
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env UAVPerception/FollowRandom-v0 --timesteps 72000 --seed $1 \
+      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} --timesteps 72000 --seed $1 \
       --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
       --set params.action=offset --set params.offset_bound=0.15 --set params.violation_price=10 \
-      --set checkpoint_freq=0 --no-progress --out runs/fr_small_s$1
+      --set checkpoint_freq=0 --no-progress --out ${3:-runs/fr_small_s$1}
 }
 small_run 0 & small_run 1; wait
 small_run 2 & small_run 3; wait
@@ -820,15 +820,9 @@ final_tables results/params/final_small_300_399 params_small \
 # any run on this id: the seventh pass's recipe unchanged, no development evaluation, judged once on seeds 300-349,
 # never flown by an issue-13 policy); runs kept as results/params/fobr_small_s*
 E=UAVPerception/FollowObstaclesRandom-v0
-fobr_small_run() {  # SEED
-  OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env UAVPerception/FollowObstaclesRandom-v0 --timesteps 72000 --seed $1 \
-      --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
-      --set params.action=offset --set params.offset_bound=0.15 --set params.violation_price=10 \
-      --set checkpoint_freq=0 --no-progress --out runs/fobr_small_s$1
-}
-fobr_small_run 0 & fobr_small_run 1; wait
-fobr_small_run 2 & fobr_small_run 3; wait
+# (run as fobr_small_run, this command with the id and the directory written in)
+small_run 0 $E runs/fobr_small_s0 & small_run 1 $E runs/fobr_small_s1; wait
+small_run 2 $E runs/fobr_small_s2 & small_run 3 $E runs/fobr_small_s3; wait
 export EVAL_ENV=$E EVAL_SEEDS=300:350
 final_eval final_fobr_small_ofv nmpc_offset_free_view & final_eval final_fobr_small_sched nmpc_schedule; wait
 final_eval final_fobr_small_s0 fobr_params_small_s0=runs/fobr_small_s0 & final_eval final_fobr_small_s1 fobr_params_small_s1=runs/fobr_small_s1; wait
