@@ -799,9 +799,10 @@ python results/pure_rl/seed_sets.py
 # critic alone for the first 300 decisions, training seeds 0-3; no development evaluation and no selection; judged
 # once on FollowRandom-v0 seeds 300-399 (never flown by an issue-13 policy) by section 5's goal against
 # nmpc_offset_free_view and nmpc_schedule, pooled over the four seeds; runs kept as results/params/small_s*
-small_run() {  # SEED [ENV] [OUT]: the seventh pass's run, FollowRandom-v0 into runs/fr_small_s$SEED unless given
+small_run() {  # SEED [ENV] [OUT] [ENV_KWARGS_JSON]: the seventh pass's run, FollowRandom-v0 into runs/fr_small_s$SEED
+                # unless given
   OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m training.cli train --algo sac --nmpc-params \
-      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} --timesteps 72000 --seed $1 \
+      --base nmpc_offset_free_view --env ${2:-UAVPerception/FollowRandom-v0} ${4:+--env-kwargs "$4"} --timesteps 72000 --seed $1 \
       --set sac.learning_starts=100 --set params.actor_delay=300 --set params.threads=1 --set params.reward=paired \
       --set params.action=offset --set params.offset_bound=0.15 --set params.violation_price=10 \
       --set checkpoint_freq=0 --no-progress --out ${3:-runs/fr_small_s$1}
@@ -831,3 +832,18 @@ unset EVAL_ENV EVAL_SEEDS
 final_tables results/params/final_fobr_small_300_349 fobr_params_small \
     "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowObstaclesRandom-v0, held-out seeds 300-349" \
     final_fobr_small_ofv final_fobr_small_sched final_fobr_small_s{0,1,2,3}
+# the same recipe on FollowRandom-v0 with sensing="camera" (rule fixed at 07:50 UTC, after the FollowRandom-v0 ideal
+# table and before any camera run: the seventh pass's recipe unchanged with the camera's env kwargs, no development
+# evaluation, judged once on seeds 400-499 with the camera, never flown by an issue-13 policy); runs kept as
+# results/params/cam_small_s*
+CAM='{"sensing": "camera"}'
+small_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s0 "$CAM" & small_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s1 "$CAM"; wait
+small_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s2 "$CAM" & small_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s3 "$CAM"; wait
+export EVAL_SEEDS=400:500 EVAL_KWARGS="$CAM"
+final_eval final_cam_small_ofv nmpc_offset_free_view & final_eval final_cam_small_sched nmpc_schedule; wait
+final_eval final_cam_small_s0 params_small_cam_s0=runs/fr_cam_small_s0 & final_eval final_cam_small_s1 params_small_cam_s1=runs/fr_cam_small_s1; wait
+final_eval final_cam_small_s2 params_small_cam_s2=runs/fr_cam_small_s2 & final_eval final_cam_small_s3 params_small_cam_s3=runs/fr_cam_small_s3; wait
+unset EVAL_SEEDS EVAL_KWARGS
+final_tables results/params/final_cam_small_400_499 params_small_cam \
+    "NMPC parameters learned by SAC (seventh pass), FollowRandom-v0 with sensing=camera, held-out seeds 400-499" \
+    final_cam_small_ofv final_cam_small_sched final_cam_small_s{0,1,2,3}
