@@ -835,7 +835,9 @@ final_tables results/params/final_fobr_small_300_349 fobr_params_small \
 # the same recipe on FollowRandom-v0 with sensing="camera" (rule fixed at 07:50 UTC, after the FollowRandom-v0 ideal
 # table and before any camera run: the seventh pass's recipe unchanged with the camera's env kwargs, no development
 # evaluation, judged once on seeds 400-499 with the camera, never flown by an issue-13 policy); runs kept as
-# results/params/cam_small_s*
+# results/params/cam_small_s*. NOT RUN: its first two runs were started at 07:50 beside the FollowObstaclesRandom-v0
+# runs and stopped at 08:03 (about a quarter done) so that those could finish inside this session; the block stands
+# as the next session's rule, unchanged
 CAM='{"sensing": "camera"}'
 small_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s0 "$CAM" & small_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s1 "$CAM"; wait
 small_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s2 "$CAM" & small_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s3 "$CAM"; wait
