@@ -832,6 +832,9 @@ unset EVAL_ENV EVAL_SEEDS
 final_tables results/params/final_fobr_small_300_349 fobr_params_small \
     "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowObstaclesRandom-v0, held-out seeds 300-349" \
     final_fobr_small_ofv final_fobr_small_sched final_fobr_small_s{0,1,2,3}
+# the violations' paired mean beside the tables' IQM (08:45 UTC, after both tables)
+python results/params/paired_means.py results/params/final_small_300_399/episodes.csv params_small_s
+python results/params/paired_means.py results/params/final_fobr_small_300_349/episodes.csv fobr_params_small_s
 # the same recipe on FollowRandom-v0 with sensing="camera" (rule fixed at 07:50 UTC, after the FollowRandom-v0 ideal
 # table and before any camera run: the seventh pass's recipe unchanged with the camera's env kwargs, no development
 # evaluation, judged once on seeds 400-499 with the camera, never flown by an issue-13 policy); runs kept as
