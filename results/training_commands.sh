@@ -545,6 +545,12 @@ final_tables() {  # O POOL "TITLE" FIRST_RUN RUN...: the runs' episodes.csv join
         --pool $P=${P}_s0,${P}_s1,${P}_s2,${P}_s3 --out $O/vs_$ref --title "$title"
   done
 }
+final_rows() {  # OUT LABEL RUNS: final_eval of the base (runs/OUT_ofv), the schedule (OUT_sched) and the four runs
+                # RUNS0 ... RUNS3 (labels LABEL_s0 ... LABEL_s3, into OUT_s0 ... OUT_s3), two at a time
+  final_eval $1_ofv nmpc_offset_free_view & final_eval $1_sched nmpc_schedule; wait
+  final_eval $1_s0 $2_s0=${3}0 & final_eval $1_s1 $2_s1=${3}1; wait
+  final_eval $1_s2 $2_s2=${3}2 & final_eval $1_s3 $2_s3=${3}3; wait
+}
 final_tables results/params/final_200_299 params_paired \
     "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0, held-out seeds 200-299" \
     final_fr_ofv final_fr_sched final_fr_s{0,1,2,3}
@@ -693,9 +699,7 @@ CAM='{"sensing": "camera"}'
 paired_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_s0 "$CAM" & paired_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_s1 "$CAM"; wait
 paired_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_s2 "$CAM" & paired_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_s3 "$CAM"; wait
 export EVAL_SEEDS=200:250 EVAL_KWARGS="$CAM"
-final_eval final_cam_ofv nmpc_offset_free_view & final_eval final_cam_sched nmpc_schedule; wait
-final_eval final_cam_s0 params_paired_cam_s0=runs/fr_cam_s0 & final_eval final_cam_s1 params_paired_cam_s1=runs/fr_cam_s1; wait
-final_eval final_cam_s2 params_paired_cam_s2=runs/fr_cam_s2 & final_eval final_cam_s3 params_paired_cam_s3=runs/fr_cam_s3; wait
+final_rows final_cam params_paired_cam runs/fr_cam_s
 unset EVAL_SEEDS EVAL_KWARGS
 final_tables results/params/final_cam_200_249 params_paired_cam \
     "NMPC parameters learned by SAC (paired reward, offset alone), FollowRandom-v0 with sensing=camera, held-out seeds 200-249" \
@@ -706,9 +710,7 @@ E=UAVPerception/FollowObstaclesRandom-v0
 paired_run 0 $E runs/fobr_cam_s0 "$CAM" & paired_run 1 $E runs/fobr_cam_s1 "$CAM"; wait
 paired_run 2 $E runs/fobr_cam_s2 "$CAM" & paired_run 3 $E runs/fobr_cam_s3 "$CAM"; wait
 export EVAL_ENV=$E EVAL_SEEDS=200:250 EVAL_KWARGS="$CAM"
-final_eval final_fobr_cam_ofv nmpc_offset_free_view & final_eval final_fobr_cam_sched nmpc_schedule; wait
-final_eval final_fobr_cam_s0 fobr_params_paired_cam_s0=runs/fobr_cam_s0 & final_eval final_fobr_cam_s1 fobr_params_paired_cam_s1=runs/fobr_cam_s1; wait
-final_eval final_fobr_cam_s2 fobr_params_paired_cam_s2=runs/fobr_cam_s2 & final_eval final_fobr_cam_s3 fobr_params_paired_cam_s3=runs/fobr_cam_s3; wait
+final_rows final_fobr_cam fobr_params_paired_cam runs/fobr_cam_s
 unset EVAL_ENV EVAL_SEEDS EVAL_KWARGS
 final_tables results/params/final_fobr_cam_200_249 fobr_params_paired_cam \
     "NMPC parameters learned by SAC (paired reward, offset alone), FollowObstaclesRandom-v0 with sensing=camera, held-out seeds 200-249" \
@@ -810,9 +812,7 @@ small_run() {  # SEED [ENV] [OUT] [ENV_KWARGS_JSON]: the seventh pass's run, Fol
 small_run 0 & small_run 1; wait
 small_run 2 & small_run 3; wait
 export EVAL_SEEDS=300:400
-final_eval final_small_ofv nmpc_offset_free_view & final_eval final_small_sched nmpc_schedule; wait
-final_eval final_small_s0 params_small_s0=runs/fr_small_s0 & final_eval final_small_s1 params_small_s1=runs/fr_small_s1; wait
-final_eval final_small_s2 params_small_s2=runs/fr_small_s2 & final_eval final_small_s3 params_small_s3=runs/fr_small_s3; wait
+final_rows final_small params_small runs/fr_small_s
 unset EVAL_SEEDS
 final_tables results/params/final_small_300_399 params_small \
     "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowRandom-v0, held-out seeds 300-399" \
@@ -825,9 +825,7 @@ E=UAVPerception/FollowObstaclesRandom-v0
 small_run 0 $E runs/fobr_small_s0 & small_run 1 $E runs/fobr_small_s1; wait
 small_run 2 $E runs/fobr_small_s2 & small_run 3 $E runs/fobr_small_s3; wait
 export EVAL_ENV=$E EVAL_SEEDS=300:350
-final_eval final_fobr_small_ofv nmpc_offset_free_view & final_eval final_fobr_small_sched nmpc_schedule; wait
-final_eval final_fobr_small_s0 fobr_params_small_s0=runs/fobr_small_s0 & final_eval final_fobr_small_s1 fobr_params_small_s1=runs/fobr_small_s1; wait
-final_eval final_fobr_small_s2 fobr_params_small_s2=runs/fobr_small_s2 & final_eval final_fobr_small_s3 fobr_params_small_s3=runs/fobr_small_s3; wait
+final_rows final_fobr_small fobr_params_small runs/fobr_small_s
 unset EVAL_ENV EVAL_SEEDS
 final_tables results/params/final_fobr_small_300_349 fobr_params_small \
     "NMPC parameters learned by SAC (paired reward, offset alone within 0.15 m, 72k env steps), FollowObstaclesRandom-v0, held-out seeds 300-349" \
@@ -845,9 +843,7 @@ CAM='{"sensing": "camera"}'
 small_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s0 "$CAM" & small_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s1 "$CAM"; wait
 small_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s2 "$CAM" & small_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s3 "$CAM"; wait
 export EVAL_SEEDS=400:500 EVAL_KWARGS="$CAM"
-final_eval final_cam_small_ofv nmpc_offset_free_view & final_eval final_cam_small_sched nmpc_schedule; wait
-final_eval final_cam_small_s0 params_small_cam_s0=runs/fr_cam_small_s0 & final_eval final_cam_small_s1 params_small_cam_s1=runs/fr_cam_small_s1; wait
-final_eval final_cam_small_s2 params_small_cam_s2=runs/fr_cam_small_s2 & final_eval final_cam_small_s3 params_small_cam_s3=runs/fr_cam_small_s3; wait
+final_rows final_cam_small params_small_cam runs/fr_cam_small_s
 unset EVAL_SEEDS EVAL_KWARGS
 final_tables results/params/final_cam_small_400_499 params_small_cam \
     "NMPC parameters learned by SAC (seventh pass), FollowRandom-v0 with sensing=camera, held-out seeds 400-499" \

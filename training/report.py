@@ -121,11 +121,11 @@ def write_summary(summary: dict[str, Any], out_dir: str | Path, title: str = "Be
     with paths["csv"].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["kind", "policy", "metric", "aggregate", "point", "low", "high", "n", "versus"])
-        kinds = {"policies": "policy", "differences": "difference", "base_differences": "base_difference"}
-        for kind, name in kinds.items():
+        bases, reference = summary.get("bases", {}), summary.get("reference") or ""
+        for kind, name in (("policies", "policy"), ("differences", "difference"),
+                           ("base_differences", "base_difference")):
             for p, ivs in summary.get(kind, {}).items():
-                versus = {"policies": "", "differences": summary.get("reference") or "",
-                          "base_differences": summary.get("bases", {}).get(p, "")}[kind]
+                versus = bases[p] if kind == "base_differences" else reference if kind == "differences" else ""
                 for m, iv in ivs.items():
                     w.writerow([name, p, m, METRICS[m][0], iv.point, iv.low, iv.high, iv.n, versus])
     paths["md"].write_text(summary_markdown(summary, title, notes))
