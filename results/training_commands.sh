@@ -838,7 +838,7 @@ python results/params/paired_means.py results/params/final_fobr_small_300_349/ep
 # evaluation, judged once on seeds 400-499 with the camera, never flown by an issue-13 policy); runs kept as
 # results/params/cam_small_s*. Its first two runs were started at 07:50 beside the FollowObstaclesRandom-v0 runs and
 # stopped at 08:03 (about a quarter done, nothing read from them) so that those could finish inside that session; the
-# block was run unchanged from 09:19 UTC the next day
+# block was run unchanged from 09:17 UTC the next day
 CAM='{"sensing": "camera"}'
 small_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s0 "$CAM" & small_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s1 "$CAM"; wait
 small_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s2 "$CAM" & small_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s3 "$CAM"; wait
@@ -848,7 +848,7 @@ unset EVAL_SEEDS EVAL_KWARGS
 final_tables results/params/final_cam_small_400_499 params_small_cam \
     "NMPC parameters learned by SAC (seventh pass), FollowRandom-v0 with sensing=camera, held-out seeds 400-499" \
     final_cam_small_ofv final_cam_small_sched final_cam_small_s{0,1,2,3}
-# the same recipe on FollowObstaclesRandom-v0 with sensing="camera" (rule fixed at 09:18 UTC 2026-12-17, before any
+# the same recipe on FollowObstaclesRandom-v0 with sensing="camera" (rule fixed at 09:17 UTC 2026-12-17, before any
 # run of this block: the seventh pass's recipe unchanged with the camera's env kwargs, no development evaluation,
 # judged once on seeds 350-399 with the camera, flown by no issue-13 policy and by no policy with the camera on this id;
 # the goal read as for the ideal tables: against both references the paired IQM's interval excludes 0 on distance
