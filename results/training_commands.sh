@@ -838,7 +838,7 @@ python results/params/paired_means.py results/params/final_fobr_small_300_349/ep
 # evaluation, judged once on seeds 400-499 with the camera, never flown by an issue-13 policy); runs kept as
 # results/params/cam_small_s*. Its first two runs were started at 07:50 beside the FollowObstaclesRandom-v0 runs and
 # stopped at 08:03 (about a quarter done, nothing read from them) so that those could finish inside that session; the
-# block was run unchanged from 09:17 UTC the next day
+# block was run unchanged the next day (training 09:17-09:46 UTC, evaluation 10:16-10:36 UTC, quiet 2-core machine)
 CAM='{"sensing": "camera"}'
 small_run 0 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s0 "$CAM" & small_run 1 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s1 "$CAM"; wait
 small_run 2 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s2 "$CAM" & small_run 3 UAVPerception/FollowRandom-v0 runs/fr_cam_small_s3 "$CAM"; wait
@@ -853,7 +853,9 @@ final_tables results/params/final_cam_small_400_499 params_small_cam \
 # judged once on seeds 350-399 with the camera, flown by no issue-13 policy and by no policy with the camera on this id;
 # the goal read as for the ideal tables: against both references the paired IQM's interval excludes 0 on distance
 # error or in view, violations' upper bound <= +0.001, no more early ends; the violations' paired mean reported
-# beside them); runs kept as results/params/fobr_cam_small_s*
+# beside them); runs kept as results/params/fobr_cam_small_s* (training 09:46-10:16 UTC, evaluation 10:36-10:48 UTC,
+# queued with everything else at 09:17; the FollowRandom-v0 camera table was read at 10:37 while it ran, and nothing
+# in this block changed)
 small_run 0 $E runs/fobr_cam_small_s0 "$CAM" & small_run 1 $E runs/fobr_cam_small_s1 "$CAM"; wait
 small_run 2 $E runs/fobr_cam_small_s2 "$CAM" & small_run 3 $E runs/fobr_cam_small_s3 "$CAM"; wait
 export EVAL_ENV=$E EVAL_SEEDS=350:400 EVAL_KWARGS="$CAM"
