@@ -866,3 +866,8 @@ final_tables results/params/final_fobr_cam_small_350_399 fobr_params_small_cam \
     final_fobr_cam_small_ofv final_fobr_cam_small_sched final_fobr_cam_small_s{0,1,2,3}
 python results/params/paired_means.py results/params/final_cam_small_400_499/episodes.csv params_small_cam_s
 python results/params/paired_means.py results/params/final_fobr_cam_small_350_399/episodes.csv fobr_params_small_cam_s
+# the offsets the FollowRandom-v0 runs choose, with and without the camera (11:19 UTC, after both camera tables; a
+# diagnostic on development seeds 100-115, nothing selected on it)
+for s in 0 1 2 3; do python results/params/offset_stats.py results/params/cam_small_s$s --sensing camera; done > cam.jsonl &
+for s in 0 1 2 3; do python results/params/offset_stats.py results/params/small_s$s; done > ideal.jsonl; wait
+cat cam.jsonl ideal.jsonl > results/params/offset_stats.jsonl
