@@ -4,9 +4,9 @@ camera (docs/training.md, "Seventh pass with `sensing="camera"`").
     python results/params/offset_stats.py results/params/cam_small_s0 --sensing camera --seeds 100:116
 
 Flies ``training.params.ParamsAgentPolicy`` on FollowRandom-v0 (development seeds 100-199 only) and prints one JSON
-line: the held offset's mean, mean magnitude, spread, share of decisions at the 0.15 m bound and mean change between
-decisions; under the camera also the share of decisions with the target measured that step, the mean offset with and
-without it, and the median target estimate error at the decisions.
+line: the held offset's mean, mean magnitude, spread, share of decisions at the run's offset bound (within
+``AT_BOUND`` of it) and mean change between decisions; under the camera also the share of decisions with the target
+measured that step, the mean offset with and without it, and the median target estimate error at the decisions.
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import numpy as np
 
 import uav_perception_env  # noqa: F401  (registers the ids)
 from training.params import ParamsAgentPolicy
+
+AT_BOUND = 0.01  # [m]: an offset this close to the run's bound counts as at it
 
 
 def _seeds(text: str) -> range:
@@ -50,10 +52,11 @@ def main() -> None:
             obs, _, terminated, truncated, info = env.step(action)
             done, steps = terminated or truncated, steps + 1
         changes.extend(np.abs(np.diff(offsets[first:])))  # within the episode
+    bound = policy.config.params.offset_bound
     x, seen, err = np.array(offsets), np.array(visible), np.array(errors)
     row = {"run": args.run, "sensing": args.sensing, "seeds": f"{args.seeds.start}:{args.seeds.stop}",
            "decisions": len(x), "mean": round(float(x.mean()), 4), "mean_abs": round(float(np.abs(x).mean()), 4),
-           "std": round(float(x.std()), 4), "at_bound": round(float((np.abs(x) > 0.14).mean()), 3),
+           "std": round(float(x.std()), 4), "at_bound": round(float((np.abs(x) > bound - AT_BOUND).mean()), 3),
            "mean_change": round(float(np.mean(changes)), 4)}
     if args.sensing == "camera":
         row |= {"visible_share": round(float(seen.mean()), 3),

@@ -1,7 +1,8 @@
 """The violations' paired *mean* next to the tables' paired IQM: per scenario, the pooled training seeds' mean of a
 violation fraction minus the reference's, averaged over the scenarios, with a 95 % percentile bootstrap (10,000
-resamples of the scenarios), and how many scenarios have more / fewer violations than the reference. The IQM of the
-benchmark tables is 0 wherever most scenarios have no violation on either side; this shows the tail it leaves out.
+resamples of the scenarios, ``training.evaluate.stratified_bootstrap``), and how many scenarios have more / fewer
+violations than the reference. The IQM of the benchmark tables is 0 wherever most scenarios have no violation on
+either side; this shows the tail it leaves out.
 
     python results/params/paired_means.py results/params/final_fobr_small_300_349/episodes.csv fobr_params_small_s
     python results/params/paired_means.py results/params/final_small_300_399/episodes.csv params_small_s
@@ -11,8 +12,9 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import pandas as pd
+
+from training.evaluate import stratified_bootstrap
 
 
 def paired_mean(data: pd.DataFrame, prefix: str, reference: str, column: str,
@@ -22,9 +24,8 @@ def paired_mean(data: pd.DataFrame, prefix: str, reference: str, column: str,
     pooled = data[data["policy"].str.startswith(prefix)].groupby("seed")[column].mean()
     ref = data[data["policy"] == reference].set_index("seed")[column]
     diff = (pooled - ref.reindex(pooled.index)).to_numpy()
-    means = diff[np.random.default_rng(0).integers(0, len(diff), (n_resamples, len(diff)))].mean(axis=1)
-    return (float(diff.mean()), float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975)),
-            int((diff > 0).sum()), int((diff < 0).sum()))
+    iv = stratified_bootstrap([diff], aggregate="mean", n_resamples=n_resamples)
+    return iv.point, iv.low, iv.high, int((diff > 0).sum()), int((diff < 0).sum())
 
 
 def main() -> None:
