@@ -10,6 +10,8 @@ imports the installed one, which may be another checkout's: the output's first l
     python -m bench.env_speed --ids-only           # only the table of every id at 4096 worlds
     python -m bench.env_speed --ids-only --repeats 5
     python -m bench.env_speed --kernels            # the serial kernel of every id, its parts and draws, ~1 min
+    python -m bench.env_speed --ids-only --only FollowObstaclesRandom-v0:camera   # some rows of the table
+    python -m bench.env_speed --overlap            # the step with and without the autoreset draws beside it
 
 Every env gets a constant action (the hover command for the UAV envs); episodes that end are
 reset, as in training. The first call (numba compilation, first reset) is excluded. A vector
@@ -196,17 +198,27 @@ class IdRow:
         return float(np.median(self.ratios))
 
 
-def run_ids(seconds: float, num_envs: int = 4096, repeats: int = 3) -> tuple[list[IdRow], list[float]]:
+def run_ids(seconds: float, num_envs: int = 4096, repeats: int = 3, only: list[str] | None = None
+            ) -> tuple[list[IdRow], list[float]]:
     """Every registered id with either sensing at ``num_envs`` worlds against the nominal ``ENV_ID`` (ideal
     sensing), interleaved: each round measures the baseline, an id, the baseline, the next id, ..., the
     baseline (the ids in an order rotated by one per round), every id and the baseline from ``reset(seed=0)``
     for ``seconds``, and gives each id the ratio of its rate to the mean of the two baseline measurements
     around it; :class:`IdRow` keeps every round's numbers, the table their medians. The baseline is itself a
-    row (its ratio shows the bench's own spread). Returns the rows and the baseline's rates."""
+    row (its ratio shows the bench's own spread). ``only``: the rows to measure, as ``"Id-v0:sensing"`` (the
+    namespace may be left out), all of them if None. Returns the rows and the baseline's rates."""
     action = hover_action(gym.make(ENV_ID).unwrapped.platform)
     rows = [IdRow(env_id, sensing) for env_id in sorted(uav_perception_env.ENV_IDS) for sensing in SENSING_MODES]
-    envs = {(r.env_id, r.sensing): gym.make_vec(r.env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                                                sensing=r.sensing) for r in rows}
+    if only is not None:
+        wanted = {name if "/" in name else f"UAVPerception/{name}" for name in only}
+        unknown = wanted - {f"{r.env_id}:{r.sensing}" for r in rows}
+        if unknown:
+            raise SystemExit(f"--only: unknown rows {sorted(unknown)}; rows are ID:SENSING, e.g. "
+                             f"FollowRandom-v0:camera, SENSING one of {SENSING_MODES}")
+        rows = [r for r in rows if f"{r.env_id}:{r.sensing}" in wanted]
+    envs_needed = {(r.env_id, r.sensing) for r in rows} | {(ENV_ID, "ideal")}
+    envs = {key: gym.make_vec(key[0], num_envs=num_envs, vectorization_mode="vector_entry_point", sensing=key[1])
+            for key in sorted(envs_needed)}
     base_env = envs[(ENV_ID, "ideal")]
 
     def measure(env) -> tuple[float, float, float]:
@@ -249,6 +261,95 @@ def ids_table(rows: list[IdRow], baseline_rates: list[float], num_envs: int = 40
                      f"{min(r.ratios):.2f}-{max(r.ratios):.2f} | {np.median(r.cpu_ratios):.2f} | "
                      f"{np.median(r.kernels):.3f} | {np.median(r.kernel_ratios):.2f} | {r.reset_ms:.3f} |")
     return "\n".join(lines)
+
+
+def time_overlap(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num_worlds: int = 4096, resets: int = 9,
+                 calls: int = 300) -> dict[str, tuple[float, float]]:
+    """The vector env's step with its autoreset draws, in parts [ms]: the step alone (every world active), the
+    draws of ``resets`` worlds alone (``WorldBatch.draw_episodes``, from generators seeded 0, 1, ... and drawn
+    on), the step with the draws in its ``during`` (the vector env's path: drawn while the pool's threads step),
+    and the draws then the step. Each the (median, min) over ``calls`` calls from the same state (restored
+    before each), after 5 steps under the hover action from ``reset(seed=0)``; the variants interleaved call by
+    call."""
+    env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point")
+    w = env.unwrapped._world
+    action = np.tile(hover_action(env.unwrapped.platform), (num_worlds, 1))
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(action)
+    w.action[:] = action
+    w.active[:] = True
+    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    worlds, rngs = np.arange(resets), [np.random.default_rng(i) for i in range(resets)]
+
+    def draws():
+        return w.draw_episodes(worlds, rngs)
+
+    variants = {"step alone": w.step, "draws alone": draws, "step, draws in during": lambda: w.step(during=draws),
+                "draws, then step": lambda: (draws(), w.step())}
+    times = {name: [] for name in variants}
+    for _ in range(calls):
+        for name, call in variants.items():
+            for a, copy in saved:
+                a[:] = copy
+            start = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - start)
+    env.close()
+    return {name: (1e3 * float(np.median(t)), 1e3 * min(t)) for name, t in times.items()}
+
+
+def time_reset_parts(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num_worlds: int = 4096, resets: int = 9,
+                     calls: int = 300) -> dict[str, float]:
+    """Median cost [us] of each part of an autoreset of ``resets`` worlds, each part timed right after a step of
+    ``num_worlds`` worlds (with the caches the step leaves, as the vector env runs it): the parts of
+    ``WorldBatch.draw_episodes`` (the layout draw, its ``Scenario`` objects, the stream seeds, the plants, their
+    wind, start states and integrator columns), then ``start_episodes``, ``observe`` and the info with and without
+    the reset columns."""
+    from uav_perception_env.info import batch_info
+    from uav_perception_env.rng import seed_states
+    from uav_perception_env.simulator import plant_columns
+
+    env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point")
+    w = env.unwrapped._world
+    env.reset(seed=0)
+    w.action[:] = hover_action(env.unwrapped.platform)
+    w.active[:] = True
+    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    scenario, realism = w.scenario, w.realism
+    n_plant, n_wind = realism.plant_draws, realism.wind_draws
+    worlds, rngs = np.arange(resets), [np.random.default_rng(i) for i in range(resets)]
+    mask = np.zeros(num_worlds, dtype=np.bool_)
+    mask[:resets] = True
+    layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
+    plants = realism.plants(w.platform, draws[:, :n_plant])
+    parts = {
+        "layout draw": lambda: scenario.randomization.draw(scenario, rngs, n_plant + n_wind),
+        "Scenario objects": lambda: layouts.scenarios(scenario),
+        "stream seeds": lambda: seed_states(rngs),
+        "plants (Platform.scaled_many)": lambda: realism.plants(w.platform, draws[:, :n_plant]),
+        "wind": lambda: w._wind_rows(realism.winds(draws[:, n_plant:])),
+        "start states": lambda: w._start_states(layouts.start, layouts.yaw, np.array([q.hover_gamma for q in plants])),
+        "integrator columns": lambda: plant_columns(plants),
+        "draw_episodes, whole": lambda: w.draw_episodes(worlds, rngs),
+        "start_episodes": lambda: w.start_episodes(drawn[0]),
+        "observe": lambda: w.observe(mask),
+        "info with reset columns": lambda: batch_info(w, mask),
+        "info without": lambda: batch_info(w, None),
+    }
+    times = {name: [] for name in parts}
+    drawn = [None]
+    for _ in range(calls):
+        for name, call in parts.items():
+            for a, copy in saved:
+                a[:] = copy
+            drawn[0] = w.draw_episodes(worlds, rngs) if name == "start_episodes" else None
+            w.step()
+            start = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - start)
+    env.close()
+    return {name: 1e6 * float(np.median(t)) for name, t in times.items()}
 
 
 KERNEL_PARTS = ("noise", "wind", "camera")
@@ -322,13 +423,26 @@ def main(argv: list[str] | None = None) -> list:
     parser.add_argument("--repeats", type=int, default=3, help="interleaved rounds of the table of every id")
     parser.add_argument("--kernels", action="store_true",
                         help="only the serial kernel of every id and the cost of its parts (noise, wind, camera)")
+    parser.add_argument("--only", nargs="+", metavar="ID:SENSING",
+                        help="with --ids-only: only these rows, e.g. FollowRandom-v0:camera (and the baseline)")
+    parser.add_argument("--overlap", action="store_true",
+                        help="only the step of FollowObstaclesRandom-v0 at 4096 worlds with and without the "
+                             "autoreset draws beside it (time_overlap), and the autoreset's parts (time_reset_parts)")
     args = parser.parse_args(argv)
     print(f"measuring {Path(uav_perception_env.__file__).parent} (load average {os.getloadavg()[0]:.1f})")
     if args.kernels:
         print(kernel_parts_table(kernel_parts()))
         print(f"\nload average {os.getloadavg()[0]:.1f}")
         return []
-    id_rows, baseline_rates = run_ids(args.seconds, repeats=args.repeats)
+    if args.overlap:
+        print("| FollowObstaclesRandom-v0, 4096 worlds, 9 worlds drawn | median [ms] | min [ms] |\n|---|---:|---:|")
+        for name, (median, best) in time_overlap().items():
+            print(f"| {name} | {median:.3f} | {best:.3f} |")
+        print("\n| a 9-world autoreset's part, right after a step | median [us] |\n|---|---:|")
+        for name, us in time_reset_parts().items():
+            print(f"| {name} | {us:.1f} |")
+        return []
+    id_rows, baseline_rates = run_ids(args.seconds, repeats=args.repeats, only=args.only)
     print(ids_table(id_rows, baseline_rates))
     worst = min(r.ratio for r in id_rows)
     print(f"\nworst ratio {worst:.2f} (target {RATIO_TARGET}: {'met' if worst >= RATIO_TARGET else 'missed'}); "

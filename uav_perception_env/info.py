@@ -155,8 +155,8 @@ def batch_info(world: WorldBatch, reset: np.ndarray | None = None) -> dict[str, 
     info = _with_masks(_metrics(world, None), _all_worlds(world.num_worlds))
     if reset is not None and reset.any():
         for key, objects in zip(RESET_KEYS, (world.episode_scenarios, world.episode_platforms), strict=True):
-            column = np.full(world.num_worlds, None, dtype=object)
-            for b in np.flatnonzero(reset):
+            column = np.empty(world.num_worlds, dtype=object)  # None everywhere (NumPy fills object arrays so)
+            for b in np.flatnonzero(reset).tolist():
                 column[b] = objects[b]
             info[key], info["_" + key] = column, reset.copy()
     return info

@@ -7,8 +7,9 @@ and :func:`finish_worlds` (state read back, observation, metrics, termination, r
 :class:`~uav_perception_env.simulator.WorldBatch` makes one compiled call per shard. The single env
 and the vector env make the same calls, so they are equal step for step by construction (and by
 test). The kernels are compiled serially, without numba's reference counting (``_OPTIONS``), and
-release the GIL: large batches are split into shards stepped in a thread pool (a numba ``prange``
-over the shards measured slower than the pool).
+release the GIL: on large batches the calling thread and a pool's threads step it together, each
+claiming a few blocks at a time from one counter (:func:`claim_blocks`; a numba ``prange`` over fixed
+shards measured slower than the pool).
 
 Array layouts (B worlds, NB bodies = 1 target + L_max obstacles + 1 reference):
 
@@ -42,6 +43,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from ._numba_cache import inlined
 from .camera import cos_beta_numeric, fov_linear_residuals, in_field_of_view, point_in_camera
@@ -559,6 +562,27 @@ def finish_worlds_impl(lo, hi, state, step_index, active, world, path_t, path_p,
             code = _termination(b, x, metrics, world, config)
             termination[b] = code
             reward[b] = _reward(b, metrics, obstacle_distances, world, weights, code != TERM_NONE, terms)
+
+
+CLAIM_BLOCKS = 4  # blocks a thread claims at a time in ``step_blocks`` (64 worlds: a claim per ~40 us of work)
+
+
+@intrinsic
+def claim_blocks(typingctx, counter, count):
+    """``counter[0] += count`` as one atomic operation (int64 array), returning the value before: the first
+    of the ``count`` blocks this thread has claimed. The threads of a step share one counter and each claims
+    blocks until they run out, so a thread that starts late (the vector env's, after drawing the autoresets)
+    or is descheduled takes fewer blocks, and none waits on another's fixed half. Which thread steps a block
+    changes no number: a block's worlds depend on nothing outside it."""
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        value = context.cast(builder, args[1], signature.args[1], types.int64)
+        return builder.atomic_rmw("add", array.data, value, "monotonic")
+
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64 and isinstance(count, types.Integer)):
+        return None
+    return types.int64(counter, count), codegen
 
 
 def observe_worlds_impl(state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview, off,

@@ -200,8 +200,9 @@ def generate_source(num_rotors: int) -> str:
 
 
 def generate_step_source(num_rotors: int, kernels_digest: str) -> str:
-    """:func:`generate_source` plus ``step_blocks``, one compiled call that steps a range of blocks:
-    per block, ``kernels.prepare_worlds``, ``integrate_lanes`` and ``kernels.finish_worlds``.
+    """:func:`generate_source` plus ``step_blocks``, one compiled call that steps blocks up to ``block_hi``,
+    claimed from a counter the step's threads share (``kernels.claim_blocks``): per block,
+    ``kernels.prepare_worlds``, ``integrate_lanes`` and ``kernels.finish_worlds``.
 
     One call per shard instead of three (each a GIL hand-over between the shard threads), and a
     block's columns stay in the L1 cache from the rotor inputs to the reward. ``kernels_digest``
@@ -211,27 +212,38 @@ def generate_step_source(num_rotors: int, kernels_digest: str) -> str:
     rows = LaneLayout(num_rotors).size * LANES
     driver = f'''
 
-from uav_perception_env.kernels import C_PERIOD, C_SUBSTEPS, finish_worlds, prepare_worlds  # noqa: E402
+from uav_perception_env.kernels import (  # noqa: E402
+    C_PERIOD,
+    C_SUBSTEPS,
+    CLAIM_BLOCKS,
+    claim_blocks,
+    finish_worlds,
+    prepare_worlds,
+)
 
 KERNELS_DIGEST = "{kernels_digest}"
 
 
 @numba.njit({NUMBA_OPTIONS}, _nrt=False)
-def step_blocks(block_lo, block_hi, state, action, step_index, active, plant, wind, world, path_t, path_p, path_v,
+def step_blocks(claim, block_hi, state, action, step_index, active, plant, wind, world, path_t, path_p, path_v,
                 path_n, config, cam, preview, weights, lanes, fext, off, sensor, noise, filt, rng, obs, metrics,
                 obstacle_distances, terms, reward, termination, x, u, body, kf):
     substeps = int(config[C_SUBSTEPS])
     dt = config[C_PERIOD] / substeps
     wind_rows = substeps * {3 * LANES}
-    for block in range(block_lo, block_hi):
-        lo = block * {LANES}
-        hi = min(lo + {LANES}, state.shape[0])
-        prepare_worlds(lo, hi, state, action, step_index, active, plant, wind, config, metrics, lanes, fext, x, u)
-        integrate_lanes(lanes[block * {rows}:(block + 1) * {rows}], fext[block * wind_rows:(block + 1) * wind_rows],
-                        dt, substeps, 1)
-        finish_worlds(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam, preview,
-                      weights, lanes, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances, terms,
-                      reward, termination, x, body, kf)
+    while True:  # CLAIM_BLOCKS blocks at a time from claim[0] (the counter the step's threads share), below block_hi
+        first = claim_blocks(claim, CLAIM_BLOCKS)
+        if first >= block_hi:
+            break
+        for block in range(first, min(first + CLAIM_BLOCKS, block_hi)):
+            lo = block * {LANES}
+            hi = min(lo + {LANES}, state.shape[0])
+            prepare_worlds(lo, hi, state, action, step_index, active, plant, wind, config, metrics, lanes, fext, x, u)
+            integrate_lanes(lanes[block * {rows}:(block + 1) * {rows}],
+                            fext[block * wind_rows:(block + 1) * wind_rows], dt, substeps, 1)
+            finish_worlds(lo, hi, state, step_index, active, world, path_t, path_p, path_v, path_n, config, cam,
+                          preview, weights, lanes, off, sensor, noise, filt, rng, obs, metrics, obstacle_distances,
+                          terms, reward, termination, x, body, kf)
 '''
     return generate_source(num_rotors) + driver
 

@@ -120,15 +120,16 @@ _pool_lock = threading.Lock()
 
 
 def _thread_pool() -> ThreadPoolExecutor:
-    """The process-wide pool that steps shards: ``numba.get_num_threads()`` threads (NUMBA_NUM_THREADS), one per
-    shard when the calling thread has other work (:meth:`WorldBatch.step`'s ``during``), one idle otherwise."""
+    """The process-wide pool whose threads step blocks with the calling thread (:meth:`WorldBatch.step`):
+    ``numba.get_num_threads() - 1`` threads (NUMBA_NUM_THREADS), at least one."""
     global _pool, _pool_size
     threads = numba.get_num_threads()
     with _pool_lock:
         if _pool is None or _pool_size != threads:
             if _pool is not None:
                 _pool.shutdown(wait=True)
-            _pool, _pool_size = ThreadPoolExecutor(threads, thread_name_prefix="uavpe-step"), threads
+            _pool, _pool_size = (
+                ThreadPoolExecutor(max(threads - 1, 1), thread_name_prefix="uavpe-step"), threads)
         return _pool
 
 
@@ -488,51 +489,50 @@ class WorldBatch:
 
         Per block of the lane integrator: the rotor inputs into the block (``kernels.prepare_worlds``),
         the SIMD RK4 (``lane_integrator``), and the state read back with observation, metrics and
-        reward (``kernels.finish_worlds``), all in one compiled call per shard that releases the
-        GIL. With several shards (one per thread, whole blocks each) the first runs in this thread,
-        the others in the pool. (More shards than threads, for balance on a busy machine, measured
-        slower: 2.3 ms against 1.7 ms for 4096 worlds with 4 and 2 shards on 2 cores.)
+        reward (``kernels.finish_worlds``), all in one compiled call per thread that releases the GIL.
+        With several threads (``NUMBA_NUM_THREADS``, from ``PARALLEL_MIN_WORLDS`` worlds) the pool's
+        threads and this one share the blocks: each claims a few at a time until none is left
+        (``kernels.claim_blocks``), so the threads finish together however the machine schedules them.
 
-        ``during``, if given, is called in this thread while every shard runs in the pool, and its result is
-        returned: the vector env draws its autoresets there (:meth:`draw_episodes`, Python that would
-        otherwise leave the other cores idle after the step). It must not touch the batch's arrays. The
-        shards have started their compiled call (the GIL released) before it is called.
+        ``during``, if given, is called in this thread while the pool's threads step, and its result is
+        returned; then this thread joins them on the blocks left. The vector env draws its autoresets there
+        (:meth:`draw_episodes`); it must not touch the batch's arrays. The pool's threads have started their
+        compiled call (the GIL released) before it is called. (A fixed half of the blocks per thread, as
+        before, left one core idle while this thread drew: on the 2-core machine the randomized ids' step
+        with its autoresets took 3.5 ms for 4096 worlds, the step alone 2.6 ms and the draws alone 0.6 ms.)
         """
         first_call = not self._step_blocks.overloads
-        if first_call or (during is None and self._num_shards == 1):  # the first call compiles, in this thread
+        if first_call or self._num_shards == 1:  # the first call compiles, in this thread
             self._step_shard(0, self.num_blocks)
             return None if during is None else during()
-        n = self.num_blocks
-        bounds = [(i * n // self._num_shards, (i + 1) * n // self._num_shards) for i in range(self._num_shards)]
-        pool = _thread_pool()
-        if during is None:
-            futures = [pool.submit(self._step_shard, lo, hi) for lo, hi in bounds[1:]]
-            self._step_shard(*bounds[0])
-            for f in futures:
-                f.result()
-            return None
-        started = [threading.Event() for _ in bounds]
-        futures = [pool.submit(self._step_shard, lo, hi, event)
-                   for (lo, hi), event in zip(bounds, started, strict=True)]
+        claim = np.zeros(1, dtype=np.int64)
+        started = [threading.Event() for _ in range(self._num_shards - 1)]
+        futures = [_thread_pool().submit(self._step_shard, claim, self.num_blocks, event) for event in started]
         try:
-            for event in started:
-                event.wait()
-            return during()
+            result = None
+            if during is not None:  # Python while the pool's threads still need the GIL would stall them
+                for event in started:
+                    event.wait()
+                result = during()
+            self._step_shard(claim, self.num_blocks)
         finally:
             for f in futures:
                 f.result()
+        return result
 
-    def _step_shard(self, block_lo: int, block_hi: int, started: threading.Event | None = None) -> None:
+    def _step_shard(self, block_lo: int | np.ndarray, block_hi: int, started: threading.Event | None = None) -> None:
         """Step the worlds of blocks ``block_lo:block_hi`` in one compiled call (``step_blocks``), ``started``
-        set just before it.
+        set just before it; ``block_lo`` may be the counter (int64 (1,)) that the step's threads claim blocks
+        from, shared with them.
 
         The kernels get the whole batch arrays and the range: slices would cost a view per array
         per step, and the scratch buffers are this call's own (one call per thread).
         """
+        claim = block_lo if isinstance(block_lo, np.ndarray) else np.array([block_lo], dtype=np.int64)
         x, u, body = np.empty(self.state.shape[1]), np.empty(self.action.shape[1]), np.empty(9)
         if started is not None:
             started.set()
-        _call(self._step_blocks, block_lo, block_hi, self.state, self.action, self.step_index, self.active,
+        _call(self._step_blocks, claim, block_hi, self.state, self.action, self.step_index, self.active,
               self.plant, self.wind, self.world, self.path_t, self.path_p, self.path_v, self.path_n, self.sim_config,
               self.cam, self.preview, self.weights, self.lanes, self.fext, self.offsets, self.sensor, self.noise,
               self.filt, self.rng, self.obs, self.metrics, self.obstacle_distances, self.terms, self.reward,

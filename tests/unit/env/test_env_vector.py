@@ -7,7 +7,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
-from envtest_utils import assert_info_equal, unstack_info
+from envtest_utils import assert_info_equal, hover_action, unstack_info
 
 import uav_perception_env
 from uav_perception_env import UAVPerceptionVectorEnv, get_scenario, simulator, static
@@ -121,6 +121,36 @@ def test_sharded_threaded_step_equals_single_envs(monkeypatch):
     assert vec.unwrapped._world._num_shards == 2
     counts = compare_with_single_envs("UAVPerception/TrackTrajectoryRandom-v0", num_envs=num_envs, num_steps=90)
     assert counts["terminated"] >= num_envs
+
+
+def test_threads_claim_every_block_once_whoever_claims_it(monkeypatch):
+    """The step's threads claim blocks from one counter (``kernels.claim_blocks``). With the calling thread
+    held up by its ``during`` work (as the vector env's autoreset draws hold it), the pool's thread claims most
+    blocks or all; with none, both claim. Every world must advance exactly one step per call and end bit for bit
+    where one thread stepping every block leaves it."""
+    import time
+
+    monkeypatch.setattr(simulator, "PARALLEL_MIN_WORLDS", 2)
+    monkeypatch.setattr(simulator.numba, "get_num_threads", lambda: 2)
+    num_envs = 9 * LANES + 5  # 10 blocks: claims of CLAIM_BLOCKS blocks, the last one short
+    envs = [make_vec("UAVPerception/FollowObstaclesRandom-v0", num_envs, sensing="camera") for _ in range(3)]
+    worlds = [env.unwrapped._world for env in envs]
+    for env in envs:
+        env.reset(seed=11)
+    hover = np.tile(hover_action(envs[0].unwrapped.platform), (num_envs, 1))
+    rng = np.random.default_rng(5)
+    for step in range(1, 31):
+        action = np.clip(hover + 0.3 * rng.standard_normal(hover.shape), -1.0, 1.0)
+        for w in worlds:
+            w.action[:] = action
+        worlds[0]._step_shard(0, worlds[0].num_blocks)  # one thread, every block in order
+        assert worlds[1].step(during=lambda: time.sleep(0.01) or "drawn") == "drawn"  # the pool's thread first
+        worlds[2].step()
+        for w in worlds[1:]:
+            assert w._num_shards == 2
+            np.testing.assert_array_equal(w.step_index, step)
+            for name in ("state", "obs", "metrics", "rng", "filt", "reward", "termination"):
+                np.testing.assert_array_equal(getattr(w, name), getattr(worlds[0], name), err_msg=name)
 
 
 def test_vector_reset_without_seed_continues_each_generator():
