@@ -498,8 +498,9 @@ class WorldBatch:
         returned; then this thread joins them on the blocks left. The vector env draws its autoresets there
         (:meth:`draw_episodes`); it must not touch the batch's arrays. The pool's threads have started their
         compiled call (the GIL released) before it is called. (A fixed half of the blocks per thread, as
-        before, left one core idle while this thread drew: on the 2-core machine the randomized ids' step
-        with its autoresets took 3.5 ms for 4096 worlds, the step alone 2.6 ms and the draws alone 0.6 ms.)
+        before, left one core idle while this thread drew: on the 2-core machine a step of 4096 worlds with 9
+        autoresets drawn beside it took 4.8-4.9 ms, more than drawing first and stepping after, 4.1 ms; now
+        3.4-3.6 ms. ``python bench/env_speed.py --overlap``.)
         """
         first_call = not self._step_blocks.overloads
         if first_call or self._num_shards == 1:  # the first call compiles, in this thread
