@@ -503,11 +503,12 @@ class WorldBatch:
         3.4-3.6 ms. ``python bench/env_speed.py --overlap``.)
         """
         first_call = not self._step_blocks.overloads
-        if first_call or self._num_shards == 1:  # the first call compiles, in this thread
+        if first_call or (during is None and self._num_shards == 1):  # the first call compiles, in this thread
             self._step_shard(0, self.num_blocks)
             return None if during is None else during()
         claim = np.zeros(1, dtype=np.int64)
-        started = [threading.Event() for _ in range(self._num_shards - 1)]
+        # a small batch (one shard) with ``during`` still gets a pool thread, which steps while this one draws
+        started = [threading.Event() for _ in range(max(self._num_shards - 1, 1))]
         futures = [_thread_pool().submit(self._step_shard, claim, self.num_blocks, event) for event in started]
         try:
             result = None
@@ -515,7 +516,8 @@ class WorldBatch:
                 for event in started:
                     event.wait()
                 result = during()
-            self._step_shard(claim, self.num_blocks)
+            if claim[0] < self.num_blocks:  # else the pool's threads have claimed every block: no call to make
+                self._step_shard(claim, self.num_blocks)
         finally:
             for f in futures:
                 f.result()
