@@ -308,7 +308,7 @@ def time_reset_parts(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num
     the reset columns."""
     from uav_perception_env.info import batch_info
     from uav_perception_env.rng import seed_states
-    from uav_perception_env.simulator import plant_columns
+    from uav_perception_env.simulator import scaled_plant_columns
 
     env = gym.make_vec(env_id, num_envs=num_worlds, vectorization_mode="vector_entry_point")
     w = env.unwrapped._world
@@ -322,15 +322,15 @@ def time_reset_parts(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num
     mask = np.zeros(num_worlds, dtype=np.bool_)
     mask[:resets] = True
     layouts, draws = scenario.randomization.draw(scenario, rngs, n_plant + n_wind)
-    plants = realism.plants(w.platform, draws[:, :n_plant])
+    scaled = realism.scaled_plants(w.platform, draws[:, :n_plant])
     parts = {
         "layout draw": lambda: scenario.randomization.draw(scenario, rngs, n_plant + n_wind),
         "Scenario objects": lambda: layouts.scenarios(scenario),
         "stream seeds": lambda: seed_states(rngs),
-        "plants (Platform.scaled_many)": lambda: realism.plants(w.platform, draws[:, :n_plant]),
+        "plants (Platform.scaled_batch)": lambda: realism.scaled_plants(w.platform, draws[:, :n_plant]),
         "wind": lambda: w._wind_rows(realism.winds(draws[:, n_plant:])),
-        "start states": lambda: w._start_states(layouts.start, layouts.yaw, np.array([q.hover_gamma for q in plants])),
-        "integrator columns": lambda: plant_columns(plants),
+        "start states": lambda: w._start_states(layouts.start, layouts.yaw, scaled.hover_gamma),
+        "integrator columns": lambda: scaled_plant_columns(scaled),
         "draw_episodes, whole": lambda: w.draw_episodes(worlds, rngs),
         "start_episodes": lambda: w.start_episodes(drawn[0]),
         "observe": lambda: w.observe(mask),

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -195,8 +196,16 @@ class Platform:
 
     def scaled_many(self, factors: np.ndarray) -> list[Platform]:
         """Copies with m, J and c_f multiplied by the rows (mass, inertia, thrust) of ``factors`` (W, 3),
-        as ``with_changes`` builds them, bit for bit; their derived matrices and hover rates are computed
-        for all rows at once (a vector env draws one plant per episode, several per step).
+        as ``with_changes`` builds them, bit for bit: :meth:`scaled_batch`'s plants.
+
+        Raises:
+            ConfigError: for a factor that is not finite and > 0, or a plant that cannot hover.
+        """
+        return self.scaled_batch(factors).plants
+
+    def scaled_batch(self, factors: np.ndarray) -> ScaledPlants:
+        """:meth:`scaled_many`'s plants with the stacked arrays they are views of: their derived matrices and
+        hover rates are computed for all rows at once (a vector env draws one plant per episode, several per step).
 
         Positive factors keep every property ``__post_init__`` checks except the hover's feasibility,
         which is checked; the rest is not checked again. The geometry's terms of M_c are shared with this
@@ -236,13 +245,28 @@ class Platform:
             plant.__dict__.update(shared)
             plant.__dict__.update(zip(names, rows, strict=True), mass=m, thrust_coefficient=c)
             plants.append(plant)
-        return plants
+        return ScaledPlants(plants, mass, self.gravity, inertia, inertia_inv, force, torque, gamma)
 
     def with_changes(self, **changes: object) -> Platform:
         """A copy with some fields replaced (validated again), e.g. a perturbed mass."""
         values = {f: getattr(self, f) for f in self.__dataclass_fields__}
         values.update(changes)
         return Platform(**values)
+
+
+class ScaledPlants(NamedTuple):
+    """The plants of :meth:`Platform.scaled_batch` (W of them) and the stacked arrays their fields are views of
+    (read-only): mass (W,), gravity (the nominal platform's), J and J^-1 (W, 3, 3), F_c and M_c (W, 3, K) and the
+    hover gamma (W, K)."""
+
+    plants: list[Platform]
+    mass: np.ndarray
+    gravity: float
+    inertia: np.ndarray
+    inertia_inv: np.ndarray
+    force_matrix: np.ndarray
+    torque_matrix: np.ndarray
+    hover_gamma: np.ndarray
 
 
 def hover_gammas(allocation: np.ndarray, weight: np.ndarray, omega_min: float, omega_max: float) -> np.ndarray:

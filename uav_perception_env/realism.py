@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .errors import require
-from .platform import Platform
+from .platform import Platform, ScaledPlants
 from .scenarios import unit_to_range
 
 NUM_GUSTS = 3  # sinusoids per axis in the gust model
@@ -73,8 +73,13 @@ class Realism:
         nothing is perturbed): :meth:`~uav_perception_env.platform.Platform.scaled_many`."""
         if not self.plant_draws:
             return [platform] * u.shape[0]
+        return self.scaled_plants(platform, u).plants
+
+    def scaled_plants(self, platform: Platform, u: np.ndarray) -> ScaledPlants:
+        """:meth:`plants` of a perturbed plant (``plant_draws`` > 0) with their stacked arrays
+        (:meth:`~uav_perception_env.platform.Platform.scaled_batch`)."""
         low, high = np.array((self.mass_scale, self.inertia_scale, self.thrust_scale), dtype=np.float64).T
-        return platform.scaled_many(unit_to_range(u, low, high))
+        return platform.scaled_batch(unit_to_range(u, low, high))
 
     def winds(self, u: np.ndarray) -> np.ndarray:
         """Wind parameters (W, 1 + 3 * NUM_GUSTS, 3) of W episodes from their unit draws ``u`` (W, wind_draws):

@@ -25,7 +25,7 @@ from .camera import Camera
 from .errors import ConfigError, require, require_number
 from .lane_integrator import LANES, LaneLayout, lane_integrator
 from .observation import ObservationLayout
-from .platform import Platform
+from .platform import Platform, ScaledPlants
 from .realism import Realism
 from .rewards import RewardWeights
 from .rng import seed_states
@@ -140,6 +140,15 @@ def plant_columns(plants: Sequence[Platform]) -> np.ndarray:
     matrices = [np.array([getattr(p, name) for p in plants]).reshape(num, -1)
                 for name in ("inertia", "inertia_inv", "force_matrix", "torque_matrix")]
     return np.concatenate([np.array([[p.mass, p.gravity] for p in plants]), *matrices], axis=1)
+
+
+def scaled_plant_columns(scaled: ScaledPlants) -> np.ndarray:
+    """:func:`plant_columns` of :meth:`~uav_perception_env.platform.Platform.scaled_batch`'s plants, from the
+    stacked arrays their fields are views of: the same numbers without a Python loop over the plants."""
+    num = scaled.mass.shape[0]
+    return np.concatenate([np.stack([scaled.mass, np.full(num, scaled.gravity)], axis=1),
+                           *(a.reshape(num, -1) for a in (scaled.inertia, scaled.inertia_inv, scaled.force_matrix,
+                                                          scaled.torque_matrix))], axis=1)
 
 
 def plant_column(plant: Platform) -> np.ndarray:
@@ -393,17 +402,20 @@ class WorldBatch:
             scenarios = layouts.scenarios(scenario)
         # drawn last, and only when used: the other draws are those of before
         seeds = seed_states(rngs) if self.needs_stream else None
-        plants = realism.plants(self.platform, draws[:, :n_plant])
+        if n_plant:
+            scaled = realism.scaled_plants(self.platform, draws[:, :n_plant])
+            plants, gamma, columns = scaled.plants, scaled.hover_gamma, scaled_plant_columns(scaled)
+        else:
+            plants, gamma, columns = [self.platform] * num, self.platform.hover_gamma, self._nominal_column
         wind = realism.winds(draws[:, n_plant:])
         if layouts is None and not n_plant:
-            x0, columns = self._nominal_rows[0], self._nominal_column
+            x0 = self._nominal_rows[0]
         else:
             if layouts is None:
                 start, yaw = np.asarray(scenario.start_position, float), scenario.initial_yaw()
             else:
                 start, yaw = layouts.start, layouts.yaw
-            x0 = self._start_states(start, yaw, np.array([plant.hover_gamma for plant in plants]))
-            columns = self._nominal_column if not n_plant else plant_columns(plants)
+            x0 = self._start_states(start, yaw, np.broadcast_to(gamma, (num, gamma.shape[-1])))
         return EpisodeDraws(worlds, scenarios, plants, seeds, layouts, *self._wind_rows(wind), x0, columns)
 
     def start_episodes(self, draws: EpisodeDraws) -> None:

@@ -15,7 +15,7 @@ from uav_perception_env.platform import hover_gammas
 from uav_perception_env.presets import quad_x, tilted_hexa
 from uav_perception_env.realism import NUM_GUSTS, ROBUSTNESS
 from uav_perception_env.scenarios import MAX_OBSTACLE_DRAWS, SCENARIOS
-from uav_perception_env.simulator import plant_column
+from uav_perception_env.simulator import plant_column, plant_columns, scaled_plant_columns
 
 NAMES = ("follow_random", "follow_obstacles_random", "track_trajectory_random")
 
@@ -150,6 +150,16 @@ def test_hover_gammas_equal_lstsq_bit_for_bit(platform):
         wrench = np.array([0.0, 0.0, weight[w], 0.0, 0.0, 0.0])
         np.testing.assert_array_equal(gamma[w], np.linalg.lstsq(p.allocation_matrix, wrench, rcond=None)[0])
         np.testing.assert_array_equal(p.hover_gamma, gamma[w])
+
+
+@pytest.mark.parametrize("platform", [quad_x(), tilted_hexa()], ids=lambda p: p.name)
+def test_scaled_batch_arrays_are_its_plants_fields(platform):
+    """The reset builds the integrator's columns and start rotor states from ``scaled_batch``'s stacked arrays:
+    they must be the plants' own fields, so the columns equal ``plant_columns`` of the plant objects."""
+    scaled = platform.scaled_batch(np.random.default_rng(4).uniform(0.8, 1.2, (7, 3)))
+    np.testing.assert_array_equal(scaled_plant_columns(scaled), plant_columns(scaled.plants))
+    np.testing.assert_array_equal(scaled.hover_gamma, [p.hover_gamma for p in scaled.plants])
+    assert [p.mass for p in scaled.plants] == scaled.mass.tolist()
 
 
 @pytest.mark.parametrize("env_id", ["UAVPerception/FollowObstaclesRandom-v0", "UAVPerception/TrackTrajectoryRandom-v0",
