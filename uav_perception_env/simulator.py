@@ -511,8 +511,8 @@ class WorldBatch:
         (:meth:`draw_episodes`); it must not touch the batch's arrays. The pool's threads have started their
         compiled call (the GIL released) before it is called. (A fixed half of the blocks per thread, as
         before, left one core idle while this thread drew: on the 2-core machine a step of 4096 worlds with 9
-        autoresets drawn beside it took 4.8-4.9 ms, more than drawing first and stepping after, 4.1 ms; now
-        3.4-3.6 ms. ``python bench/env_speed.py --overlap``.)
+        autoresets drawn beside it took 3.6-4.3 ms, more than drawing first and stepping after, 3.4-3.6 ms; now
+        2.6-3.2 ms. ``python bench/env_speed.py --overlap``.)
         """
         first_call = not self._step_blocks.overloads
         if first_call or (during is None and self._num_shards == 1):  # the first call compiles, in this thread
