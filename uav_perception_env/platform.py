@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -254,7 +253,8 @@ class Platform:
         return Platform(**values)
 
 
-class ScaledPlants(NamedTuple):
+@dataclass(frozen=True)
+class ScaledPlants:
     """The plants of :meth:`Platform.scaled_batch` (W of them) and the stacked arrays their fields are views of
     (read-only): mass (W,), gravity (the nominal platform's), J and J^-1 (W, 3, 3), F_c and M_c (W, 3, K) and the
     hover gamma (W, K)."""
