@@ -110,6 +110,12 @@ def time_kernel_env(env: gym.vector.VectorEnv, repeats: int = 20, reset: bool = 
     return kernel_costs(w, {"all": ()}, rounds=repeats)["all"]
 
 
+def snapshot(w, *extra: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Copies of the arrays a step of the world batch ``w`` advances (state, step index, streams, filters, gust
+    phasors) and of ``extra``, as (array, copy) pairs: ``a[:] = copy`` for each restores them."""
+    return [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind, *extra)]
+
+
 def kernel_costs(w, variants: dict[str, tuple], rounds: int = 20, repeats: int = 1, chunk: int = 128
                  ) -> dict[str, float]:
     """The serial kernel's cost [us per world-step] of the world batch ``w`` from its current state, for each
@@ -121,7 +127,7 @@ def kernel_costs(w, variants: dict[str, tuple], rounds: int = 20, repeats: int =
     of an empty call (the dispatch); the variants interleaved round by round; the sum over the chunks."""
     from uav_perception_env.lane_integrator import LANES
 
-    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind, w.sensor, w.plant)]
+    saved = snapshot(w, w.sensor, w.plant)
     per = max(chunk // LANES, 1)
     chunks = [(lo, min(lo + per, w.num_blocks)) for lo in range(0, w.num_blocks, per)]
     best = {name: [np.inf] * len(chunks) for name in (*variants, "empty")}
@@ -279,7 +285,7 @@ def time_overlap(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num_wor
         env.step(action)
     w.action[:] = action
     w.active[:] = True
-    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    saved = snapshot(w)
     worlds, rngs = np.arange(resets), [np.random.default_rng(i) for i in range(resets)]
 
     def draws():
@@ -315,7 +321,7 @@ def time_reset_parts(env_id: str = "UAVPerception/FollowObstaclesRandom-v0", num
     env.reset(seed=0)
     w.action[:] = hover_action(env.unwrapped.platform)
     w.active[:] = True
-    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    saved = snapshot(w)
     scenario, realism = w.scenario, w.realism
     n_plant, n_wind = realism.plant_draws, realism.wind_draws
     worlds, rngs = np.arange(resets), [np.random.default_rng(i) for i in range(resets)]
@@ -360,7 +366,7 @@ def stream_draws(w) -> float:
     """64-bit draws per world-step of the world batch ``w``'s streams in one serial step from its current state
     (restored after): each draw advances a stream's state by the golden-ratio increment (:mod:`uav_perception_env.rng`),
     so the count is the state's advance times that increment's inverse, mod 2**64."""
-    saved = [(a, a.copy()) for a in (w.state, w.step_index, w.rng, w.filt, w.wind)]
+    saved = snapshot(w)
     w._step_shard(0, w.num_blocks)
     draws = (w.rng - saved[2][1]) * np.uint64(_STREAM_STEP_INV)  # uint64 arithmetic wraps: exact mod 2**64
     for a, copy in saved:

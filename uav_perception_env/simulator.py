@@ -136,19 +136,23 @@ def _thread_pool() -> ThreadPoolExecutor:
 def plant_columns(plants: Sequence[Platform]) -> np.ndarray:
     """The plants' parameter columns of the lane integrator (:class:`~uav_perception_env.lane_integrator.LaneLayout`),
     one row per plant."""
-    num = len(plants)
-    matrices = [np.array([getattr(p, name) for p in plants]).reshape(num, -1)
-                for name in ("inertia", "inertia_inv", "force_matrix", "torque_matrix")]
-    return np.concatenate([np.array([[p.mass, p.gravity] for p in plants]), *matrices], axis=1)
+    return _columns(np.array([p.mass for p in plants]), np.array([p.gravity for p in plants]),
+                    *(np.array([getattr(p, name) for p in plants])
+                      for name in ("inertia", "inertia_inv", "force_matrix", "torque_matrix")))
 
 
 def scaled_plant_columns(scaled: ScaledPlants) -> np.ndarray:
     """:func:`plant_columns` of :meth:`~uav_perception_env.platform.Platform.scaled_batch`'s plants, from the
     stacked arrays their fields are views of: the same numbers without a Python loop over the plants."""
-    num = scaled.mass.shape[0]
-    return np.concatenate([np.stack([scaled.mass, np.full(num, scaled.gravity)], axis=1),
-                           *(a.reshape(num, -1) for a in (scaled.inertia, scaled.inertia_inv, scaled.force_matrix,
-                                                          scaled.torque_matrix))], axis=1)
+    return _columns(scaled.mass, np.full(scaled.mass.shape[0], scaled.gravity), scaled.inertia, scaled.inertia_inv,
+                    scaled.force_matrix, scaled.torque_matrix)
+
+
+def _columns(mass, gravity, inertia, inertia_inv, force, torque) -> np.ndarray:
+    """The columns' layout, once: mass, gravity, then J, J^-1, F_c and M_c row-major, one row per plant."""
+    num = mass.shape[0]
+    return np.concatenate([np.stack([mass, gravity], axis=1),
+                           *(a.reshape(num, -1) for a in (inertia, inertia_inv, force, torque))], axis=1)
 
 
 def plant_column(plant: Platform) -> np.ndarray:
@@ -406,7 +410,8 @@ class WorldBatch:
             scaled = realism.scaled_plants(self.platform, draws[:, :n_plant])
             plants, gamma, columns = scaled.plants, scaled.hover_gamma, scaled_plant_columns(scaled)
         else:
-            plants, gamma, columns = [self.platform] * num, self.platform.hover_gamma, self._nominal_column
+            gamma = np.broadcast_to(self.platform.hover_gamma, (num, self.platform.num_rotors))
+            plants, columns = [self.platform] * num, self._nominal_column
         wind = realism.winds(draws[:, n_plant:])
         if layouts is None and not n_plant:
             x0 = self._nominal_rows[0]
@@ -415,7 +420,7 @@ class WorldBatch:
                 start, yaw = np.asarray(scenario.start_position, float), scenario.initial_yaw()
             else:
                 start, yaw = layouts.start, layouts.yaw
-            x0 = self._start_states(start, yaw, np.broadcast_to(gamma, (num, gamma.shape[-1])))
+            x0 = self._start_states(start, yaw, gamma)
         return EpisodeDraws(worlds, scenarios, plants, seeds, layouts, *self._wind_rows(wind), x0, columns)
 
     def start_episodes(self, draws: EpisodeDraws) -> None:
